@@ -1,0 +1,42 @@
+# Two entry points for a fresh machine (both idempotent, see README):
+#   make demo  - set up .venv, build with colcon, run the main job
+#   make test  - set up the same way, run the whole test suite
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+PYTHON ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+INSTALL_STAMP := install/.built
+
+.PHONY: setup build demo test bench report clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --upgrade pip
+	$(VPY) -m pip install --quiet -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
+	touch $@
+
+build: $(INSTALL_STAMP)
+
+$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml')
+	source $(VENV)/bin/activate && colcon --log-base log build --base-paths . --build-base build \
+		--install-base install --event-handlers console_cohesion- summary-
+	touch $@
+
+demo: build
+	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros demo
+
+test: build
+	source $(VENV)/bin/activate && source install/setup.bash && python -m pytest test
+
+bench: build
+	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros bench
+
+report: build
+	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros report --out report
+
+clean:
+	rm -rf build install log $(VENV)

@@ -1,0 +1,187 @@
+"""Batched rotation conversions (float64, radians).
+
+Conventions:
+- quaternions are ``(x, y, z, w)`` as in ``geometry_msgs/Quaternion``;
+- roll/pitch/yaw are fixed-axis X-Y-Z angles, ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``;
+- Z-Y-Z angles (the paper's precession, nutation, spin) are ``R = Rz(precession) @ Ry(nutation)
+  @ Rz(spin)``. They are singular at nutation 0 (the home pose) and pi: there only the sum (or
+  difference) of precession and spin is defined. :func:`matrix_to_zyz` reports that instead of
+  hiding it; the solvers never use Z-Y-Z angles internally.
+
+Every function accepts a single item (``(4,)``, ``(3,)``, ``(3, 3)``) or a batch with leading
+dimensions, and returns the same leading shape.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Nutation (rad) closer than this to 0 or pi counts as gimbal lock for Z-Y-Z angles.
+GIMBAL_LOCK_TOLERANCE = 1e-6
+
+
+def quaternion_to_matrix(quaternion: ArrayLike) -> FloatArray:
+    """Rotation matrices from unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order.
+
+    The quaternion is normalised; callers that must reject non-unit input check the norm first.
+    """
+    q = np.asarray(quaternion, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    matrix = np.empty(q.shape[:-1] + (3, 3))
+    matrix[..., 0, 0] = 1.0 - 2.0 * (yy + zz)
+    matrix[..., 0, 1] = 2.0 * (xy - wz)
+    matrix[..., 0, 2] = 2.0 * (xz + wy)
+    matrix[..., 1, 0] = 2.0 * (xy + wz)
+    matrix[..., 1, 1] = 1.0 - 2.0 * (xx + zz)
+    matrix[..., 1, 2] = 2.0 * (yz - wx)
+    matrix[..., 2, 0] = 2.0 * (xz - wy)
+    matrix[..., 2, 1] = 2.0 * (yz + wx)
+    matrix[..., 2, 2] = 1.0 - 2.0 * (xx + yy)
+    return matrix
+
+
+def matrix_to_quaternion(matrix: ArrayLike) -> FloatArray:
+    """Unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order with ``w >= 0``."""
+    m = np.asarray(matrix, dtype=np.float64)
+    trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    # Shepperd's method: build from the largest of 4w², 4x², 4y², 4z² for stability.
+    candidates = np.stack(
+        [
+            1.0 + 2.0 * m[..., 0, 0] - trace,
+            1.0 + 2.0 * m[..., 1, 1] - trace,
+            1.0 + 2.0 * m[..., 2, 2] - trace,
+            1.0 + trace,
+        ],
+        axis=-1,
+    )
+    choice = np.argmax(candidates, axis=-1)
+    q = np.empty(m.shape[:-2] + (4,))
+    antisym = np.stack(
+        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]],
+        axis=-1,
+    )
+    sym = np.stack(
+        [m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1]],
+        axis=-1,
+    )
+    # choice 3: w largest
+    w_big = choice == 3
+    q[w_big, 3] = candidates[w_big, 3]
+    q[w_big, 0:3] = antisym[w_big]
+    # choice 0..2: x, y or z largest
+    pairs = {0: (1, 0, 1), 1: (0, 2, 0), 2: (1, 2, 2)}
+    for axis, (first_sym, second_sym, anti) in pairs.items():
+        big = choice == axis
+        others = [i for i in range(3) if i != axis]
+        q[big, axis] = candidates[big, axis]
+        q[big, others[0]] = sym[big, first_sym]
+        q[big, others[1]] = sym[big, second_sym]
+        q[big, 3] = antisym[big, anti]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., 3:4] < 0.0, -q, q)
+
+
+def rpy_to_matrix(rpy: ArrayLike) -> FloatArray:
+    """Rotation matrices from fixed-axis X-Y-Z angles ``(..., 3)`` = (roll, pitch, yaw), rad."""
+    angles = np.asarray(rpy, dtype=np.float64)
+    cr, cp, cy = np.cos(angles[..., 0]), np.cos(angles[..., 1]), np.cos(angles[..., 2])
+    sr, sp, sy = np.sin(angles[..., 0]), np.sin(angles[..., 1]), np.sin(angles[..., 2])
+    matrix = np.empty(angles.shape[:-1] + (3, 3))
+    matrix[..., 0, 0] = cy * cp
+    matrix[..., 0, 1] = cy * sp * sr - sy * cr
+    matrix[..., 0, 2] = cy * sp * cr + sy * sr
+    matrix[..., 1, 0] = sy * cp
+    matrix[..., 1, 1] = sy * sp * sr + cy * cr
+    matrix[..., 1, 2] = sy * sp * cr - cy * sr
+    matrix[..., 2, 0] = -sp
+    matrix[..., 2, 1] = cp * sr
+    matrix[..., 2, 2] = cp * cr
+    return matrix
+
+
+def matrix_to_rpy(matrix: ArrayLike) -> FloatArray:
+    """Fixed-axis X-Y-Z angles ``(..., 3)``, rad; pitch in [-pi/2, pi/2]."""
+    m = np.asarray(matrix, dtype=np.float64)
+    roll = np.arctan2(m[..., 2, 1], m[..., 2, 2])
+    pitch = np.arctan2(-m[..., 2, 0], np.hypot(m[..., 2, 1], m[..., 2, 2]))
+    yaw = np.arctan2(m[..., 1, 0], m[..., 0, 0])
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def rpy_rate_matrix(rpy: ArrayLike) -> FloatArray:
+    """``E(rpy)`` ``(..., 3, 3)`` mapping angle rates to the angular velocity in the base frame."""
+    angles = np.asarray(rpy, dtype=np.float64)
+    cp, cy = np.cos(angles[..., 1]), np.cos(angles[..., 2])
+    sp, sy = np.sin(angles[..., 1]), np.sin(angles[..., 2])
+    rate = np.zeros(angles.shape[:-1] + (3, 3))
+    rate[..., 0, 0] = cy * cp
+    rate[..., 1, 0] = sy * cp
+    rate[..., 2, 0] = -sp
+    rate[..., 0, 1] = -sy
+    rate[..., 1, 1] = cy
+    rate[..., 2, 2] = 1.0
+    return rate
+
+
+def quaternion_to_rpy(quaternion: ArrayLike) -> FloatArray:
+    """Fixed-axis X-Y-Z angles from ``(x, y, z, w)`` quaternions."""
+    return matrix_to_rpy(quaternion_to_matrix(quaternion))
+
+
+def rpy_to_quaternion(rpy: ArrayLike) -> FloatArray:
+    """``(x, y, z, w)`` quaternions from fixed-axis X-Y-Z angles."""
+    return matrix_to_quaternion(rpy_to_matrix(rpy))
+
+
+def zyz_to_matrix(zyz: ArrayLike) -> FloatArray:
+    """Rotation matrices from Z-Y-Z angles ``(..., 3)`` = (precession, nutation, spin), rad."""
+    angles = np.asarray(zyz, dtype=np.float64)
+    c1, c2, c3 = np.cos(angles[..., 0]), np.cos(angles[..., 1]), np.cos(angles[..., 2])
+    s1, s2, s3 = np.sin(angles[..., 0]), np.sin(angles[..., 1]), np.sin(angles[..., 2])
+    matrix = np.empty(angles.shape[:-1] + (3, 3))
+    matrix[..., 0, 0] = c1 * c2 * c3 - s1 * s3
+    matrix[..., 0, 1] = -c1 * c2 * s3 - s1 * c3
+    matrix[..., 0, 2] = c1 * s2
+    matrix[..., 1, 0] = s1 * c2 * c3 + c1 * s3
+    matrix[..., 1, 1] = -s1 * c2 * s3 + c1 * c3
+    matrix[..., 1, 2] = s1 * s2
+    matrix[..., 2, 0] = -s2 * c3
+    matrix[..., 2, 1] = s2 * s3
+    matrix[..., 2, 2] = c2
+    return matrix
+
+
+class ZyzAngles(NamedTuple):
+    """Z-Y-Z angles ``(..., 3)`` and where they are singular."""
+
+    angles: FloatArray
+    #: True where nutation is within :data:`GIMBAL_LOCK_TOLERANCE` of 0 or pi. There spin is set
+    #: to 0 and precession carries the whole rotation about z.
+    gimbal_lock: NDArray[np.bool_]
+
+
+def matrix_to_zyz(matrix: ArrayLike) -> ZyzAngles:
+    """Z-Y-Z angles (precession, nutation in [0, pi], spin), with the gimbal-lock flag."""
+    m = np.asarray(matrix, dtype=np.float64)
+    nutation = np.arctan2(np.hypot(m[..., 0, 2], m[..., 1, 2]), m[..., 2, 2])
+    locked = (nutation < GIMBAL_LOCK_TOLERANCE) | (nutation > np.pi - GIMBAL_LOCK_TOLERANCE)
+    precession = np.arctan2(m[..., 1, 2], m[..., 0, 2])
+    spin = np.arctan2(m[..., 2, 1], -m[..., 2, 0])
+    # Locked: R = Rz(precession ± spin) (Ry(0 or pi)); put the whole z rotation in precession.
+    locked_precession = np.where(
+        nutation < np.pi / 2,
+        np.arctan2(m[..., 1, 0], m[..., 0, 0]),
+        np.arctan2(-m[..., 0, 1], -m[..., 0, 0]),
+    )
+    precession = np.where(locked, locked_precession, precession)
+    spin = np.where(locked, 0.0, spin)
+    return ZyzAngles(np.stack([precession, nutation, spin], axis=-1), np.asarray(locked))
