@@ -125,17 +125,21 @@ def statics_jacobian(
 def gravity_wrench(platform: Platform, rotations: ArrayLike) -> FloatArray:
     """Wrench of gravity on the platform ``(N, 6)``: ``[0, 0, -m g]`` at ``p + R c``, about ``p``."""
     r = np.asarray(rotations, dtype=np.float64)
-    force = np.array([0.0, 0.0, -platform.weight])
     arm = np.matmul(r, platform.com)
-    wrench = np.empty(r.shape[:-2] + (6,))
-    wrench[..., :3] = force
-    wrench[..., 3:] = _cross(arm, np.broadcast_to(force, arm.shape))
+    weight = platform.weight
+    wrench = np.zeros(r.shape[:-2] + (6,))
+    wrench[..., 2] = -weight
+    # (R c) × (0, 0, -W) = W (-(R c)_y, (R c)_x, 0)
+    wrench[..., 3] = -weight * arm[..., 1]
+    wrench[..., 4] = weight * arm[..., 0]
     return wrench
 
 
 def axial_forces(jacobian: FloatArray, external_wrench: ArrayLike) -> FloatArray:
     """Axial leg forces ``(N, 6)`` (compression positive, N) solving ``Jᵀ f = -w_external``."""
     wrench = np.asarray(external_wrench, dtype=np.float64)
+    if jacobian.ndim == 2 and wrench.ndim == 1:
+        return np.linalg.solve(jacobian.T, -wrench)
     transposed = np.swapaxes(jacobian, -1, -2)
     rhs = np.broadcast_to(-wrench, jacobian.shape[:-1])[..., None]
     return np.linalg.solve(transposed, rhs)[..., 0]

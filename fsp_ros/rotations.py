@@ -78,7 +78,7 @@ def matrix_to_quaternion(matrix: ArrayLike) -> FloatArray:
     q[w_big, 3] = candidates[w_big, 3]
     q[w_big, 0:3] = antisym[w_big]
     # choice 0..2: x, y or z largest
-    pairs = {0: (1, 0, 1), 1: (0, 2, 0), 2: (1, 2, 2)}
+    pairs = {0: (0, 1, 0), 1: (0, 2, 1), 2: (1, 2, 2)}
     for axis, (first_sym, second_sym, anti) in pairs.items():
         big = choice == axis
         others = [i for i in range(3) if i != axis]

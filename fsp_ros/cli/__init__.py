@@ -17,6 +17,7 @@ from fsp_ros.errors import FspError
 #: command -> one-line help. The module of the same name in this package implements it.
 COMMANDS: dict[str, str] = {
     "ik": "inverse kinematics and piezo compensation of one pose",
+    "bench": "benchmarks, each against a peer in the same run; prints tables, writes JSON",
 }
 
 USAGE_ERROR = 2

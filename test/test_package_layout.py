@@ -1,0 +1,67 @@
+"""A real `colcon build` of a copy of the package installs what `ros2 run` looks for."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
+SOURCES = ("package.xml", "setup.py", "setup.cfg", "resource", "fsp_ros", "config")
+
+
+@pytest.fixture(scope="module")
+def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    workspace = tmp_path_factory.mktemp("colcon_ws")
+    source = workspace / "src" / "fsp_ros"
+    source.mkdir(parents=True)
+    for name in SOURCES:
+        origin = REPO / name
+        if origin.is_dir():
+            shutil.copytree(origin, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(origin, source / name)
+    colcon = Path(sys.executable).parent / "colcon"
+    result = subprocess.run(
+        [str(colcon), "build", "--event-handlers", "console_direct-"],
+        cwd=workspace, capture_output=True, text=True, timeout=300,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    return workspace / "install"
+
+
+def test_executables_are_where_ros2_run_looks(install: Path) -> None:
+    for name in EXECUTABLES:
+        executable = install / "fsp_ros" / "lib" / "fsp_ros" / name
+        assert executable.is_file(), name
+        assert os.access(executable, os.X_OK), name
+
+
+def test_ament_index_and_share_files(install: Path) -> None:
+    share = install / "fsp_ros" / "share"
+    assert (share / "ament_index" / "resource_index" / "packages" / "fsp_ros").is_file()
+    assert (share / "fsp_ros" / "package.xml").is_file()
+    assert (share / "fsp_ros" / "config" / "fsp_params.yaml").is_file()
+    assert (install / "setup.bash").is_file()
+
+
+def test_package_is_found_through_the_ament_index(install: Path) -> None:
+    # What `ros2 run fsp_ros ik_node` does: prefix from the ament index, then lib/<package>/<exe>.
+    script = (
+        "from ament_index_python.packages import get_package_prefix, get_package_share_directory;"
+        "import os;"
+        "prefix = get_package_prefix('fsp_ros');"
+        "print(os.path.join(prefix, 'lib', 'fsp_ros', 'ik_node'));"
+        "print(get_package_share_directory('fsp_ros'))"
+    )
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(install / "fsp_ros"))
+    result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    executable, share = result.stdout.split()
+    assert Path(executable) == install / "fsp_ros" / "lib" / "fsp_ros" / "ik_node"
+    assert Path(share) == install / "fsp_ros" / "share" / "fsp_ros"
