@@ -1,0 +1,391 @@
+"""Forward kinematics: the pose that gives measured leg lengths, batched, float64.
+
+Pose parameters are ``x = [x, y, z, roll, pitch, yaw]`` (m, rad; fixed-axis X-Y-Z angles). The leg
+residual is ``r(x) = ℓ(x) - ℓ_measured`` (m) and its pose Jacobian, row i,
+``dℓ_i/dx = [u_iᵀ, ((R b_i) × u_i)ᵀ E(rpy)]`` with ``E`` the angle-rate matrix (ω = E d(rpy)/dt).
+
+Methods (:func:`solve_forward`):
+
+- ``newton``: Newton-Raphson ``x ← x - J⁻¹ r`` from ``initial`` (default: home);
+- ``lm`` / ``bp``: the trained network's estimate alone (no refinement);
+- ``hybrid`` (default): network estimate (or ``initial``/home without a network), Newton steps,
+  and where Newton does not converge a damped Levenberg-Marquardt search in pose space from the
+  best Newton iterate.
+
+Every result is finite and carries its residual, condition number and a :class:`FkStatus`. The
+paper's "non-singular matrix trap" (Jacobian of full rank, but so ill-conditioned that the iteration
+does not converge) is reported as :attr:`FkStatus.MATRIX_TRAP`.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fsp_ros.dataset import home_pose
+from fsp_ros.errors import LegLengthError
+from fsp_ros.kinematics import BoolArray, condition_number
+from fsp_ros.platform import Platform
+from fsp_ros.rotations import FloatArray, matrix_to_quaternion, rpy_rate_matrix, rpy_to_matrix
+
+if TYPE_CHECKING:
+    from fsp_ros.network import FkNetwork
+
+IntArray = NDArray[np.int64]
+
+#: Largest leg residual max_i |ℓ_i(x) - ℓ_i,measured| (m) that counts as converged.
+DEFAULT_TOLERANCE = 1e-12
+#: Newton iterations per solve (the LM fallback of ``hybrid`` has its own budget).
+DEFAULT_MAX_ITERATIONS = 30
+#: Iterations of the damped (LM in pose space) fallback of the hybrid solver.
+FALLBACK_ITERATIONS = 200
+#: A non-converged solve whose Jacobian condition number exceeds this is a matrix trap.
+TRAP_CONDITION = 1e3
+#: Condition numbers above this count as numerically singular (no longer "non-singular").
+SINGULAR_CONDITION = 1e12
+#: A pose of the shipped geometry (m, rad) whose leg lengths trap Newton started from home: the
+#: second iterate has condition number ~5e3 (full rank), the iteration then diverges. The hybrid's
+#: damped fallback solves it. Far outside the workspaces (|angles| ~ 40-56 deg).
+MATRIX_TRAP_EXAMPLE = np.array([0.0901, -0.0597, 0.2142, -0.7194, -0.9805, -0.7787])
+#: Accepted values of ``solve_forward(method=...)``.
+METHODS = ("hybrid", "newton", "lm", "bp")
+
+
+class FkStatus(enum.IntEnum):
+    """Outcome of one forward-kinematics solve."""
+
+    CONVERGED = 0
+    MAX_ITERATIONS = 1  # iteration budget spent, residual above tolerance
+    MATRIX_TRAP = 2  # not converged, Jacobian full rank but condition number > TRAP_CONDITION
+    OUTSIDE_STROKE = 3  # a measured length lies outside [min_length, max_length]
+    INVALID_INPUT = 4  # non-finite or non-positive lengths (or non-finite initial guess)
+
+
+@dataclass(frozen=True)
+class ForwardSolution:
+    """Per-pose results of :func:`solve_forward` for ``N`` sets of leg lengths."""
+
+    poses: FloatArray  # (N, 6) [x, y, z, roll, pitch, yaw], m / rad, always finite
+    converged: BoolArray  # (N,) residual <= tolerance and lengths inside the stroke
+    iterations: IntArray  # (N,) Newton + fallback iterations spent
+    residual: FloatArray  # (N,) max_i |ℓ_i(pose) - ℓ_i,measured|, m (inf for invalid input)
+    status: IntArray  # (N,) FkStatus values
+    jacobian: FloatArray  # (N, 6, 6) pose Jacobian dℓ/dx at the result
+    measured: FloatArray  # (N, 6) the leg lengths asked for, m
+    method: str
+    tolerance: float  # m
+    stroke: tuple[float, float]  # (min_length, max_length) of the platform, m
+
+    def __len__(self) -> int:
+        return int(self.poses.shape[0])
+
+    @cached_property
+    def condition(self) -> FloatArray:
+        """``(N,)`` condition number σ_max/σ_min of the pose Jacobian at the result (inf if singular)."""
+        return condition_number(self.jacobian)
+
+    @property
+    def positions(self) -> FloatArray:
+        """``(N, 3)`` platform origin in fsp_base, m."""
+        return self.poses[:, :3]
+
+    @property
+    def rotations(self) -> FloatArray:
+        """``(N, 3, 3)`` rotation matrices base <- platform."""
+        return rpy_to_matrix(self.poses[:, 3:])
+
+    @property
+    def quaternions(self) -> FloatArray:
+        """``(N, 4)`` unit quaternions (x, y, z, w)."""
+        return matrix_to_quaternion(self.rotations)
+
+    def reason(self, index: int) -> str:
+        """One line saying how solve ``index`` ended."""
+        status = FkStatus(int(self.status[index]))
+        iterations = int(self.iterations[index])
+        residual = float(self.residual[index])
+        lengths = self.measured[index]
+        if status is FkStatus.INVALID_INPUT:
+            bad = [i for i, value in enumerate(lengths) if not (np.isfinite(value) and value > 0)]
+            if bad:
+                leg = bad[0]
+                return f"invalid input: leg {leg + 1} length is {lengths[leg]!r} (must be finite and > 0 m)"
+            return "invalid input: the initial pose is not finite"
+        if status is FkStatus.OUTSIDE_STROKE:
+            low, high = self.stroke
+            leg = int(np.argmax(np.maximum(low - lengths, lengths - high)))
+            return (
+                f"leg {leg + 1} length {lengths[leg]:.9g} m is outside the stroke [{low}, {high}] m; "
+                f"no reachable pose (closest estimate has residual {residual:.2e} m)"
+            )
+        if status is FkStatus.CONVERGED:
+            if self.method in ("lm", "bp"):
+                return f"{self.method} network estimate, residual {residual:.2e} m"
+            return f"converged in {iterations} iterations, residual {residual:.2e} m"
+        if self.method in ("lm", "bp") and iterations == 0:
+            return (
+                f"{self.method} network estimate only: residual {residual:.2e} m is above the "
+                f"tolerance {self.tolerance:.1e} m"
+            )
+        if status is FkStatus.MATRIX_TRAP:
+            return (
+                f"non-singular matrix trap: Jacobian full rank but condition number "
+                f"{self.condition[index]:.3g} > {TRAP_CONDITION:.0e}; no convergence after "
+                f"{iterations} iterations, residual {residual:.2e} m"
+            )
+        return (
+            f"not converged after {iterations} iterations: residual {residual:.2e} m above "
+            f"{self.tolerance:.1e} m (no pose reaches these leg lengths, or a poor start)"
+        )
+
+
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product along the last axis (faster than ``np.cross`` on small trailing axes)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def residual_and_jacobian(
+    platform: Platform, poses: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Leg lengths ``(N, 6)`` (m) and the pose Jacobian ``dℓ/dx`` ``(N, 6, 6)`` at poses ``(N, 6)``."""
+    rotation = rpy_to_matrix(poses[:, 3:])
+    # R b_i for every pose as one (3N, 3) x (3, 6) product, then (N, 6, 3).
+    rotated = (rotation.reshape(-1, 3) @ platform.platform_hinges.T).reshape(-1, 3, 6)
+    rotated = rotated.transpose(0, 2, 1)
+    vectors = rotated + (poses[:, None, :3] - platform.base_hinges)
+    lengths = np.sqrt(np.einsum("nij,nij->ni", vectors, vectors))
+    units = vectors / lengths[..., None]
+    moment_arm = cross(rotated, units)
+    jacobian = np.empty(units.shape[:-1] + (6,))
+    jacobian[..., :3] = units
+    jacobian[..., 3:] = np.matmul(moment_arm, rpy_rate_matrix(poses[:, 3:]))
+    return lengths, jacobian
+
+
+def pose_jacobian(platform: Platform, poses: ArrayLike) -> FloatArray:
+    """Pose Jacobian ``dℓ/d[x, y, z, roll, pitch, yaw]`` ``(N, 6, 6)`` (m per m, m per rad)."""
+    return residual_and_jacobian(platform, _as_pose_batch(poses))[1]
+
+
+def _as_pose_batch(poses: ArrayLike) -> FloatArray:
+    array = np.asarray(poses, dtype=np.float64)
+    return array.reshape(1, 6) if array.shape == (6,) else array
+
+
+def _safe_solve(matrix: FloatArray, rhs: FloatArray) -> FloatArray:
+    """``matrix⁻¹ rhs`` per pose ``(N, 6)``; least squares where a matrix is exactly singular."""
+    try:
+        return np.linalg.solve(matrix, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        return np.einsum("nij,nj->ni", np.linalg.pinv(matrix), rhs)
+
+
+def _max_abs(residual: FloatArray) -> FloatArray:
+    return np.max(np.abs(residual), axis=-1)
+
+
+def _wrap_angles(poses: FloatArray) -> FloatArray:
+    wrapped = poses.copy()
+    wrapped[:, 3:] = np.angle(np.exp(1j * poses[:, 3:]))
+    return wrapped
+
+
+@dataclass
+class _Search:
+    """Mutable per-pose state shared by the Newton and fallback loops."""
+
+    target: FloatArray  # (N, 6) measured lengths
+    best: FloatArray  # (N, 6) best iterate so far
+    best_residual: FloatArray  # (N,) its max |r|
+    best_jacobian: FloatArray  # (N, 6, 6) pose Jacobian there
+    iterations: IntArray  # (N,)
+
+    def record(
+        self, index: NDArray[np.intp], poses: FloatArray, residual: FloatArray, jacobian: FloatArray
+    ) -> None:
+        better = residual < self.best_residual[index]
+        self.best[index[better]] = poses[better]
+        self.best_residual[index[better]] = residual[better]
+        self.best_jacobian[index[better]] = jacobian[better]
+
+
+def _newton(
+    platform: Platform, search: _Search, active: NDArray[np.intp], tolerance: float, max_iterations: int
+) -> None:
+    """Undamped Newton steps on the ``active`` poses, starting from ``search.best``."""
+    poses = search.best[active].copy()
+    for iteration in range(max_iterations + 1):
+        lengths, jacobian = residual_and_jacobian(platform, poses)
+        residual = lengths - search.target[active]
+        size = _max_abs(residual)
+        finite = np.isfinite(size)
+        search.record(active[finite], poses[finite], size[finite], jacobian[finite])
+        search.iterations[active] = iteration
+        keep = finite & (size > tolerance)
+        if iteration == max_iterations or not np.any(keep):
+            return
+        active, poses = active[keep], poses[keep]
+        poses = poses - _safe_solve(jacobian[keep], residual[keep])
+
+
+def _levenberg_marquardt(
+    platform: Platform, search: _Search, active: NDArray[np.intp], tolerance: float, max_iterations: int
+) -> None:
+    """Damped least squares ``(JᵀJ + μ diag(JᵀJ)) δ = Jᵀ r`` from ``search.best`` on ``active``."""
+    poses = search.best[active].copy()
+    damping = np.full(active.shape, 1e-3)
+    lengths, jacobian = residual_and_jacobian(platform, poses)
+    residual = lengths - search.target[active]
+    cost = np.einsum("ni,ni->n", residual, residual)
+    for _ in range(max_iterations):
+        normal = np.einsum("nki,nkj->nij", jacobian, jacobian)
+        gradient = np.einsum("nki,nk->ni", jacobian, residual)
+        scale = np.einsum("nii->ni", normal) + 1e-30
+        damped = normal + damping[:, None, None] * (scale[:, :, None] * np.eye(6))
+        trial = poses - _safe_solve(damped, gradient)
+        trial_lengths, trial_jacobian = residual_and_jacobian(platform, trial)
+        trial_residual = trial_lengths - search.target[active]
+        trial_cost = np.einsum("ni,ni->n", trial_residual, trial_residual)
+        accept = np.isfinite(trial_cost) & (trial_cost < cost)
+        poses[accept], jacobian[accept] = trial[accept], trial_jacobian[accept]
+        residual[accept], cost[accept] = trial_residual[accept], trial_cost[accept]
+        damping = np.where(accept, np.maximum(damping * 0.1, 1e-12), damping * 10.0)
+        search.iterations[active] += 1
+        size = _max_abs(residual)
+        search.record(active, poses, size, jacobian)
+        keep = (size > tolerance) & (damping < 1e16)
+        if not np.any(keep):
+            return
+        active, poses, jacobian = active[keep], poses[keep], jacobian[keep]
+        residual, cost, damping = residual[keep], cost[keep], damping[keep]
+
+
+def _check_lengths(platform: Platform, lengths: ArrayLike) -> FloatArray:
+    try:
+        array = np.asarray(lengths, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise LegLengthError(f"leg lengths must be numbers, got {lengths!r}") from error
+    if array.shape == (6,):
+        array = array.reshape(1, 6)
+    if array.ndim != 2 or array.shape[1] != 6:
+        raise LegLengthError(f"leg lengths must be (6,) or (N, 6) in m, got shape {array.shape}")
+    return array
+
+
+def _initial_poses(platform: Platform, initial: ArrayLike | None, count: int) -> FloatArray:
+    if initial is None:
+        return np.tile(home_pose(platform), (count, 1))
+    array = np.asarray(initial, dtype=np.float64)
+    if array.shape == (6,):
+        return np.tile(array, (count, 1))
+    if array.shape != (count, 6):
+        raise LegLengthError(f"initial poses must be (6,) or ({count}, 6), got shape {array.shape}")
+    return array.copy()
+
+
+def solve_forward(
+    platform: Platform,
+    lengths: ArrayLike,
+    method: str = "hybrid",
+    network: FkNetwork | None = None,
+    initial: ArrayLike | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
+) -> ForwardSolution:
+    """Poses for measured leg lengths ``(N, 6)`` or ``(6,)`` m (a single set gives ``N = 1``).
+
+    Invalid lengths (non-finite, non-positive) and lengths outside the stroke are flagged per pose,
+    never raised; only a malformed call (wrong shape, unknown method, missing network) raises
+    :class:`LegLengthError`.
+    """
+    if method not in METHODS:
+        raise LegLengthError(f"unknown forward-kinematics method {method!r}; use one of {METHODS}")
+    if method in ("lm", "bp") and network is None:
+        raise LegLengthError(f"method {method!r} needs a trained network")
+    target = _check_lengths(platform, lengths)
+    count = target.shape[0]
+    start = _initial_poses(platform, initial, count)
+    valid = np.all(np.isfinite(target) & (target > 0.0), axis=1) & np.all(np.isfinite(start), axis=1)
+    if network is not None and method != "newton":
+        guess = network.predict(np.where(valid[:, None], target, 1.0))
+        start = np.where(valid[:, None] & np.isfinite(guess), guess, start)
+    start = np.where(np.isfinite(start), start, home_pose(platform))
+    search = _Search(
+        target=np.where(valid[:, None], target, 1.0),
+        best=start.copy(),
+        best_residual=np.full(count, np.inf),
+        best_jacobian=np.tile(np.eye(6), (count, 1, 1)),
+        iterations=np.zeros(count, dtype=np.int64),
+    )
+    index = np.flatnonzero(valid)
+    iterations = 0 if method in ("lm", "bp") else max_iterations
+    _newton(platform, search, index, tolerance, iterations)
+    if method == "hybrid":
+        stuck = index[~(search.best_residual[index] <= tolerance)]
+        if stuck.size:
+            _levenberg_marquardt(platform, search, stuck, tolerance, FALLBACK_ITERATIONS)
+    poses = _wrap_angles(search.best)
+    residual = np.where(valid, search.best_residual, np.inf)
+    jacobian = search.best_jacobian
+    invalid = np.flatnonzero(~valid)
+    if invalid.size:
+        jacobian[invalid] = residual_and_jacobian(platform, poses[invalid])[1]
+    inside = np.all((target >= platform.min_length) & (target <= platform.max_length), axis=1)
+    converged = valid & inside & (residual <= tolerance)
+    status = np.full(count, int(FkStatus.MAX_ITERATIONS), dtype=np.int64)
+    failed = np.flatnonzero(~converged)
+    condition = condition_number(jacobian[failed])
+    trapped = (condition > TRAP_CONDITION) & (condition < SINGULAR_CONDITION)
+    status[failed[trapped]] = int(FkStatus.MATRIX_TRAP)
+    status[converged] = int(FkStatus.CONVERGED)
+    status[valid & ~inside] = int(FkStatus.OUTSIDE_STROKE)
+    status[~valid] = int(FkStatus.INVALID_INPUT)
+    return ForwardSolution(
+        poses=poses,
+        converged=converged,
+        iterations=np.where(valid, search.iterations, 0),
+        residual=residual,
+        status=status,
+        jacobian=jacobian,
+        measured=target,
+        method=method,
+        tolerance=float(tolerance),
+        stroke=(platform.min_length, platform.max_length),
+    )
+
+
+def newton_trace(
+    platform: Platform,
+    lengths: ArrayLike,
+    initial: ArrayLike | None = None,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> list[tuple[float, float]]:
+    """Undamped Newton from ``initial`` (default home) for one set of lengths ``(6,)``.
+
+    Returns ``(residual max|r| in m, condition number of the pose Jacobian)`` at every iterate,
+    the start included; stops at convergence, at the iteration cap or at a non-finite iterate.
+    """
+    target = np.asarray(lengths, dtype=np.float64).reshape(1, 6)
+    pose = _initial_poses(platform, initial, 1)
+    trace: list[tuple[float, float]] = []
+    for iteration in range(max_iterations + 1):
+        current, jacobian = residual_and_jacobian(platform, pose)
+        residual = current - target
+        size = float(_max_abs(residual)[0])
+        if not np.isfinite(size):
+            break
+        trace.append((size, float(condition_number(jacobian)[0])))
+        if size <= tolerance or iteration == max_iterations:
+            break
+        pose = pose - _safe_solve(jacobian, residual)
+    return trace
