@@ -1,0 +1,222 @@
+"""``ik_node``: target pose -> commanded leg lengths with PZT compensation, drive voltages, forces.
+
+Subscribes ``target_pose`` (geometry_msgs/PoseStamped, reliable) and ``load_wrench``
+(geometry_msgs/WrenchStamped, best effort: the disturbance on top of gravity, in fsp_base axes
+about the platform origin). Publishes ``leg_lengths`` (sensor_msgs/JointState, ``position`` = the
+commanded length ℓ + δ in m, ``effort`` = the axial force in N, stamp copied from the target),
+``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m, per leg).
+A target that is malformed, outside the leg stroke or too close to a singularity gives no output;
+one whose voltage or force would exceed a limit is dropped, or clamped and reported as ERROR when
+``saturation_policy`` is ``clamp``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from fsp_ros.kinematics import check_limits, condition_number, solve_inverse
+from fsp_ros.messages import (
+    DEFAULT_QUATERNION_TOLERANCE,
+    Rejected,
+    joint_state_message,
+    leg_array_message,
+    parse_pose,
+    parse_wrench,
+)
+from fsp_ros.monitor import Level
+from fsp_ros.node_params import ParameterSpec, platform_specs
+from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.platform import Platform
+
+SATURATION_POLICIES = ("reject", "clamp")
+
+SPECS = (
+    *platform_specs(),
+    ParameterSpec("frame_id", "fsp_base", "frame target poses and load wrenches must be given in"),
+    ParameterSpec(
+        "compensate", True,
+        "add the PZT compression δ to the commanded lengths and drive the stacks; false commands "
+        "the geometric lengths with the stacks undriven (0 V)",
+    ),
+    ParameterSpec(
+        "saturation_policy", "reject",
+        "what to do with a command whose voltage or force exceeds a limit: reject (publish nothing) "
+        "or clamp (voltage clamped to [V_min, V_max], published, status ERROR)",
+        choices=SATURATION_POLICIES,
+    ),
+    ParameterSpec(
+        "wrench_timeout", 0.5,
+        "age of the last load_wrench after which it is stale: nominal load is used, status WARN (s)",
+        bounds=(1e-3, 3600.0),
+    ),
+    ParameterSpec(
+        "max_condition_number", 1000.0,
+        "targets whose statics Jacobian condition number exceeds this are too close to a "
+        "singularity and rejected (dimensionless, m-based)",
+        bounds=(1.0, math.inf),
+    ),
+    ParameterSpec(
+        "quaternion_tolerance", DEFAULT_QUATERNION_TOLERANCE,
+        "largest deviation of a target quaternion's norm from 1 that is normalised; beyond it the "
+        "target is rejected",
+        bounds=(0.0, 0.5),
+    ),
+)
+
+
+@dataclass(frozen=True)
+class IkConfig:
+    """Validated settings of the node."""
+
+    platform: Platform
+    frame_id: str
+    compensate: bool
+    clamp: bool
+    wrench_timeout: float  # s
+    max_condition: float
+    quaternion_tolerance: float
+
+
+class IkNode(FspNode[IkConfig]):
+    """Inverse kinematics and compensation for each target pose."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("ik_node", SPECS, **kwargs)
+        self.wrench = np.zeros(6)
+        self.wrench_received: float | None = None  # node clock, s
+        self.targets = 0
+        self.published = 0
+        self.clamped = 0
+        self._reported_clamped = 0
+        reliable = QoSProfile(depth=10)
+        self.leg_publisher = self.create_publisher(JointState, "leg_lengths", reliable)
+        self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", reliable)
+        self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", reliable)
+        self.create_subscription(PoseStamped, "target_pose", self.on_target, reliable)
+        self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
+
+    def build_config(self, values: dict[str, Any]) -> IkConfig:
+        return IkConfig(
+            platform=Platform.from_parameters(values),
+            frame_id=values["frame_id"],
+            compensate=values["compensate"],
+            clamp=values["saturation_policy"] == "clamp",
+            wrench_timeout=values["wrench_timeout"],
+            max_condition=values["max_condition_number"],
+            quaternion_tolerance=values["quaternion_tolerance"],
+        )
+
+    def on_wrench(self, message: WrenchStamped) -> None:
+        wrench = parse_wrench(message, self.config.frame_id)
+        if isinstance(wrench, Rejected):
+            self.reject("load_wrench", wrench)
+            return
+        self.wrench = wrench
+        self.wrench_received = self.seconds_now()
+
+    def wrench_age(self) -> float | None:
+        """Seconds since the last valid load_wrench (node clock), None if there was none."""
+        return None if self.wrench_received is None else self.seconds_now() - self.wrench_received
+
+    def current_disturbance(self) -> np.ndarray:
+        """The latest load wrench; zero (nominal) if none arrived or it is older than the timeout."""
+        age = self.wrench_age()
+        if age is None:
+            return np.zeros(6)
+        if age > self.config.wrench_timeout:
+            self.warn_throttled(
+                "load_wrench/stale",
+                f"load_wrench is {age:.2f} s old (timeout {self.config.wrench_timeout} s): using nominal load",
+            )
+            return np.zeros(6)
+        return self.wrench
+
+    def on_target(self, message: PoseStamped) -> None:
+        self.targets += 1
+        config = self.config
+        pose = parse_pose(message, config.frame_id, config.quaternion_tolerance)
+        if isinstance(pose, Rejected):
+            self.reject("target_pose", pose)
+            return
+        platform = config.platform
+        solution = solve_inverse(
+            platform, pose.position, pose.rotation, self.current_disturbance(), compensate=config.compensate
+        )
+        kappa = float(condition_number(solution.jacobian))
+        if not (kappa <= config.max_condition and np.all(np.isfinite(solution.forces))):
+            self.reject("target_pose", Rejected(
+                "singular",
+                f"pose too close to a singularity: condition number {kappa:.4g} > {config.max_condition:g}",
+            ))
+            return
+        limits = check_limits(platform, solution)
+        if not np.all(limits.within_stroke):
+            leg = int(np.argmin(np.minimum(limits.stroke_low, limits.stroke_high)))
+            self.reject("target_pose", Rejected(
+                "stroke",
+                f"leg {leg + 1} would need {solution.commanded_lengths[leg]:.6f} m, outside the stroke "
+                f"[{platform.min_length}, {platform.max_length}] m",
+            ))
+            return
+        voltages = solution.voltages if config.compensate else np.zeros(6)
+        compression = solution.compression if config.compensate else np.zeros(6)
+        commanded = solution.commanded_lengths
+        saturated = ~limits.within_force | (~limits.within_voltage if config.compensate else False)
+        if np.any(saturated):
+            leg = int(np.flatnonzero(saturated)[0])
+            reason = (
+                f"leg {leg + 1} needs {solution.voltages[leg]:.2f} V / {solution.forces[leg]:.2f} N, "
+                f"limits [{platform.min_voltage}, {platform.max_voltage}] V / {platform.max_force:.2f} N"
+            )
+            if not config.clamp:
+                self.reject("target_pose", Rejected("saturation", f"saturated: {reason}"))
+                return
+            voltages = np.clip(voltages, platform.min_voltage, platform.max_voltage)
+            if config.compensate:
+                compression = voltages * platform.stroke_per_volt
+                commanded = solution.lengths + compression
+            self.clamped += 1
+            self.warn_throttled("saturation/clamp", f"clamped command published: {reason}", error=True)
+        self.leg_publisher.publish(joint_state_message(message.header.stamp, commanded, solution.forces))
+        self.voltage_publisher.publish(leg_array_message(voltages))
+        self.compensation_publisher.publish(leg_array_message(compression))
+        self.published += 1
+
+    def node_status(self) -> tuple[Level, str, dict[str, Any]]:
+        values: dict[str, Any] = {
+            "targets received": self.targets,
+            "commands published": self.published,
+            "commands clamped (total)": self.clamped,
+            "compensation": "on" if self.config.compensate else "off",
+            "saturation_policy": "clamp" if self.config.clamp else "reject",
+        }
+        age = self.wrench_age()
+        if age is None:
+            values["load_wrench"] = "none received: nominal load"
+        else:
+            values["load_wrench age (s)"] = age
+            values["load_wrench [Fx Fy Fz Mx My Mz]"] = " ".join(f"{v:.6g}" for v in self.wrench)
+        fresh_clamps = self.clamped - self._reported_clamped
+        self._reported_clamped = self.clamped
+        if fresh_clamps:
+            return Level.ERROR, f"{fresh_clamps} saturated command(s) clamped since the last report", values
+        if age is not None and age > self.config.wrench_timeout:
+            return Level.WARN, "load_wrench stale: commanding for the nominal load", values
+        return Level.OK, "running", values
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until shut down; exit code 0, or 2 if the parameters are invalid."""
+    return run(IkNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
