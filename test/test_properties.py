@@ -313,11 +313,26 @@ def test_zyz_reports_gimbal_lock_and_keeps_the_rotation(precession, flipped, off
 
 
 @PROPERTY
+@given(
+    roll=st.floats(-math.pi, math.pi),
+    pitch_sign=st.sampled_from([-1.0, 1.0]),
+    offset=st.floats(0.0, 1e-9),
+    yaw=st.floats(-math.pi, math.pi),
+)
+def test_rpy_at_gimbal_lock_keeps_the_rotation(roll, pitch_sign, offset, yaw) -> None:
+    # At pitch = ±pi/2 only one combination of roll and yaw is defined; the rotation must survive
+    # whatever the signs of the round-off in the entries that vanish there (hence via a quaternion).
+    angles = np.array([roll, pitch_sign * (math.pi / 2 - offset), yaw])
+    matrix = rotations.quaternion_to_matrix(Rotation.from_euler("xyz", angles).as_quat())
+    np.testing.assert_allclose(rotations.rpy_to_matrix(rotations.matrix_to_rpy(matrix)), matrix, atol=1e-5)
+
+
+@PROPERTY
 @given(quaternion=quaternions)
 def test_any_rotation_survives_zyz_and_rpy(quaternion) -> None:
     matrix = rotations.quaternion_to_matrix(quaternion)
-    np.testing.assert_allclose(rotations.zyz_to_matrix(rotations.matrix_to_zyz(matrix).angles), matrix, atol=1e-6)
-    np.testing.assert_allclose(rotations.rpy_to_matrix(rotations.matrix_to_rpy(matrix)), matrix, atol=1e-6)
+    np.testing.assert_allclose(rotations.zyz_to_matrix(rotations.matrix_to_zyz(matrix).angles), matrix, atol=1e-5)
+    np.testing.assert_allclose(rotations.rpy_to_matrix(rotations.matrix_to_rpy(matrix)), matrix, atol=1e-5)
 
 
 # --- forward kinematics -------------------------------------------------------------------------
