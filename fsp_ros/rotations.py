@@ -109,11 +109,19 @@ def rpy_to_matrix(rpy: ArrayLike) -> FloatArray:
 
 
 def matrix_to_rpy(matrix: ArrayLike) -> FloatArray:
-    """Fixed-axis X-Y-Z angles ``(..., 3)``, rad; pitch in [-pi/2, pi/2]."""
+    """Fixed-axis X-Y-Z angles ``(..., 3)``, rad; pitch in [-pi/2, pi/2].
+
+    At pitch = ±pi/2 (cos(pitch) below :data:`GIMBAL_LOCK_TOLERANCE`) only yaw ∓ roll is defined:
+    roll is set to 0 and yaw carries the whole rotation about z.
+    """
     m = np.asarray(matrix, dtype=np.float64)
-    roll = np.arctan2(m[..., 2, 1], m[..., 2, 2])
-    pitch = np.arctan2(-m[..., 2, 0], np.hypot(m[..., 2, 1], m[..., 2, 2]))
-    yaw = np.arctan2(m[..., 1, 0], m[..., 0, 0])
+    cos_pitch = np.hypot(m[..., 2, 1], m[..., 2, 2])
+    locked = cos_pitch < GIMBAL_LOCK_TOLERANCE
+    roll = np.where(locked, 0.0, np.arctan2(m[..., 2, 1], m[..., 2, 2]))
+    pitch = np.arctan2(-m[..., 2, 0], cos_pitch)
+    yaw = np.where(
+        locked, np.arctan2(-m[..., 0, 1], m[..., 1, 1]), np.arctan2(m[..., 1, 0], m[..., 0, 0])
+    )
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
