@@ -18,6 +18,7 @@ from fsp_ros.errors import FspError
 COMMANDS: dict[str, str] = {
     "ik": "inverse kinematics and piezo compensation of one pose",
     "bench": "benchmarks, each against a peer in the same run; prints tables, writes JSON",
+    "report": "regenerate the paper's tables and figures (PNGs) with a report.md comparing numbers",
 }
 
 USAGE_ERROR = 2
