@@ -1,0 +1,687 @@
+"""The forward-kinematics network: 6-H-6 MLP from leg lengths to pose, trained by LM or by BP.
+
+Shape and data (the paper's method): inputs are the six leg lengths (m), outputs the pose
+``[x, y, z, roll, pitch, yaw]`` (m, rad); both are mapped per feature to [-1, 1] (MATLAB
+``mapminmax``, ranges taken from the training set); one ``tanh`` hidden layer of ``H`` units, a
+linear output layer, Nguyen-Widrow initialisation. Every MSE in this module is the mean over samples
+and the six outputs of the squared error **in normalised output units** (the [-1, 1] scale); one
+normalised unit is half the training range of that output (about 20 mm or 5° for the nominal
+workspace).
+
+Training:
+
+- :func:`train_lm` follows MATLAB ``trainlm``: mu 1e-3, ×0.1 after a successful step, ×10 and retry
+  within the epoch after a failed one until the loss drops or mu > 1e10; stops at 1000 epochs,
+  gradient below 1e-7, 6 validation failures in a row, or mu above 1e10; returns the weights of the
+  best validation epoch. ``JᵀJ`` is assembled from its block structure (hidden-hidden block as a
+  Hadamard product with ``W2ᵀW2``, output blocks shared by all six outputs) instead of from the
+  dense ``(6N) × P`` Jacobian.
+- :func:`train_bp` is the "traditional BP" baseline: full-batch gradient descent with momentum and
+  an adaptive learning rate (MATLAB ``traingdx`` rules), same network, data and stopping rules.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import zipfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike
+
+from fsp_ros.dataset import Dataset, PoseSet, Workspace, make_dataset
+from fsp_ros.errors import ConfigError, ModelFileError
+from fsp_ros.platform import Platform
+from fsp_ros.rotations import FloatArray, rpy_to_matrix
+
+#: Identifies the ``.npz`` layout written by :meth:`FkNetwork.save`.
+MODEL_FORMAT = "fsp_ros.fk_network"
+MODEL_VERSION = 1
+
+#: MATLAB ``trainlm`` defaults.
+LM_MU = 1e-3
+LM_MU_DECREASE = 0.1
+LM_MU_INCREASE = 10.0
+LM_MU_MAX = 1e10
+MIN_GRADIENT = 1e-7
+MAX_FAIL = 6
+EPOCHS = 1000
+
+#: MATLAB ``traingdx`` defaults (learning rate, momentum, adaptation of the learning rate).
+BP_LEARNING_RATE = 0.01
+BP_MOMENTUM = 0.9
+BP_RATE_INCREASE = 1.05
+BP_RATE_DECREASE = 0.7
+BP_MAX_PERFORMANCE_INCREASE = 1.04
+
+#: Called once per epoch with (epoch, mu or learning rate, train MSE, validation MSE).
+Progress = Callable[[int, float, float, float], None]
+
+
+@dataclass(frozen=True)
+class FkNetwork:
+    """A trained 6-H-6 network with its normalisation and provenance; arrays float64."""
+
+    hidden_weights: FloatArray  # (H, 6) on normalised inputs
+    hidden_bias: FloatArray  # (H,)
+    output_weights: FloatArray  # (6, H)
+    output_bias: FloatArray  # (6,)
+    input_min: FloatArray  # (6,) leg-length range of the training set, m
+    input_max: FloatArray  # (6,)
+    output_min: FloatArray  # (6,) pose range of the training set, m / rad
+    output_max: FloatArray  # (6,)
+    workspace: Workspace  # the box the training poses were drawn from
+    platform_digest: str  # Platform.digest of the geometry it was trained for
+    method: str  # "lm" or "bp"
+
+    @property
+    def hidden(self) -> int:
+        """Number of hidden units H."""
+        return int(self.hidden_weights.shape[0])
+
+    def normalise_inputs(self, lengths: FloatArray) -> FloatArray:
+        """mapminmax of leg lengths (m) to [-1, 1] over the training range."""
+        return 2.0 * (lengths - self.input_min) / (self.input_max - self.input_min) - 1.0
+
+    def denormalise_outputs(self, outputs: FloatArray) -> FloatArray:
+        """Inverse mapminmax of network outputs to poses (m, rad)."""
+        return (outputs + 1.0) * 0.5 * (self.output_max - self.output_min) + self.output_min
+
+    def predict(self, lengths: ArrayLike) -> FloatArray:
+        """Poses ``(N, 6)`` (m, rad) for leg lengths ``(N, 6)`` or ``(6,)`` (m)."""
+        array = np.asarray(lengths, dtype=np.float64).reshape(-1, 6)
+        hidden = np.tanh(self.normalise_inputs(array) @ self.hidden_weights.T + self.hidden_bias)
+        return self.denormalise_outputs(hidden @ self.output_weights.T + self.output_bias)
+
+    def save(self, path: str | Path) -> None:
+        """Write a pickle-free ``.npz`` (atomically: a partial file never replaces a good one)."""
+        target = Path(path)
+        temporary = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        arrays = {
+            "format": np.array(MODEL_FORMAT),
+            "version": np.array(MODEL_VERSION),
+            "hidden_weights": self.hidden_weights,
+            "hidden_bias": self.hidden_bias,
+            "output_weights": self.output_weights,
+            "output_bias": self.output_bias,
+            "input_min": self.input_min,
+            "input_max": self.input_max,
+            "output_min": self.output_min,
+            "output_max": self.output_max,
+            "workspace": np.array([self.workspace.position, self.workspace.angle]),
+            "platform_digest": np.array(self.platform_digest),
+            "method": np.array(self.method),
+        }
+        try:
+            with open(temporary, "wb") as handle:
+                np.savez(handle, **arrays)
+            os.replace(temporary, target)
+        except OSError as error:
+            temporary.unlink(missing_ok=True)
+            raise ModelFileError(f"cannot write model file {target}: {error.strerror}") from error
+
+    @classmethod
+    def load(cls, path: str | Path, platform: Platform) -> FkNetwork:
+        """Read a model written by :meth:`save` and check it was trained for ``platform``.
+
+        Raises :class:`ModelFileError` for a missing, unreadable, corrupt or pickled file, and for
+        a model of another platform configuration (different :attr:`Platform.digest`).
+        """
+        source = Path(path)
+        if not source.is_file():
+            raise ModelFileError(f"model file {source} does not exist")
+        try:
+            with np.load(source, allow_pickle=False) as archive:
+                arrays = {name: archive[name] for name in archive.files}
+        except ValueError as error:
+            if "pickle" in str(error).lower() or "object arrays" in str(error).lower():
+                raise ModelFileError(
+                    f"model file {source} contains pickled objects; refusing to load it"
+                ) from error
+            raise ModelFileError(f"model file {source} is corrupt: {error}") from error
+        except (OSError, EOFError, zipfile.BadZipFile) as error:
+            raise ModelFileError(f"model file {source} is corrupt or not a model: {error}") from error
+        network = _network_from_arrays(source, arrays)
+        if network.platform_digest != platform.digest:
+            raise ModelFileError(
+                f"model file {source} was trained for another platform configuration "
+                f"(digest {network.platform_digest[:12]}…, this platform {platform.digest[:12]}…); "
+                f"retrain it"
+            )
+        return network
+
+
+def _network_from_arrays(source: Path, arrays: dict[str, np.ndarray]) -> FkNetwork:
+    def corrupt(detail: str) -> ModelFileError:
+        return ModelFileError(f"model file {source} is corrupt: {detail}")
+
+    required = (
+        "format", "version", "hidden_weights", "hidden_bias", "output_weights", "output_bias",
+        "input_min", "input_max", "output_min", "output_max", "workspace", "platform_digest",
+        "method",
+    )
+    missing = [name for name in required if name not in arrays]
+    if missing:
+        raise corrupt(f"missing {', '.join(missing)}")
+    if arrays["format"].dtype.kind != "U" or str(arrays["format"]) != MODEL_FORMAT:
+        raise corrupt(f"not a {MODEL_FORMAT} file")
+    if arrays["version"].shape != () or int(arrays["version"]) != MODEL_VERSION:
+        raise corrupt(f"unsupported version {arrays['version']!r} (expected {MODEL_VERSION})")
+    numeric = {}
+    for name in required[2:11]:
+        value = arrays[name]
+        if value.dtype.kind != "f" or not np.all(np.isfinite(value)):
+            raise corrupt(f"{name} must be finite floats")
+        numeric[name] = np.array(value, dtype=np.float64)
+    hidden = numeric["hidden_weights"].shape[0] if numeric["hidden_weights"].ndim == 2 else 0
+    shapes = {
+        "hidden_weights": (hidden, 6), "hidden_bias": (hidden,), "output_weights": (6, hidden),
+        "output_bias": (6,), "input_min": (6,), "input_max": (6,), "output_min": (6,),
+        "output_max": (6,), "workspace": (2,),
+    }
+    for name, shape in shapes.items():
+        if hidden < 1 or numeric[name].shape != shape:
+            raise corrupt(f"{name} has shape {numeric[name].shape}, expected {shape}")
+    if np.any(numeric["input_max"] <= numeric["input_min"]) or np.any(
+        numeric["output_max"] <= numeric["output_min"]
+    ):
+        raise corrupt("normalisation ranges are empty")
+    try:
+        workspace = Workspace(*numeric["workspace"])
+    except ConfigError as error:
+        raise corrupt(str(error)) from error
+    method = str(arrays["method"])
+    if method not in ("lm", "bp"):
+        raise corrupt(f"unknown training method {method!r}")
+    return FkNetwork(
+        hidden_weights=numeric["hidden_weights"],
+        hidden_bias=numeric["hidden_bias"],
+        output_weights=numeric["output_weights"],
+        output_bias=numeric["output_bias"],
+        input_min=numeric["input_min"],
+        input_max=numeric["input_max"],
+        output_min=numeric["output_min"],
+        output_max=numeric["output_max"],
+        workspace=workspace,
+        platform_digest=str(arrays["platform_digest"]),
+        method=method,
+    )
+
+
+@dataclass
+class TrainingHistory:
+    """Per-epoch record of a training run (epoch 0 = the initial weights). MSE in normalised units."""
+
+    method: str
+    train_mse: list[float] = field(default_factory=list)
+    validation_mse: list[float] = field(default_factory=list)
+    test_mse: list[float] = field(default_factory=list)
+    mu: list[float] = field(default_factory=list)  # LM damping, or the BP learning rate
+    gradient: list[float] = field(default_factory=list)  # ‖∇ SSE‖ over normalised outputs
+    elapsed: list[float] = field(default_factory=list)  # s since training started
+    best_epoch: int = 0
+    stop_reason: str = ""
+    wall_time: float = 0.0  # s, data set excluded
+
+    @property
+    def epochs(self) -> int:
+        """Training epochs run (the initial evaluation not counted)."""
+        return max(len(self.train_mse) - 1, 0)
+
+    @property
+    def best_validation_mse(self) -> float:
+        return self.validation_mse[self.best_epoch]
+
+    @property
+    def best_test_mse(self) -> float:
+        return self.test_mse[self.best_epoch]
+
+
+# --- parameter layout -------------------------------------------------------------------------
+# θ = [hidden block: for each hidden unit j, (W1[j, 0..5], b1[j])  -> 7 H values,
+#      output blocks: for each output k, (W2[k, 0..H-1], b2[k])   -> 6 (H + 1) values].
+
+
+def _pack(w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor) -> torch.Tensor:
+    return torch.cat([torch.cat([w1, b1[:, None]], 1).reshape(-1), torch.cat([w2, b2[:, None]], 1).reshape(-1)])
+
+
+def _unpack(theta: torch.Tensor, hidden: int) -> tuple[torch.Tensor, ...]:
+    first = theta[: 7 * hidden].reshape(hidden, 7)
+    second = theta[7 * hidden :].reshape(6, hidden + 1)
+    return first[:, :6], first[:, 6], second[:, :hidden], second[:, hidden]
+
+
+def nguyen_widrow(hidden: int, rng: np.random.Generator) -> tuple[FloatArray, ...]:
+    """Initial (W1, b1, W2, b2) for inputs in [-1, 1]: Nguyen-Widrow hidden layer, uniform output.
+
+    Hidden rows get random directions scaled to ``0.7 H^(1/6)`` and biases spread evenly over
+    ``[-β, β]`` so the active regions of the ``tanh`` units tile the input box; the linear output
+    layer starts uniform in [-1, 1].
+    """
+    magnitude = 0.7 * hidden ** (1.0 / 6.0)
+    directions = rng.uniform(-1.0, 1.0, size=(hidden, 6))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    w1 = magnitude * directions
+    spread = np.linspace(-1.0, 1.0, hidden) if hidden > 1 else np.zeros(1)
+    b1 = magnitude * spread * np.sign(w1[:, 0])
+    w2 = rng.uniform(-1.0, 1.0, size=(6, hidden))
+    b2 = rng.uniform(-1.0, 1.0, size=6)
+    return w1, b1, w2, b2
+
+
+@dataclass(frozen=True)
+class _Scaling:
+    input_min: FloatArray
+    input_max: FloatArray
+    output_min: FloatArray
+    output_max: FloatArray
+
+    @classmethod
+    def of(cls, train: PoseSet) -> _Scaling:
+        return cls(train.lengths.min(0), train.lengths.max(0), train.poses.min(0), train.poses.max(0))
+
+    def inputs(self, lengths: FloatArray) -> torch.Tensor:
+        return torch.from_numpy(2.0 * (lengths - self.input_min) / (self.input_max - self.input_min) - 1.0)
+
+    def outputs(self, poses: FloatArray) -> torch.Tensor:
+        return torch.from_numpy(2.0 * (poses - self.output_min) / (self.output_max - self.output_min) - 1.0)
+
+
+def _forward(theta: torch.Tensor, hidden: int, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    w1, b1, w2, b2 = _unpack(theta, hidden)
+    activation = torch.tanh(torch.addmm(b1, inputs, w1.T))
+    return activation, torch.addmm(b2, activation, w2.T)
+
+
+def _mse(theta: torch.Tensor, hidden: int, inputs: torch.Tensor, targets: torch.Tensor) -> float:
+    return float(torch.mean((_forward(theta, hidden, inputs)[1] - targets) ** 2))
+
+
+@dataclass(frozen=True)
+class NormalEquations:
+    """The blocks of ``JᵀJ`` and ``Jᵀe`` for the 6-H-6 network, e = output - target (normalised).
+
+    J is the Jacobian of the ``N × 6`` errors with respect to θ. With ``x̃ = [x, 1]``,
+    ``h̃ = [h, 1]``, ``d = 1 - h²`` and ``s_k = W2[k, j]`` repeated over the 7 inputs of unit j:
+
+    - hidden-hidden: ``(Σ_n (d ⊗ x̃)(d ⊗ x̃)ᵀ) ∘ (W2ᵀW2 ⊗ 1₇ₓ₇)``;
+    - output k - output k: ``Σ_n h̃ h̃ᵀ``, the same for every k, zero between different outputs;
+    - hidden - output k: ``diag(s_k) Σ_n (d ⊗ x̃) h̃ᵀ``.
+
+    Building them costs O(N (7H)²) instead of O(6N (13H + 6)²) for the dense Jacobian.
+    """
+
+    hidden_gram: torch.Tensor  # (7H, 7H) Σ_n (d ⊗ x̃)(d ⊗ x̃)ᵀ
+    coupling: torch.Tensor  # (7H, 7H) W2ᵀW2 expanded to the 7 parameters of each hidden unit
+    output_gram: torch.Tensor  # (H + 1, H + 1) Σ_n h̃ h̃ᵀ
+    cross: torch.Tensor  # (7H, H + 1) Σ_n (d ⊗ x̃) h̃ᵀ
+    scale: torch.Tensor  # (6, 7H) s_k
+    hidden_gradient: torch.Tensor  # (7H,) hidden part of Jᵀe
+    output_gradient: torch.Tensor  # (6, H + 1) output part of Jᵀe, one row per output
+    mse: float
+
+    @property
+    def gradient_norm(self) -> float:
+        """‖∇ SSE‖ = 2 ‖Jᵀe‖."""
+        squared = torch.sum(self.hidden_gradient**2) + torch.sum(self.output_gradient**2)
+        return 2.0 * math.sqrt(float(squared))
+
+    def solve(self, mu: float) -> torch.Tensor | None:
+        """The step δ with ``(JᵀJ + μ I) δ = Jᵀe`` (θ ← θ - δ); None if not positive definite.
+
+        Eliminates the output parameters first: their block is ``I₆ ⊗ (Σ h̃ h̃ᵀ + μI)``, one
+        ``(H+1)²`` factorisation, and the Schur complement on the hidden parameters is
+        ``(hidden_gram - cross C⁻¹ crossᵀ) ∘ coupling + μ I`` because every output's coupling
+        block is a row scaling of ``cross``. Two Cholesky factorisations of size H + 1 and 7H
+        replace one of size 13H + 6.
+        """
+        size = self.output_gram.shape[0]
+        output_factor, info = torch.linalg.cholesky_ex(
+            self.output_gram + mu * torch.eye(size, dtype=self.output_gram.dtype)
+        )
+        if int(info) != 0:
+            return None
+        solved_cross = torch.cholesky_solve(self.cross.T, output_factor)  # C⁻¹ crossᵀ
+        schur = (self.hidden_gram - self.cross @ solved_cross) * self.coupling
+        schur.diagonal().add_(mu)
+        hidden_factor, info = torch.linalg.cholesky_ex(schur)
+        if int(info) != 0:
+            return None
+        solved_output = torch.cholesky_solve(self.output_gradient.T, output_factor)  # (H+1, 6)
+        rhs = self.hidden_gradient - torch.sum((self.cross @ solved_output) * self.scale.T, dim=1)
+        hidden_step = torch.cholesky_solve(rhs[:, None], hidden_factor)[:, 0]
+        back = self.cross.T @ (self.scale.T * hidden_step[:, None])  # (H+1, 6)
+        output_step = torch.cholesky_solve(self.output_gradient.T - back, output_factor).T
+        return torch.cat([hidden_step, output_step.reshape(-1)])
+
+
+def normal_equations(
+    theta: torch.Tensor, hidden: int, inputs: torch.Tensor, targets: torch.Tensor
+) -> NormalEquations:
+    """The blocks of ``JᵀJ`` and ``Jᵀe`` at θ on a data set (see :class:`NormalEquations`)."""
+    count = inputs.shape[0]
+    _, _, w2, _ = _unpack(theta, hidden)
+    activation, outputs = _forward(theta, hidden, inputs)
+    errors = outputs - targets
+    ones = torch.ones(count, 1, dtype=inputs.dtype)
+    extended_inputs = torch.cat([inputs, ones], 1)  # (N, 7)
+    extended_hidden = torch.cat([activation, ones], 1)  # (N, H + 1)
+    slope = 1.0 - activation**2  # (N, H)
+    blocks = (slope[:, :, None] * extended_inputs[:, None, :]).reshape(count, 7 * hidden)
+    coupling = torch.repeat_interleave(torch.repeat_interleave(w2.T @ w2, 7, 0), 7, 1)
+    back = (errors @ w2) * slope  # (N, H)
+    return NormalEquations(
+        hidden_gram=blocks.T @ blocks,
+        coupling=coupling,
+        output_gram=extended_hidden.T @ extended_hidden,
+        cross=blocks.T @ extended_hidden,
+        scale=torch.repeat_interleave(w2, 7, 1),
+        hidden_gradient=(back.T @ extended_inputs).reshape(-1),
+        output_gradient=errors.T @ extended_hidden,
+        mse=float(torch.mean(errors**2)),
+    )
+
+
+class _SingleThread:
+    """Run torch on one thread for the duration (training timings are per core)."""
+
+    def __enter__(self) -> None:
+        self.previous = torch.get_num_threads()
+        torch.set_num_threads(1)
+
+    def __exit__(self, *_: object) -> None:
+        torch.set_num_threads(self.previous)
+
+
+@dataclass
+class _Problem:
+    hidden: int
+    scaling: _Scaling
+    sets: dict[str, tuple[torch.Tensor, torch.Tensor]]
+
+    @classmethod
+    def of(cls, data: Dataset, hidden: int) -> _Problem:
+        scaling = _Scaling.of(data.train)
+        sets = {
+            name: (scaling.inputs(part.lengths), scaling.outputs(part.poses))
+            for name, part in (("train", data.train), ("validation", data.validation), ("test", data.test))
+        }
+        return cls(hidden, scaling, sets)
+
+    def mse(self, theta: torch.Tensor, name: str) -> float:
+        return _mse(theta, self.hidden, *self.sets[name])
+
+    def network(self, theta: torch.Tensor, data: Dataset, platform: Platform, method: str) -> FkNetwork:
+        w1, b1, w2, b2 = (t.detach().numpy().copy() for t in _unpack(theta, self.hidden))
+        return FkNetwork(
+            hidden_weights=w1, hidden_bias=b1, output_weights=w2, output_bias=b2,
+            input_min=self.scaling.input_min, input_max=self.scaling.input_max,
+            output_min=self.scaling.output_min, output_max=self.scaling.output_max,
+            workspace=data.workspace, platform_digest=platform.digest, method=method,
+        )
+
+
+def _check_training_arguments(samples: int, hidden: int, epochs: int) -> None:
+    if hidden < 1:
+        raise ConfigError(f"hidden units must be >= 1, got {hidden}")
+    if epochs < 1:
+        raise ConfigError(f"epochs must be >= 1, got {epochs}")
+    if samples < 10:
+        raise ConfigError(f"samples must be >= 10 for a 7:1:2 split, got {samples}")
+
+
+class _Recorder:
+    """Appends one epoch to the history, tracks the best validation epoch and failures."""
+
+    def __init__(self, problem: _Problem, history: TrainingHistory, progress: Progress | None) -> None:
+        self.problem, self.history, self.progress = problem, history, progress
+        self.best_theta: torch.Tensor | None = None
+        self.failures = 0
+        self.start = time.perf_counter()
+
+    def record(self, epoch: int, theta: torch.Tensor, train: float, step: float, gradient: float) -> None:
+        validation = self.problem.mse(theta, "validation")
+        history = self.history
+        history.train_mse.append(train)
+        history.validation_mse.append(validation)
+        history.test_mse.append(self.problem.mse(theta, "test"))
+        history.mu.append(step)
+        history.gradient.append(gradient)
+        history.elapsed.append(time.perf_counter() - self.start)
+        if self.best_theta is None or validation < history.validation_mse[history.best_epoch]:
+            history.best_epoch, self.best_theta, self.failures = epoch, theta.clone(), 0
+        elif validation > history.validation_mse[history.best_epoch]:
+            self.failures += 1
+        if self.progress is not None:
+            self.progress(epoch, step, train, validation)
+
+    def finish(self, reason: str) -> torch.Tensor:
+        self.history.stop_reason = reason
+        self.history.wall_time = time.perf_counter() - self.start
+        assert self.best_theta is not None
+        return self.best_theta
+
+
+def train_lm(
+    platform: Platform,
+    workspace: Workspace,
+    samples: int = 2000,
+    hidden: int = 30,
+    seed: int = 0,
+    epochs: int = EPOCHS,
+    progress: Progress | None = None,
+    time_limit: float | None = None,
+    dataset: Dataset | None = None,
+    max_fail: int | None = MAX_FAIL,
+) -> tuple[FkNetwork, TrainingHistory]:
+    """Train the 6-H-6 network with Levenberg-Marquardt (MATLAB ``trainlm`` rules), on one thread.
+
+    ``samples`` poses of ``workspace`` (split 7:1:2, or ``dataset`` if given); deterministic in
+    ``seed``. ``time_limit`` (s) adds a wall-clock stop, for equal-time comparisons;
+    ``max_fail=None`` disables the validation stop (the best validation epoch is still returned).
+    """
+    _check_training_arguments(samples if dataset is None else 10, hidden, epochs)
+    data = dataset if dataset is not None else make_dataset(platform, workspace, samples, seed)
+    history = TrainingHistory(method="lm")
+    with _SingleThread():
+        problem = _Problem.of(data, hidden)
+        inputs, targets = problem.sets["train"]
+        theta = _pack(*(torch.from_numpy(a) for a in nguyen_widrow(hidden, np.random.default_rng(seed))))
+        recorder = _Recorder(problem, history, progress)
+        mu = LM_MU
+        equations = normal_equations(theta, hidden, inputs, targets)
+        epoch = 0
+        while True:
+            gradient = equations.gradient_norm
+            recorder.record(epoch, theta, equations.mse, mu, gradient)
+            reason = _stop_reason(epoch, epochs, mu, gradient, recorder, time_limit, max_fail)
+            if reason:
+                break
+            while mu <= LM_MU_MAX:
+                step = equations.solve(mu)
+                if step is not None:
+                    trial = theta - step
+                    if _mse(trial, hidden, inputs, targets) < equations.mse:
+                        theta = trial
+                        mu = max(mu * LM_MU_DECREASE, 1e-20)
+                        break
+                mu *= LM_MU_INCREASE
+            epoch += 1
+            equations = normal_equations(theta, hidden, inputs, targets)
+        best = recorder.finish(reason)
+    return problem.network(best, data, platform, "lm"), history
+
+
+def _stop_reason(
+    epoch: int,
+    epochs: int,
+    mu: float,
+    gradient: float,
+    recorder: _Recorder,
+    time_limit: float | None,
+    max_fail: int | None,
+) -> str:
+    if epoch >= epochs:
+        return f"maximum epochs ({epochs}) reached"
+    if mu > LM_MU_MAX:
+        return f"mu above {LM_MU_MAX:.0e}"
+    if gradient < MIN_GRADIENT:
+        return f"gradient below {MIN_GRADIENT:.0e}"
+    if max_fail is not None and recorder.failures >= max_fail:
+        return f"validation MSE rose {max_fail} epochs in a row"
+    if time_limit is not None and time.perf_counter() - recorder.start >= time_limit:
+        return f"time limit ({time_limit:g} s) reached"
+    return ""
+
+
+def _gradient(theta: torch.Tensor, hidden: int, inputs: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, float]:
+    """Gradient of the MSE with respect to θ (back-propagation) and the MSE."""
+    w1, b1, w2, b2 = _unpack(theta, hidden)
+    activation, outputs = _forward(theta, hidden, inputs)
+    errors = outputs - targets
+    scale = 2.0 / errors.numel()
+    back = (errors @ w2) * (1.0 - activation**2)
+    grad_w1 = scale * back.T @ inputs
+    grad_b1 = scale * back.sum(0)
+    grad_w2 = scale * errors.T @ activation
+    grad_b2 = scale * errors.sum(0)
+    return _pack(grad_w1, grad_b1, grad_w2, grad_b2), float(torch.mean(errors**2))
+
+
+def train_bp(
+    platform: Platform,
+    workspace: Workspace,
+    samples: int = 2000,
+    hidden: int = 30,
+    seed: int = 0,
+    epochs: int = EPOCHS,
+    progress: Progress | None = None,
+    time_limit: float | None = None,
+    dataset: Dataset | None = None,
+    max_fail: int | None = MAX_FAIL,
+) -> tuple[FkNetwork, TrainingHistory]:
+    """Train the same network by full-batch gradient descent with momentum (``traingdx`` rules).
+
+    Learning rate 0.01 × 1.05 after an epoch that lowers the MSE, × 0.7 (and the step undone, the
+    momentum cleared) after one that raises it by more than 4 %; momentum 0.9; the same
+    validation stop and best-epoch weights as :func:`train_lm`. ``mu`` in the history is the
+    learning rate. ``time_limit``, ``dataset`` and ``max_fail`` as for :func:`train_lm`.
+    """
+    _check_training_arguments(samples if dataset is None else 10, hidden, epochs)
+    data = dataset if dataset is not None else make_dataset(platform, workspace, samples, seed)
+    history = TrainingHistory(method="bp")
+    with _SingleThread():
+        problem = _Problem.of(data, hidden)
+        inputs, targets = problem.sets["train"]
+        theta = _pack(*(torch.from_numpy(a) for a in nguyen_widrow(hidden, np.random.default_rng(seed))))
+        recorder = _Recorder(problem, history, progress)
+        rate = BP_LEARNING_RATE
+        velocity = torch.zeros_like(theta)
+        grad, train = _gradient(theta, hidden, inputs, targets)
+        epoch = 0
+        while True:
+            norm = float(torch.linalg.vector_norm(grad)) * 6.0 * inputs.shape[0]  # ‖∇SSE‖
+            recorder.record(epoch, theta, train, rate, norm)
+            reason = _stop_reason(epoch, epochs, 0.0, norm, recorder, time_limit, max_fail)
+            if reason:
+                break
+            velocity = BP_MOMENTUM * velocity - (1.0 - BP_MOMENTUM) * rate * grad
+            trial = theta + velocity
+            trial_grad, trial_mse = _gradient(trial, hidden, inputs, targets)
+            if trial_mse > train * BP_MAX_PERFORMANCE_INCREASE:
+                rate *= BP_RATE_DECREASE
+                velocity = torch.zeros_like(theta)
+            else:
+                if trial_mse < train:
+                    rate *= BP_RATE_INCREASE
+                theta, grad, train = trial, trial_grad, trial_mse
+            epoch += 1
+        best = recorder.finish(reason)
+    return problem.network(best, data, platform, "bp"), history
+
+
+# --- evaluation and studies -------------------------------------------------------------------
+
+
+def pose_errors(predicted: FloatArray, true: FloatArray) -> dict[str, FloatArray]:
+    """Per-pose position error ‖Δp‖ (m) and orientation error (angle of R_trueᵀ R_pred, rad)."""
+    position = np.linalg.norm(predicted[:, :3] - true[:, :3], axis=1)
+    relative = np.matmul(np.swapaxes(rpy_to_matrix(true[:, 3:]), -1, -2), rpy_to_matrix(predicted[:, 3:]))
+    cosine = np.clip((np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    # arccos loses accuracy near 0; use the skew part there.
+    skew = np.stack(
+        [relative[:, 2, 1] - relative[:, 1, 2], relative[:, 0, 2] - relative[:, 2, 0],
+         relative[:, 1, 0] - relative[:, 0, 1]], axis=1,
+    )
+    angle = np.arctan2(0.5 * np.linalg.norm(skew, axis=1), cosine)
+    return {"position": position, "orientation": angle}
+
+
+def _study_row(network: FkNetwork, history: TrainingHistory, data: Dataset) -> dict[str, float]:
+    errors = pose_errors(network.predict(data.test.lengths), data.test.poses)
+    return {
+        "validation_mse": history.best_validation_mse,
+        "test_mse": history.best_test_mse,
+        "best_epoch": float(history.best_epoch),
+        "epochs": float(history.epochs),
+        "wall_time_s": history.wall_time,
+        "test_mean_position_error_m": float(np.mean(errors["position"])),
+        "test_max_position_error_m": float(np.max(errors["position"])),
+        "test_mean_orientation_error_rad": float(np.mean(errors["orientation"])),
+    }
+
+
+def grid_search_hidden(
+    platform: Platform,
+    workspace: Workspace,
+    sizes: Sequence[int] = (10, 20, 30, 40, 50),
+    samples: int = 2000,
+    seed: int = 0,
+    epochs: int = EPOCHS,
+) -> list[dict[str, float]]:
+    """LM training for each hidden size on one shared data set; MSE in normalised units."""
+    data = make_dataset(platform, workspace, samples, seed)
+    rows = []
+    for hidden in sizes:
+        network, history = train_lm(platform, workspace, hidden=hidden, seed=seed, epochs=epochs, dataset=data)
+        rows.append({"hidden": float(hidden), **_study_row(network, history, data)})
+    return rows
+
+
+def sample_size_ablation(
+    platform: Platform,
+    workspace: Workspace,
+    sizes: Sequence[int] = (200, 500, 1000, 1500, 2000),
+    hidden: int = 30,
+    seed: int = 0,
+    epochs: int = EPOCHS,
+) -> list[dict[str, float]]:
+    """LM training on data sets of each size (7:1:2 each); test MSE in normalised units."""
+    rows = []
+    for samples in sizes:
+        data = make_dataset(platform, workspace, samples, seed)
+        network, history = train_lm(platform, workspace, hidden=hidden, seed=seed, epochs=epochs, dataset=data)
+        rows.append({"samples": float(samples), **_study_row(network, history, data)})
+    return rows
+
+
+def relative_errors(
+    predicted: FloatArray, true: FloatArray, workspace: Workspace, floor: float = 0.1
+) -> FloatArray:
+    """Relative error ``|pred - true| / |true|`` per pose component ``(N, 6)``.
+
+    The denominator is the true component itself (x, y, z in m from the fsp_base origin, so z is
+    the platform height; angles in rad). Components with ``|true| < floor × half-width`` of the
+    workspace (default 10 %: 2 mm or 0.5° for the nominal box) are near zero, where a relative
+    error means nothing; they are NaN.
+    """
+    denominator = np.abs(true)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.abs(predicted - true) / denominator
+    return np.where(denominator >= floor * workspace.half_widths, ratio, np.nan)
