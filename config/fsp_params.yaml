@@ -51,3 +51,62 @@
       out_of_range:
         position: 0.040
         angle: 0.2094395102  # 12 deg
+
+# Node sections (`/**/<node>` matches the node in any namespace). Every parameter is documented in
+# its descriptor: `ros2 param describe /<node> <name>`.
+/**/ik_node:
+  ros__parameters:
+    frame_id: fsp_base
+    compensate: true            # command ℓ + δ and drive the PZT stacks
+    saturation_policy: reject   # reject | clamp (clamped commands are published with status ERROR)
+    wrench_timeout: 0.5         # s; an older load_wrench is stale -> nominal load, WARN
+    max_condition_number: 1000.0
+    quaternion_tolerance: 0.001 # |‖q‖ - 1| normalised within this, rejected beyond
+    diagnostics_period: 1.0     # s
+    warn_throttle: 1.0          # s
+
+/**/fk_node:
+  ros__parameters:
+    frame_id: fsp_base
+    method: hybrid              # hybrid | newton | lm | bp
+    model_path: ""              # empty: train at start-up, cache under $ROS_HOME/fsp_ros/fk_models
+    training:
+      samples: 2000
+      hidden: 30
+      epochs: 1000
+      seed: 0
+    tolerance: 1.0e-12          # m, leg residual of a converged solve
+    network_tolerance: 1.0e-4   # m, accepted residual of the network alone (lm, bp)
+    max_iterations: 30
+    diagnostics_period: 1.0
+    warn_throttle: 1.0
+
+/**/load_simulator:
+  ros__parameters:
+    frame_id: fsp_base
+    publish_rate: 100.0         # Hz
+    noise_std: 0.0              # m, leg-length sensor noise
+    noise_seed: 0
+    profile:
+      kind: nominal             # nominal | step | sine | shock | mass_change
+      direction: [0.0, 0.0, -1.0]
+      step_force: 200.0         # N
+      step_time: 1.0            # s
+      sine_amplitude: 150.0     # N
+      sine_frequency: 1.0       # Hz
+      shock_force: 300.0        # N
+      shock_interval: 0.5       # s
+      shock_duration: 0.02      # s
+      seed: 0
+      mass_change: 20.0         # kg
+      mass_change_time: 1.0     # s
+      application_point: [0.0, 0.0, 0.0]  # m, in fsp_platform
+    diagnostics_period: 1.0
+    warn_throttle: 1.0
+
+/**/saturation_monitor:
+  ros__parameters:
+    warn_fraction: 0.9
+    stale_timeout: 1.0          # s
+    diagnostics_period: 0.5     # s, the monitor's publishing period
+    warn_throttle: 1.0

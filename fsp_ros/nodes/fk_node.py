@@ -1,0 +1,196 @@
+"""``fk_node``: measured leg lengths -> estimated platform pose.
+
+Subscribes ``leg_length_feedback`` (sensor_msgs/JointState, matched by name in any order, best
+effort) and publishes ``estimated_pose`` (geometry_msgs/PoseStamped in ``frame_id``, stamp copied
+from the feedback). ``method``: ``hybrid`` (default; LM network guess refined by Newton steps, a
+damped fallback where Newton stalls), ``newton`` (from the last estimate), ``lm`` or ``bp`` (the
+network alone). With ``model_path`` empty the network is trained at start-up from the configured
+nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.model_cache`). A solve that does
+not converge gives no output; its reason is logged (throttled) and counted in the diagnostics.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+
+from fsp_ros.dataset import workspaces_from_parameters
+from fsp_ros.errors import ConfigError
+from fsp_ros.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
+from fsp_ros.messages import Rejected, parse_joint_state, pose_message
+from fsp_ros.model_cache import NETWORK_OF_METHOD, TrainingSettings, prepare_model
+from fsp_ros.monitor import Level
+from fsp_ros.network import FkNetwork, Progress
+from fsp_ros.node_params import ParameterSpec, platform_specs, workspace_specs
+from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.platform import Platform
+
+#: Seconds between two training progress lines in the log.
+PROGRESS_PERIOD = 2.0
+
+SPECS = (
+    *platform_specs(),
+    *workspace_specs(read_only=True),
+    ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),
+    ParameterSpec(
+        "method", "hybrid",
+        "forward-kinematics method: hybrid (LM network + Newton), newton, lm or bp (network alone)",
+        choices=METHODS,
+    ),
+    ParameterSpec(
+        "model_path", "",
+        "trained network file (.npz); empty: train at start-up from the nominal workspace and cache "
+        "under $ROS_HOME/fsp_ros/fk_models",
+        read_only=True,
+    ),
+    ParameterSpec("training.samples", 2000, "poses sampled for start-up training", read_only=True, bounds=(10, 10**7)),
+    ParameterSpec("training.hidden", 30, "hidden units of the network", read_only=True, bounds=(1, 1000)),
+    ParameterSpec("training.epochs", 1000, "largest number of training epochs", read_only=True, bounds=(1, 10**6)),
+    ParameterSpec("training.seed", 0, "seed of the training data and initial weights", read_only=True, bounds=(0, 2**31 - 1)),
+    ParameterSpec(
+        "tolerance", DEFAULT_TOLERANCE,
+        "largest leg-length residual of a converged iterative solve (m)", bounds=(1e-15, 1e-3),
+    ),
+    ParameterSpec(
+        "network_tolerance", 1e-4,
+        "largest leg-length residual accepted from the network alone, methods lm and bp (m)",
+        bounds=(1e-15, 1e-2),
+    ),
+    ParameterSpec(
+        "max_iterations", DEFAULT_MAX_ITERATIONS, "Newton iterations per solve", bounds=(1, 1000),
+    ),
+)
+
+
+@dataclass(frozen=True)
+class FkConfig:
+    """Validated settings of the node."""
+
+    platform: Platform
+    method: str
+    frame_id: str
+    tolerance: float  # m, for the solve of the configured method
+    max_iterations: int
+
+
+class FkNode(FspNode[FkConfig]):
+    """Forward kinematics of each leg-length measurement."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.network: FkNetwork | None = None
+        self.model_origin = "none (method newton)"
+        self.started = False  # False while the start-up configuration is built
+        super().__init__("fk_node", SPECS, **kwargs)
+        self.last_pose: np.ndarray | None = None
+        self.solves = 0
+        self.published = 0
+        self.last_iterations = 0
+        self.last_residual = float("nan")
+        self.network = self.prepare_network(self.parameter_values())
+        self.started = True
+        self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
+        self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 10)
+        self.get_logger().info(f"ready: method {self.config.method}, network {self.model_origin}")
+
+    def prepare_network(self, values: dict[str, Any]) -> FkNetwork | None:
+        """Load or train the network the configured method needs (None for newton)."""
+        kind = NETWORK_OF_METHOD[self.config.method]
+        if kind is None:
+            return None
+        settings = TrainingSettings(
+            samples=values["training.samples"], hidden=values["training.hidden"],
+            epochs=values["training.epochs"], seed=values["training.seed"], method=kind,
+        )
+        workspace = workspaces_from_parameters(values)["nominal"]
+        prepared = prepare_model(
+            self.config.platform, workspace, settings, values["model_path"],
+            progress=self._training_progress(), log=self.get_logger().info,
+        )
+        self.model_origin = prepared.origin
+        return prepared.network
+
+    def _training_progress(self) -> Progress:
+        last = [-PROGRESS_PERIOD]
+
+        def report(epoch: int, mu: float, train_mse: float, validation_mse: float) -> None:
+            if not self.context.ok():
+                raise ExternalShutdownException()
+            now = time.monotonic()
+            if now - last[0] >= PROGRESS_PERIOD:
+                last[0] = now
+                self.get_logger().info(
+                    f"training epoch {epoch}: mu {mu:.1e}, train MSE {train_mse:.3e}, "
+                    f"validation MSE {validation_mse:.3e} (normalised units)"
+                )
+
+        return report
+
+    def build_config(self, values: dict[str, Any]) -> FkConfig:
+        platform = Platform.from_parameters(values)
+        method = values["method"]
+        kind = NETWORK_OF_METHOD[method]
+        network = self.network
+        if self.started:
+            if kind is not None and (network is None or network.method != kind):
+                raise ConfigError(
+                    f"method {method} needs the {kind.upper()} network, which is prepared at start-up; "
+                    f"restart fk_node with method {method}"
+                )
+            if method in ("lm", "bp") and network is not None and network.platform_digest != platform.digest:
+                raise ConfigError(
+                    f"method {method} uses the network alone, which was trained for another geometry; "
+                    "use hybrid or newton with a changed geometry"
+                )
+        tolerance = values["network_tolerance"] if method in ("lm", "bp") else values["tolerance"]
+        return FkConfig(platform, method, values["frame_id"], tolerance, values["max_iterations"])
+
+    def on_feedback(self, message: JointState) -> None:
+        arrays = parse_joint_state(message, ("position",))
+        if isinstance(arrays, Rejected):
+            self.reject("leg_length_feedback", arrays)
+            return
+        config = self.config
+        initial = self.last_pose if config.method == "newton" else None
+        solution = solve_forward(
+            config.platform, arrays["position"], method=config.method, network=self.network,
+            initial=initial, tolerance=config.tolerance, max_iterations=config.max_iterations,
+        )
+        self.solves += 1
+        self.last_iterations = int(solution.iterations[0])
+        self.last_residual = float(solution.residual[0])
+        if not solution.converged[0] or not np.all(np.isfinite(solution.poses[0])):
+            status = FkStatus(int(solution.status[0]))
+            self.reject("leg_length_feedback", Rejected(status.name.lower(), solution.reason(0)))
+            return
+        self.last_pose = solution.poses[0]
+        self.publisher.publish(
+            pose_message(message.header.stamp, config.frame_id, solution.positions[0], solution.quaternions[0])
+        )
+        self.published += 1
+
+    def node_status(self) -> tuple[Level, str, dict[str, Any]]:
+        values: dict[str, Any] = {
+            "method": self.config.method,
+            "network": self.model_origin,
+            "solves": self.solves,
+            "poses published": self.published,
+            "last iterations": self.last_iterations,
+            "last residual (m)": self.last_residual,
+        }
+        return Level.OK, f"method {self.config.method}", values
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until shut down; exit code 0, or 2 if parameters or the model file are invalid."""
+    return run(FkNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

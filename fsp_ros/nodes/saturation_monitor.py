@@ -1,0 +1,128 @@
+"""``saturation_monitor``: per-leg OK / WARN / ERROR / STALE of drive voltage, force and stroke.
+
+Subscribes ``pzt_voltage`` (std_msgs/Float64MultiArray, V per leg) and ``leg_lengths``
+(sensor_msgs/JointState: ``position`` = commanded length in m, ``effort`` = axial force in N).
+Every ``diagnostics_period`` it publishes on ``/diagnostics`` one status per leg (values with
+headroom), a summary over the legs, and its own status (rejected messages). Levels are judged by
+:func:`fsp_ros.monitor.assess`: WARN at ``warn_fraction`` of a range, ERROR beyond a limit,
+STALE when an input has not arrived within ``stale_timeout``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from fsp_ros.messages import Rejected, parse_joint_state, parse_leg_array
+from fsp_ros.monitor import Input, Level, MonitorReport, MonitorSettings, assess
+from fsp_ros.node_params import ParameterSpec, platform_specs
+from fsp_ros.nodes.base import HARDWARE_ID, FspNode, key_values, run
+from fsp_ros.platform import Platform
+
+SPECS = (
+    *platform_specs(),
+    ParameterSpec(
+        "warn_fraction", 0.9,
+        "WARN when a voltage or force reaches this fraction of its range, or a leg this close to "
+        "a stroke end (0.5 < f < 1)",
+        bounds=(0.5, 1.0),
+    ),
+    ParameterSpec(
+        "stale_timeout", 1.0, "an input older than this makes the legs STALE (s)", bounds=(1e-3, 3600.0),
+    ),
+)
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Validated settings of the node."""
+
+    platform: Platform
+    settings: MonitorSettings
+
+
+class SaturationMonitor(FspNode[MonitorConfig]):
+    """Judges the latest voltages, forces and commanded lengths against the platform's limits."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("saturation_monitor", SPECS, **kwargs)
+        self.voltages: np.ndarray | None = None
+        self.voltages_received = 0.0
+        self.legs: dict[str, np.ndarray] | None = None
+        self.legs_received = 0.0
+        reliable = QoSProfile(depth=10)
+        self.create_subscription(Float64MultiArray, "pzt_voltage", self.on_voltage, reliable)
+        self.create_subscription(JointState, "leg_lengths", self.on_leg_lengths, reliable)
+
+    def build_config(self, values: dict[str, Any]) -> MonitorConfig:
+        return MonitorConfig(
+            platform=Platform.from_parameters(values),
+            settings=MonitorSettings(values["warn_fraction"], values["stale_timeout"]),
+        )
+
+    def on_voltage(self, message: Float64MultiArray) -> None:
+        voltages = parse_leg_array(message, "pzt_voltage")
+        if isinstance(voltages, Rejected):
+            self.reject("pzt_voltage", voltages)
+            return
+        self.voltages = voltages
+        self.voltages_received = self.seconds_now()
+
+    def on_leg_lengths(self, message: JointState) -> None:
+        arrays = parse_joint_state(message, ("position", "effort"))
+        if isinstance(arrays, Rejected):
+            self.reject("leg_lengths", arrays)
+            return
+        self.legs = {"length": arrays["position"], "force": arrays["effort"]}
+        self.legs_received = self.seconds_now()
+
+    def assess(self) -> MonitorReport:
+        """The levels of the six legs now."""
+        now = self.seconds_now()
+        inputs = {
+            "pzt_voltage": Input(
+                {} if self.voltages is None else {"voltage": self.voltages},
+                None if self.voltages is None else now - self.voltages_received,
+            ),
+            "leg_lengths": Input(
+                self.legs or {}, None if self.legs is None else now - self.legs_received
+            ),
+        }
+        return assess(self.config.platform, inputs, self.config.settings)
+
+    def extra_statuses(self) -> list[DiagnosticStatus]:
+        report = self.assess()
+        prefix = self.get_fully_qualified_name()
+        statuses = [
+            DiagnosticStatus(
+                level=bytes([int(report.level)]), name=f"{prefix}: legs", message=report.message,
+                hardware_id=HARDWARE_ID,
+            )
+        ]
+        for leg in report.legs:
+            statuses.append(DiagnosticStatus(
+                level=bytes([int(leg.level)]), name=f"{prefix}: leg_{leg.leg}", message=leg.message,
+                hardware_id=HARDWARE_ID, values=key_values(leg.values),
+            ))
+        return statuses
+
+    def node_status(self) -> tuple[Level, str, dict[str, Any]]:
+        return Level.OK, "monitoring", {
+            "warn_fraction": self.config.settings.warn_fraction,
+            "stale_timeout (s)": self.config.settings.stale_timeout,
+        }
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until shut down; exit code 0, or 2 if the parameters are invalid."""
+    return run(SaturationMonitor, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
