@@ -114,14 +114,14 @@ class ForwardSolution:
             bad = [i for i, value in enumerate(lengths) if not (np.isfinite(value) and value > 0)]
             if bad:
                 leg = bad[0]
-                return f"invalid input: leg {leg + 1} length is {lengths[leg]!r} (must be finite and > 0 m)"
+                return f"invalid input: leg {leg + 1} length is {float(lengths[leg])} (must be finite and > 0 m)"
             return "invalid input: the initial pose is not finite"
         if status is FkStatus.OUTSIDE_STROKE:
             low, high = self.stroke
             leg = int(np.argmax(np.maximum(low - lengths, lengths - high)))
             return (
-                f"leg {leg + 1} length {lengths[leg]:.9g} m is outside the stroke [{low}, {high}] m; "
-                f"no reachable pose (closest estimate has residual {residual:.2e} m)"
+                f"leg {leg + 1} length {lengths[leg]:.9g} m is outside the stroke [{low}, {high}] m, "
+                f"the legs cannot reach it (geometric estimate residual {residual:.2e} m)"
             )
         if status is FkStatus.CONVERGED:
             if self.method in ("lm", "bp"):

@@ -17,6 +17,8 @@ from fsp_ros.errors import FspError
 #: command -> one-line help. The module of the same name in this package implements it.
 COMMANDS: dict[str, str] = {
     "ik": "inverse kinematics and piezo compensation of one pose",
+    "fk": "forward kinematics: the pose of six measured leg lengths",
+    "train": "train the forward-kinematics network (LM or BP) and save it as .npz",
     "bench": "benchmarks, each against a peer in the same run; prints tables, writes JSON",
     "report": "regenerate the paper's tables and figures (PNGs) with a report.md comparing numbers",
 }
