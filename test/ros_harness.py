@@ -1,0 +1,203 @@
+"""Helpers for the node tests: one rclpy Context per test on its own ROS_DOMAIN_ID, waits on
+conditions (never fixed sleeps), and session fixtures shared by several test modules."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from domain_coordinator import domain_id
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+
+from fsp_ros.dataset import Workspace
+from fsp_ros.network import train_lm
+from fsp_ros.platform import Platform, load_platform
+from fsp_ros.rotations import rpy_to_quaternion
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+REPO = Path(__file__).resolve().parent.parent
+#: Generous wait for anything over DDS (the test machine may be loaded).
+WAIT = 30.0
+EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
+
+
+@contextmanager
+def ros_context() -> Iterator[tuple[Context, int]]:
+    """A fresh, initialised Context on a ROS_DOMAIN_ID no other test process uses."""
+    with domain_id() as domain:
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            yield context, domain
+        finally:
+            rclpy.try_shutdown(context=context)
+
+
+def stamp(seconds: float) -> Time:
+    """A ``builtin_interfaces/Time`` of ``seconds``."""
+    whole = int(np.floor(seconds))
+    return Time(sec=whole, nanosec=int(round((seconds - whole) * 1e9)))
+
+
+def target_message(pose: np.ndarray, seconds: float, frame_id: str = "fsp_base") -> PoseStamped:
+    """A PoseStamped of ``[x, y, z, roll, pitch, yaw]`` stamped ``seconds``."""
+    message = PoseStamped()
+    message.header.stamp = stamp(seconds)
+    message.header.frame_id = frame_id
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = (float(v) for v in pose[:3])
+    qx, qy, qz, qw = (float(v) for v in rpy_to_quaternion(pose[3:]))
+    o = message.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    return message
+
+
+def sim_time() -> list[Parameter]:
+    """Parameter override that makes a node follow /clock."""
+    return [Parameter("use_sim_time", value=True)]
+
+
+def overrides(**values: Any) -> list[Parameter]:
+    """Parameter overrides from keyword arguments (``__`` in a name stands for ``.``)."""
+    return [Parameter(name.replace("__", "."), value=value) for name, value in values.items()]
+
+
+class Harness:
+    """The nodes under test and a probe node, spun by one executor."""
+
+    def __init__(self, context: Context) -> None:
+        self.context = context
+        self.executor = SingleThreadedExecutor(context=context)
+        self.probe = rclpy.create_node("probe", context=context)
+        self.executor.add_node(self.probe)
+        self.nodes: list[Node] = []
+        self.diagnostics: dict[str, DiagnosticStatus] = {}
+        self.diagnostic_updates = 0
+        self.collect(DiagnosticArray, "/diagnostics", callback=self._on_diagnostics)
+
+    def add(self, node: Node) -> Node:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def collect(
+        self, message_type: type, topic: str, qos: QoSProfile | int = 10,
+        callback: Callable[[Any], None] | None = None,
+    ) -> list[Any]:
+        """Subscribe the probe; the returned list fills with the messages received."""
+        received: list[Any] = []
+        self.probe.create_subscription(message_type, topic, callback or received.append, qos)
+        return received
+
+    def publisher(self, message_type: type, topic: str, qos: QoSProfile | int = 10) -> Any:
+        return self.probe.create_publisher(message_type, topic, qos)
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float = WAIT) -> bool:
+        """Spin until ``condition()`` holds; False on timeout."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def wait_connected(self, *endpoints: Any, timeout: float = WAIT) -> None:
+        """Wait until every publisher has a subscriber and every subscription a publisher."""
+        def connected() -> bool:
+            return all(
+                (endpoint.get_subscription_count() if hasattr(endpoint, "get_subscription_count")
+                 else endpoint.get_publisher_count()) > 0
+                for endpoint in endpoints
+            )
+        assert self.spin_until(connected, timeout), "DDS endpoints did not match"
+
+    def _on_diagnostics(self, array: DiagnosticArray) -> None:
+        self.diagnostic_updates += 1
+        for status in array.status:
+            self.diagnostics[status.name] = status
+
+    def fresh_status(self, name: str, condition: Callable[[DiagnosticStatus], bool] = lambda _: True,
+                     timeout: float = WAIT) -> DiagnosticStatus:
+        """The first status ``name`` published from now on that satisfies ``condition``."""
+        self.diagnostics.pop(name, None)
+        found = self.spin_until(lambda: name in self.diagnostics and condition(self.diagnostics[name]), timeout)
+        assert found, f"no status {name!r} satisfying the condition; last: {self.diagnostics.get(name)}"
+        return self.diagnostics[name]
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        for node in self.nodes:
+            node.destroy_node()
+        self.probe.destroy_node()
+
+
+@contextmanager
+def harness() -> Iterator[Harness]:
+    """A Harness on a fresh context and domain."""
+    with ros_context() as (context, _):
+        rig = Harness(context)
+        try:
+            yield rig
+        finally:
+            rig.close()
+
+
+def status_values(status: DiagnosticStatus) -> dict[str, str]:
+    return {item.key: item.value for item in status.values}
+
+
+def level(status: DiagnosticStatus) -> int:
+    return status.level[0] if isinstance(status.level, bytes) else int(status.level)
+
+
+@pytest.fixture(scope="session")
+def shipped_platform() -> Platform:
+    return load_platform()
+
+
+@pytest.fixture(scope="session")
+def small_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A quickly trained LM network (nominal workspace) saved to a file, for fk_node's model_path."""
+    platform = load_platform()
+    network, _ = train_lm(platform, Workspace(0.02, np.deg2rad(5.0)), samples=300, hidden=12, epochs=40, seed=1)
+    path = tmp_path_factory.mktemp("model") / "fk_small.npz"
+    network.save(path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``install/fsp_ros`` of a real ``colcon build`` of a copy of the sources."""
+    workspace = tmp_path_factory.mktemp("nodes_ws")
+    source = workspace / "src" / "fsp_ros"
+    source.mkdir(parents=True)
+    for name in ("package.xml", "setup.py", "setup.cfg", "resource", "fsp_ros", "config"):
+        origin = REPO / name
+        if origin.is_dir():
+            shutil.copytree(origin, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(origin, source / name)
+    colcon = Path(sys.executable).parent / "colcon"
+    result = subprocess.run(
+        [str(colcon), "build", "--event-handlers", "console_direct-"],
+        cwd=workspace, capture_output=True, text=True, timeout=600,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    return workspace / "install" / "fsp_ros"

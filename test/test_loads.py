@@ -1,0 +1,124 @@
+"""Load profiles: values against closed forms, determinism of shocks, wrench moments, validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from fsp_ros.errors import ConfigError
+from fsp_ros.kinematics import solve_inverse
+from fsp_ros.loads import LoadProfile
+from fsp_ros.platform import default_config_path, load_parameters_file
+
+
+def test_nominal_is_zero_everywhere() -> None:
+    times = np.linspace(-1.0, 10.0, 101)
+    assert np.array_equal(LoadProfile().wrench(times), np.zeros((101, 6)))
+
+
+def test_step_switches_at_step_time_along_the_normalised_direction() -> None:
+    profile = LoadProfile(kind="step", direction=(0.0, 3.0, -4.0), step_force=200.0, step_time=1.0)
+    force = profile.force(np.array([-0.5, 0.0, 0.999, 1.0, 5.0]))
+    expected_after = 200.0 * np.array([0.0, 0.6, -0.8])
+    assert np.array_equal(force[:3], np.zeros((3, 3)))
+    np.testing.assert_allclose(force[3:], [expected_after, expected_after], rtol=1e-15)
+
+
+def test_sine_matches_the_closed_form_at_scalar_times() -> None:
+    profile = LoadProfile(kind="sine", sine_amplitude=150.0, sine_frequency=1.0)
+    times = np.array([0.0, 0.125, 0.25, 0.6, 1.75, 3.3])
+    magnitudes = profile.magnitude(times)
+    for t, value in zip(times, magnitudes):
+        assert value == pytest.approx(150.0 * math.sin(2.0 * math.pi * t), abs=1e-12)
+    # default direction -z: the peak adds 150 N to the weight
+    assert profile.force(0.25)[2] == pytest.approx(-150.0)
+    assert profile.magnitude(-0.25) == 0.0
+
+
+def test_mass_change_weight_acts_down_whatever_the_direction() -> None:
+    profile = LoadProfile(kind="mass_change", direction=(1.0, 0.0, 0.0), mass_change=20.0,
+                          mass_change_time=2.0, gravity=9.8)
+    force = profile.force(np.array([1.9, 2.0, 7.0]))
+    np.testing.assert_allclose(force, [[0, 0, 0], [0, 0, -196.0], [0, 0, -196.0]], atol=1e-12)
+
+
+def test_shock_is_a_pure_reproducible_function_of_time() -> None:
+    profile = LoadProfile(kind="shock", shock_force=300.0, shock_interval=0.5, shock_duration=0.02, seed=7)
+    times = np.linspace(0.0, 5.0, 50001)
+    batch = profile.magnitude(times)
+    picked = np.array([profile.magnitude(t) for t in times[::997]])
+    assert np.array_equal(batch[::997], picked)
+    assert np.array_equal(LoadProfile(kind="shock", seed=7).magnitude(times), batch)
+    assert not np.array_equal(LoadProfile(kind="shock", seed=8).magnitude(times), batch)
+
+
+def test_shock_has_one_half_sine_pulse_per_window() -> None:
+    profile = LoadProfile(kind="shock", shock_force=300.0, shock_interval=0.5, shock_duration=0.02, seed=3)
+    dt = 1e-5
+    times = np.arange(0.0, 5.0, dt)
+    values = profile.magnitude(times)
+    for window in range(10):
+        inside = (times >= window * 0.5) & (times < (window + 1) * 0.5)
+        pulse = values[inside] > 0.0
+        starts = np.flatnonzero(np.diff(pulse.astype(int)) == 1)
+        assert starts.size == 1, window
+        assert np.count_nonzero(pulse) * dt == pytest.approx(0.02, abs=3 * dt)
+        assert 150.0 - 1e-6 <= values[inside].max() <= 300.0 + 1e-9
+        # the area of a half-sine of peak P and length T is 2 P T / pi
+        assert values[inside].sum() * dt == pytest.approx(2 * values[inside].max() * 0.02 / math.pi, rel=1e-3)
+
+
+def test_moment_is_the_lever_arm_of_the_application_point() -> None:
+    point = (0.03, -0.02, 0.05)
+    profile = LoadProfile(kind="step", direction=(1.0, 0.0, -1.0), step_force=100.0, step_time=0.0,
+                          application_point=point)
+    rotations = Rotation.from_euler("xyz", [[0.05, -0.02, 0.1], [0.0, 0.0, 0.0]]).as_matrix()
+    wrench = profile.wrench(np.array([1.0, 2.0]), rotations)
+    force = 100.0 * np.array([1.0, 0.0, -1.0]) / math.sqrt(2.0)
+    for i in range(2):
+        arm = rotations[i] @ np.array(point)
+        expected_moment = [
+            arm[1] * force[2] - arm[2] * force[1],
+            arm[2] * force[0] - arm[0] * force[2],
+            arm[0] * force[1] - arm[1] * force[0],
+        ]
+        np.testing.assert_allclose(wrench[i, :3], force, rtol=1e-15)
+        np.testing.assert_allclose(wrench[i, 3:], expected_moment, rtol=1e-12, atol=1e-15)
+
+
+def test_step_load_is_carried_by_the_legs_in_equilibrium(platform) -> None:
+    """200 N more along -z: the vertical components of the leg forces carry W + 200 N."""
+    disturbance = LoadProfile(kind="step").wrench(2.0)
+    solution = solve_inverse(platform, platform.home_position, np.eye(3), disturbance=disturbance)
+    vertical = np.sum(solution.forces * solution.unit_vectors[:, 2])
+    assert vertical == pytest.approx(platform.weight + 200.0, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"kind": "ramp"},
+        {"direction": (0.0, 0.0, 0.0)},
+        {"direction": (0.0, 1.0)},
+        {"sine_frequency": 0.0},
+        {"shock_duration": 0.6, "shock_interval": 0.5},
+        {"shock_force": -1.0},
+        {"step_force": float("nan")},
+        {"seed": -1},
+        {"application_point": (0.0, "a", 0.0)},
+    ],
+)
+def test_invalid_profiles_are_rejected_with_the_parameter_name(changes: dict) -> None:
+    with pytest.raises(ConfigError, match="profile\\."):
+        LoadProfile(**changes)
+
+
+def test_profile_from_the_shipped_parameters_file() -> None:
+    values = load_parameters_file(default_config_path(), "/**/load_simulator")
+    profile = LoadProfile.from_parameters({**values, "profile.kind": "step"})
+    assert profile.kind == "step"
+    assert profile.step_force == values["profile.step_force"]
+    assert profile.direction == tuple(values["profile.direction"])
