@@ -1,0 +1,271 @@
+"""Helpers of the ROS tests: isolated DDS domains, in-process executors and node processes.
+
+- :func:`ros_context`: one rclpy Context on a domain of its own (``domain_coordinator``), discovery
+  limited to this host.
+- :func:`spin_until`: spin an executor until a condition holds, with a timeout.
+- :class:`NodeProcess`: a node started from the colcon install (``install/fsp_ros/lib/fsp_ros``,
+  built by ``make build``) in its own process, stopped by signal, with its output kept.
+- :func:`socket_summary`: what sockets a process holds, read from ``/proc``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+from domain_coordinator import domain_id
+from rclpy.context import Context
+from rclpy.executors import Executor
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+INSTALL = REPOSITORY / "install"
+EXECUTABLES = INSTALL / "fsp_ros" / "lib" / "fsp_ros"
+NODE_NAMES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
+
+
+@contextlib.contextmanager
+def isolated_domain() -> Iterator[int]:
+    """A ROS_DOMAIN_ID no other test process uses, with localhost-only discovery in this process."""
+    previous = {name: os.environ.get(name) for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    with domain_id() as domain:
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        try:
+            yield domain
+        finally:
+            for name, value in previous.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+
+
+@contextlib.contextmanager
+def ros_context(domain: int) -> Iterator[Context]:
+    """An initialised rclpy Context on ``domain``, shut down on exit."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:
+    """Spin ``executor`` until ``condition()`` is true or ``timeout`` s pass; the final condition."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return condition()
+        executor.spin_once(timeout_sec=step)
+    return True
+
+
+def spin_for(executor: Executor, seconds: float, step: float = 0.01) -> None:
+    """Spin ``executor`` for ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=step)
+
+
+def executable(name: str) -> Path:
+    """The installed console script of node ``name`` (fails with a hint if not built)."""
+    path = EXECUTABLES / name
+    assert path.is_file(), f"{path.relative_to(REPOSITORY)} is missing: run `make build` first"
+    return path
+
+
+def install_environment(domain: int, ros_home: Path, **extra: str) -> dict[str, str]:
+    """Environment of a node process: the install sourced, the domain, a private ROS_HOME."""
+    environment = dict(os.environ)
+    environment.update(
+        ROS_DOMAIN_ID=str(domain),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_HOME=str(ros_home),
+        ROS_LOG_DIR=str(ros_home / "log"),
+        PYTHONUNBUFFERED="1",
+        RCUTILS_COLORIZED_OUTPUT="0",
+        OMP_NUM_THREADS="1",
+        OPENBLAS_NUM_THREADS="1",
+        MKL_NUM_THREADS="1",
+    )
+    environment.update(extra)
+    return environment
+
+
+@dataclass
+class NodeProcess:
+    """One node of the install running in its own process (the PID is the node's Python)."""
+
+    name: str
+    domain: int
+    workdir: Path
+    arguments: list[str] = field(default_factory=list)
+    environment: dict[str, str] = field(default_factory=dict)
+    process: subprocess.Popen[bytes] | None = None
+    starts: int = 0
+
+    def start(self) -> NodeProcess:
+        """Start (or restart) the node; its stdout and stderr go to files in ``workdir``."""
+        assert self.process is None or self.process.poll() is not None, f"{self.name} is running"
+        self.starts += 1
+        command = ["bash", "-c", 'source "$0" && exec "$@"', str(INSTALL / "setup.bash"), str(executable(self.name))]
+        if self.arguments:
+            command += ["--ros-args", *self.arguments]
+        env = install_environment(self.domain, self.workdir / "ros_home", **self.environment)
+        with open(self.stdout_path, "ab") as out, open(self.stderr_path, "ab") as err:
+            self.process = subprocess.Popen(command, stdout=out, stderr=err, env=env, cwd=self.workdir)
+        return self
+
+    @property
+    def pid(self) -> int:
+        assert self.process is not None
+        return self.process.pid
+
+    @property
+    def stdout_path(self) -> Path:
+        return self.workdir / f"{self.name}.stdout"
+
+    @property
+    def stderr_path(self) -> Path:
+        return self.workdir / f"{self.name}.stderr"
+
+    def output(self) -> str:
+        """Everything the node wrote so far (stdout, then stderr)."""
+        texts = [path.read_text(errors="replace") for path in (self.stdout_path, self.stderr_path) if path.exists()]
+        return "\n".join(texts)
+
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def stop(self, signum: int = signal.SIGINT, timeout: float = 10.0) -> int:
+        """Send ``signum`` and wait for the exit code (SIGKILL after ``timeout`` s)."""
+        assert self.process is not None
+        if self.process.poll() is None:
+            self.process.send_signal(signum)
+            try:
+                self.process.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout=timeout)
+        return int(self.process.returncode)
+
+    def kill(self) -> None:
+        """SIGKILL, as a crash would end it."""
+        if self.running():
+            assert self.process is not None
+            self.process.kill()
+            self.process.wait(timeout=10.0)
+
+
+@contextlib.contextmanager
+def node_processes(*nodes: NodeProcess) -> Iterator[tuple[NodeProcess, ...]]:
+    """Start ``nodes``; on exit stop whichever still run (the processes this test started)."""
+    try:
+        for node in nodes:
+            node.start()
+        yield nodes
+    finally:
+        for node in nodes:
+            if node.running():
+                node.stop(signal.SIGINT, timeout=5.0)
+
+
+def resident_memory(pid: int) -> int:
+    """Resident set size of a process, bytes (``VmRSS`` of ``/proc/<pid>/status``)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    raise AssertionError(f"no VmRSS for process {pid}")
+
+
+@dataclass(frozen=True)
+class SocketEntry:
+    """One socket of a process: table (tcp, udp, unix, ...), local port (inet), listening flag."""
+
+    table: str
+    port: int | None
+    listening: bool
+    path: str = ""
+
+
+#: Tables of /proc/<pid>/net whose rows have the inode in column 9 (inet sockets).
+INET_TABLES = ("tcp", "tcp6", "udp", "udp6", "udplite", "udplite6", "raw", "raw6", "icmp", "icmp6")
+#: TCP state of a listening socket in /proc/net/tcp.
+TCP_LISTEN = "0A"
+#: Flag of a listening (accepting) unix socket in /proc/net/unix.
+UNIX_ACCEPTING = 0x10000
+
+
+def socket_summary(pid: int) -> list[SocketEntry]:
+    """Every socket the process holds, classified through the tables of its network namespace."""
+    inodes = set()
+    for descriptor in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(descriptor)
+            if target.startswith("socket:["):
+                inodes.add(target[len("socket:["):-1])
+    found: dict[str, SocketEntry] = {}
+    net = Path(f"/proc/{pid}/net")
+    for table in INET_TABLES:
+        path = net / table
+        if not path.exists():
+            continue
+        for row in path.read_text().splitlines()[1:]:
+            columns = row.split()
+            if len(columns) > 9 and columns[9] in inodes:
+                port = int(columns[1].rsplit(":", 1)[1], 16)
+                listening = table.startswith("tcp") and columns[3] == TCP_LISTEN
+                found[columns[9]] = SocketEntry(table, port, listening)
+    for row in (net / "unix").read_text().splitlines()[1:]:
+        columns = row.split()
+        if len(columns) >= 7 and columns[6] in inodes:
+            accepting = bool(int(columns[3], 16) & UNIX_ACCEPTING)
+            found[columns[6]] = SocketEntry("unix", None, accepting, columns[7] if len(columns) > 7 else "")
+    for table in ("packet", "netlink"):
+        path = net / table
+        if path.exists():
+            for row in path.read_text().splitlines()[1:]:
+                columns = row.split()
+                if columns and columns[-1] in inodes:
+                    found[columns[-1]] = SocketEntry(table, None, False)
+    # Unnamed unix sockets (socketpair) may be missing from the tables: count them as such.
+    unlisted = [SocketEntry("unlisted", None, False) for inode in inodes if inode not in found]
+    return [*found.values(), *unlisted]
+
+
+def participant_index(entries: list[SocketEntry], domain: int) -> int | None:
+    """The RTPS participant index of a process, from its metatraffic unicast port (7410 + 250 d + 2 i)."""
+    base = 7400 + 250 * domain + 10
+    ports = sorted(
+        entry.port for entry in entries
+        if entry.port is not None and entry.table.startswith("udp") and entry.port >= base
+        and (entry.port - base) % 2 == 0 and entry.port < 7400 + 250 * (domain + 1)
+    )
+    return (ports[0] - base) // 2 if ports else None
+
+
+def port_classes(entries: list[SocketEntry], domain: int) -> set[tuple[str, str]]:
+    """(table, class) of each socket: inet ports as ``dds`` (the domain's RTPS ports), ``ephemeral``,
+    or the port number less the participant index (Fast DDS also binds 7000 + that index); others ``-``."""
+    low, high = (int(value) for value in Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
+    index = participant_index(entries, domain) or 0
+    classes = set()
+    for entry in entries:
+        if entry.port is None:
+            label = "-"
+        elif 7400 + 250 * domain <= entry.port < 7400 + 250 * (domain + 1):
+            label = "dds"
+        elif low <= entry.port <= high:
+            label = "ephemeral"
+        else:
+            label = f"{entry.port - index} + participant index"
+        classes.add((entry.table, label))
+    return classes
