@@ -88,6 +88,7 @@ class Harness:
         self.probe = rclpy.create_node("probe", context=context)
         self.executor.add_node(self.probe)
         self.nodes: list[Node] = []
+        self.subscriptions: dict[str, Any] = {}
         self.diagnostics: dict[str, DiagnosticStatus] = {}
         self.diagnostic_updates = 0
         self.collect(DiagnosticArray, "/diagnostics", callback=self._on_diagnostics)
@@ -103,7 +104,9 @@ class Harness:
     ) -> list[Any]:
         """Subscribe the probe; the returned list fills with the messages received."""
         received: list[Any] = []
-        self.probe.create_subscription(message_type, topic, callback or received.append, qos)
+        self.subscriptions[topic] = self.probe.create_subscription(
+            message_type, topic, callback or received.append, qos
+        )
         return received
 
     def publisher(self, message_type: type, topic: str, qos: QoSProfile | int = 10) -> Any:
@@ -119,14 +122,14 @@ class Harness:
         return True
 
     def wait_connected(self, *endpoints: Any, timeout: float = WAIT) -> None:
-        """Wait until every publisher has a subscriber and every subscription a publisher."""
-        def connected() -> bool:
-            return all(
-                (endpoint.get_subscription_count() if hasattr(endpoint, "get_subscription_count")
-                 else endpoint.get_publisher_count()) > 0
-                for endpoint in endpoints
-            )
-        assert self.spin_until(connected, timeout), "DDS endpoints did not match"
+        """Wait until every probe publisher has a subscriber and every probe subscription (given
+        by topic name) a publisher."""
+        def count(endpoint: Any) -> int:
+            if isinstance(endpoint, str):
+                return self.subscriptions[endpoint].get_publisher_count()
+            return endpoint.get_subscription_count()
+
+        assert self.spin_until(lambda: all(count(e) > 0 for e in endpoints), timeout), "DDS endpoints did not match"
 
     def _on_diagnostics(self, array: DiagnosticArray) -> None:
         self.diagnostic_updates += 1
