@@ -12,7 +12,7 @@ from matplotlib.image import imread
 
 from fsp_ros.cli import main
 from fsp_ros.platform import Platform, default_config_path
-from fsp_ros.report import generate_report, paper
+from fsp_ros.report import figures_fk, generate_report, load_context, paper
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -128,3 +128,30 @@ def test_missing_or_broken_config_is_one_line_exit_2(tmp_path: Path, capsys, con
 def test_shipped_config_is_the_default(quick_report: Path) -> None:
     metadata = json.loads((quick_report / "numbers.json").read_text())["metadata"]
     assert metadata["config"] == default_config_path().name and metadata["quick"] is True
+
+
+def test_same_seed_gives_the_same_numbers_and_pictures(tmp_path: Path) -> None:
+    runs = []
+    for name in ("first", "second"):
+        context = load_context(tmp_path / name, quick=True, config=None, seed=3)
+        section = figures_fk.figures_lm(context)
+        runs.append((section.numbers, (tmp_path / name / "fig22_lm_heatmap.png").read_bytes()))
+    assert runs[0][0] == runs[1][0]
+    assert runs[0][1] == runs[1][1]
+    other = figures_fk.figures_lm(load_context(tmp_path / "other", quick=True, config=None, seed=4))
+    assert other.numbers["lm_best_validation_mse"] != runs[0][0]["lm_best_validation_mse"]
+
+
+def test_fk_sections_report_what_the_solvers_reach(quick_report: Path) -> None:
+    numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
+    assert numbers["hybrid_heatmap_max_error"] < 1e-9  # the hybrid solver resolves nanometres
+    assert numbers["lm_heatmap_mean_error"] < 0.1e-3
+    assert numbers["lm_best_validation_mse"] < numbers["bp_best_validation_mse"]
+    text = _report_text(quick_report)
+    trap = re.search(r"^\| perturbed start: non-singular matrix trap \| \d+ \| ([^|]+) \| ([^|]+) \|", text,
+                     flags=re.MULTILINE)
+    assert trap is not None
+    assert float(trap.group(1)) > 1e-6 and float(trap.group(2)) > figures_fk.TRAP_CONDITION  # stuck, ill-conditioned
+    table6 = text.split("**Table 6: forward kinematics per method**", 1)[1]
+    for method in ("newton", "bp", "lm", "hybrid"):
+        assert f"\n| {method} |" in table6

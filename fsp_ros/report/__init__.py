@@ -15,7 +15,7 @@ from pathlib import Path
 from fsp_ros.dataset import workspaces_from_parameters
 from fsp_ros.errors import ConfigError, FspError
 from fsp_ros.platform import Platform, default_config_path, load_parameters_file
-from fsp_ros.report import figures_ik
+from fsp_ros.report import figures_fk, figures_ik
 from fsp_ros.report.content import Section
 from fsp_ros.report.context import FULL, QUICK, ReportContext
 from fsp_ros.report.document import NUMBERS_NAME, REPORT_NAME, render_report, write_numbers
@@ -39,6 +39,13 @@ STEPS: tuple[Step, ...] = (
     Step("Fig 12 (manipulability map)", figures_ik.figure_manipulability_map),
     Step("Figs 13-14 (ellipsoids)", figures_ik.figure_ellipsoids),
     Step("Figs 15-17 (disturbances)", figures_ik.figures_disturbance),
+    Step("Figs 5-6 (hidden-size grid search, sample-size ablation)", figures_fk.figures_network_design),
+    Step("Figs 7-8 (LM network on three test sets)", figures_fk.figures_generalisation),
+    Step("Fig 18 (Newton-Raphson, matrix trap)", figures_fk.figure_newton),
+    Step("Figs 19-20 (BP network)", figures_fk.figures_bp),
+    Step("Figs 21-23 (LM network)", figures_fk.figures_lm),
+    Step("Hybrid solver (beyond the paper)", figures_fk.figures_hybrid),
+    Step("Table 6 (FK computation time)", figures_fk.table_timing),
 )
 
 
