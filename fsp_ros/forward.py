@@ -31,7 +31,7 @@ from fsp_ros.dataset import home_pose
 from fsp_ros.errors import LegLengthError
 from fsp_ros.kinematics import BoolArray, condition_number
 from fsp_ros.platform import Platform
-from fsp_ros.rotations import FloatArray, matrix_to_quaternion, rpy_rate_matrix, rpy_to_matrix
+from fsp_ros.rotations import FloatArray, matrix_to_quaternion, rpy_to_matrix
 
 if TYPE_CHECKING:
     from fsp_ros.network import FkNetwork
@@ -42,6 +42,8 @@ IntArray = NDArray[np.int64]
 DEFAULT_TOLERANCE = 1e-12
 #: Newton iterations per solve (the LM fallback of ``hybrid`` has its own budget).
 DEFAULT_MAX_ITERATIONS = 30
+#: Leg residuals (m) below this are round-off of ~0.3 m lengths: no polishing step is taken.
+ROUND_OFF = 1e-15
 #: Iterations of the damped (LM in pose space) fallback of the hybrid solver.
 FALLBACK_ITERATIONS = 200
 #: A non-converged solve whose Jacobian condition number exceeds this is a matrix trap.
@@ -144,30 +146,47 @@ class ForwardSolution:
         )
 
 
-def cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Cross product along the last axis (faster than ``np.cross`` on small trailing axes)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+def _legs(platform: Platform, poses: FloatArray) -> tuple[list[FloatArray], list[FloatArray], FloatArray]:
+    """Components ``[x, y, z]`` of ``R b_i`` and of ``l_i = p + R b_i - a_i``, each ``(N, 6)``, and
+    the lengths ``(N, 6)`` (m). Component-wise arrays keep every operation contiguous."""
+    roll, pitch, yaw = poses[:, 3:4], poses[:, 4:5], poses[:, 5:6]
+    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    # Columns of R = Rz(yaw) Ry(pitch) Rx(roll) applied to b = (bx, by, bz).
+    bx, by, bz = platform.platform_hinges.T
+    spcr, spsr = sp * cr, sp * sr
+    rotated = [
+        (cy * cp) * bx + (cy * spsr - sy * cr) * by + (cy * spcr + sy * sr) * bz,
+        (sy * cp) * bx + (sy * spsr + cy * cr) * by + (sy * spcr - cy * sr) * bz,
+        -sp * bx + (cp * sr) * by + (cp * cr) * bz,
+    ]
+    ax, ay, az = platform.base_hinges.T
+    legs = [rotated[0] + (poses[:, 0:1] - ax), rotated[1] + (poses[:, 1:2] - ay), rotated[2] + (poses[:, 2:3] - az)]
+    lengths = np.sqrt(legs[0] * legs[0] + legs[1] * legs[1] + legs[2] * legs[2])
+    return rotated, legs, lengths
+
+
+def leg_lengths_of(platform: Platform, poses: FloatArray) -> FloatArray:
+    """Leg lengths ``(N, 6)`` (m) of poses ``(N, 6)`` [x, y, z, roll, pitch, yaw]."""
+    return _legs(platform, poses)[2]
 
 
 def residual_and_jacobian(
     platform: Platform, poses: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Leg lengths ``(N, 6)`` (m) and the pose Jacobian ``dℓ/dx`` ``(N, 6, 6)`` at poses ``(N, 6)``."""
-    rotation = rpy_to_matrix(poses[:, 3:])
-    # R b_i for every pose as one (3N, 3) x (3, 6) product, then (N, 6, 3).
-    rotated = (rotation.reshape(-1, 3) @ platform.platform_hinges.T).reshape(-1, 3, 6)
-    rotated = rotated.transpose(0, 2, 1)
-    vectors = rotated + (poses[:, None, :3] - platform.base_hinges)
-    lengths = np.sqrt(np.einsum("nij,nij->ni", vectors, vectors))
-    units = vectors / lengths[..., None]
-    moment_arm = cross(rotated, units)
-    jacobian = np.empty(units.shape[:-1] + (6,))
-    jacobian[..., :3] = units
-    jacobian[..., 3:] = np.matmul(moment_arm, rpy_rate_matrix(poses[:, 3:]))
+    """Leg lengths ``(N, 6)`` (m) and the pose Jacobian ``dℓ/dx`` ``(N, 6, 6)`` at poses ``(N, 6)``.
+
+    Row i is ``[u_iᵀ, ((R b_i) × u_i)ᵀ E(rpy)]``; E has columns ``[cy cp, sy cp, -sp]``,
+    ``[-sy, cy, 0]`` and ``[0, 0, 1]``.
+    """
+    (rx, ry, rz), legs, lengths = _legs(platform, poses)
+    inverse = 1.0 / lengths
+    ux, uy, uz = legs[0] * inverse, legs[1] * inverse, legs[2] * inverse
+    mx, my, mz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
+    pitch, yaw = poses[:, 4:5], poses[:, 5:6]
+    cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+    jacobian = np.stack(
+        [ux, uy, uz, (mx * cy + my * sy) * cp - mz * sp, my * cy - mx * sy, mz], axis=-1
+    )
     return lengths, jacobian
 
 
@@ -206,15 +225,18 @@ class _Search:
     target: FloatArray  # (N, 6) measured lengths
     best: FloatArray  # (N, 6) best iterate so far
     best_residual: FloatArray  # (N,) its max |r|
+    best_errors: FloatArray  # (N, 6) its r = ℓ(x) - ℓ_measured
     best_jacobian: FloatArray  # (N, 6, 6) pose Jacobian there
     iterations: IntArray  # (N,)
 
     def record(
-        self, index: NDArray[np.intp], poses: FloatArray, residual: FloatArray, jacobian: FloatArray
+        self, index: NDArray[np.intp], poses: FloatArray, errors: FloatArray, jacobian: FloatArray
     ) -> None:
+        residual = _max_abs(errors)
         better = residual < self.best_residual[index]
         self.best[index[better]] = poses[better]
         self.best_residual[index[better]] = residual[better]
+        self.best_errors[index[better]] = errors[better]
         self.best_jacobian[index[better]] = jacobian[better]
 
 
@@ -228,7 +250,7 @@ def _newton(
         residual = lengths - search.target[active]
         size = _max_abs(residual)
         finite = np.isfinite(size)
-        search.record(active[finite], poses[finite], size[finite], jacobian[finite])
+        search.record(active[finite], poses[finite], residual[finite], jacobian[finite])
         search.iterations[active] = iteration
         keep = finite & (size > tolerance)
         if iteration == max_iterations or not np.any(keep):
@@ -261,12 +283,28 @@ def _levenberg_marquardt(
         damping = np.where(accept, np.maximum(damping * 0.1, 1e-12), damping * 10.0)
         search.iterations[active] += 1
         size = _max_abs(residual)
-        search.record(active, poses, size, jacobian)
+        search.record(active, poses, residual, jacobian)
         keep = (size > tolerance) & (damping < 1e16)
         if not np.any(keep):
             return
         active, poses, jacobian = active[keep], poses[keep], jacobian[keep]
         residual, cost, damping = residual[keep], cost[keep], damping[keep]
+
+
+def _polish(platform: Platform, search: _Search, converged: NDArray[np.intp]) -> None:
+    """One more Newton step on converged poses above round-off, kept where it lowers the residual.
+
+    Quadratic convergence takes a residual just below the tolerance to round-off in one step, so
+    results are as accurate as float64 allows. The Jacobian kept is the one of the previous
+    iterate (the pose moved by less than the tolerance, well below its resolution).
+    """
+    if converged.size == 0:
+        return
+    poses = search.best[converged]
+    trial = poses - _safe_solve(search.best_jacobian[converged], search.best_errors[converged])
+    errors = leg_lengths_of(platform, trial) - search.target[converged]
+    search.record(converged, trial, errors, search.best_jacobian[converged])
+    search.iterations[converged] += 1
 
 
 def _check_lengths(platform: Platform, lengths: ArrayLike) -> FloatArray:
@@ -323,6 +361,7 @@ def solve_forward(
         target=np.where(valid[:, None], target, 1.0),
         best=start.copy(),
         best_residual=np.full(count, np.inf),
+        best_errors=np.zeros((count, 6)),
         best_jacobian=np.tile(np.eye(6), (count, 1, 1)),
         iterations=np.zeros(count, dtype=np.int64),
     )
@@ -333,6 +372,9 @@ def solve_forward(
         stuck = index[~(search.best_residual[index] <= tolerance)]
         if stuck.size:
             _levenberg_marquardt(platform, search, stuck, tolerance, FALLBACK_ITERATIONS)
+    if method not in ("lm", "bp"):
+        residual = search.best_residual[index]
+        _polish(platform, search, index[(residual <= tolerance) & (residual > ROUND_OFF)])
     poses = _wrap_angles(search.best)
     residual = np.where(valid, search.best_residual, np.inf)
     jacobian = search.best_jacobian
@@ -342,10 +384,12 @@ def solve_forward(
     inside = np.all((target >= platform.min_length) & (target <= platform.max_length), axis=1)
     converged = valid & inside & (residual <= tolerance)
     status = np.full(count, int(FkStatus.MAX_ITERATIONS), dtype=np.int64)
-    failed = np.flatnonzero(~converged)
-    condition = condition_number(jacobian[failed])
-    trapped = (condition > TRAP_CONDITION) & (condition < SINGULAR_CONDITION)
-    status[failed[trapped]] = int(FkStatus.MATRIX_TRAP)
+    # The trap is a failure of the iteration; network estimates alone are not classified.
+    failed = np.flatnonzero(~converged) if method not in ("lm", "bp") else np.empty(0, dtype=np.intp)
+    if failed.size:
+        condition = condition_number(jacobian[failed])
+        trapped = (condition > TRAP_CONDITION) & (condition < SINGULAR_CONDITION)
+        status[failed[trapped]] = int(FkStatus.MATRIX_TRAP)
     status[converged] = int(FkStatus.CONVERGED)
     status[valid & ~inside] = int(FkStatus.OUTSIDE_STROKE)
     status[~valid] = int(FkStatus.INVALID_INPUT)
