@@ -14,7 +14,10 @@ Methods (:func:`solve_forward`):
 
 Every result is finite and carries its residual, condition number and a :class:`FkStatus`. The
 paper's "non-singular matrix trap" (Jacobian of full rank, but so ill-conditioned that the iteration
-does not converge) is reported as :attr:`FkStatus.MATRIX_TRAP`.
+does not converge) is reported as :attr:`FkStatus.MATRIX_TRAP`. A converged result reproduces the
+measured lengths; leg lengths alone do not say which assembly mode the platform is in, so an
+iteration started far from the truth (Newton from home at large rotations, or the hybrid far outside
+its network's training box) can converge to another pose with the same lengths.
 """
 
 from __future__ import annotations
@@ -349,6 +352,10 @@ def solve_forward(
         raise LegLengthError(f"unknown forward-kinematics method {method!r}; use one of {METHODS}")
     if method in ("lm", "bp") and network is None:
         raise LegLengthError(f"method {method!r} needs a trained network")
+    if not (np.isfinite(tolerance) and tolerance > 0.0):
+        raise LegLengthError(f"tolerance must be a finite length > 0 (m), got {tolerance!r}")
+    if max_iterations < 0:
+        raise LegLengthError(f"max_iterations must be >= 0, got {max_iterations!r}")
     target = _check_lengths(platform, lengths)
     count = target.shape[0]
     start = _initial_poses(platform, initial, count)

@@ -22,6 +22,7 @@ from fsp_ros.platform import default_config_path, load_parameters_file, load_pla
 #: Leg lengths inside the stroke that no pose reaches (scipy least_squares from 30 random starts
 #: stays above 6e-2 m residual).
 UNREACHABLE = np.array([0.20, 0.38, 0.20, 0.38, 0.20, 0.38])
+POSE_NEAR_HOME = np.array([0.004, 0.002, 0.268, 0.01, -0.02, 0.015])
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +172,20 @@ def test_malformed_calls_raise(platform):
         solve_forward(platform, np.full(6, 0.29), method="lm")
     with pytest.raises(LegLengthError):
         solve_forward(platform, np.full((2, 6), 0.29), initial=np.zeros((3, 6)))
+
+
+def test_bad_tolerance_or_iteration_cap_raise(platform):
+    lengths = np.full(6, 0.29)
+    for tolerance in (0.0, -1e-12, float("nan")):
+        with pytest.raises(LegLengthError, match="tolerance"):
+            solve_forward(platform, lengths, tolerance=tolerance)
+    with pytest.raises(LegLengthError, match="max_iterations"):
+        solve_forward(platform, lengths, max_iterations=-1)
+
+
+def test_iteration_cap_zero_returns_the_start_unchanged(platform):
+    start = home_pose(platform) + 1e-3
+    solution = solve_forward(platform, independent_lengths(platform, POSE_NEAR_HOME), method="newton", initial=start, max_iterations=0)
+    assert np.array_equal(solution.poses[0], start)
+    assert solution.status[0] == FkStatus.MAX_ITERATIONS and solution.iterations[0] == 0
+    assert "not converged after 0 iterations" in solution.reason(0)
