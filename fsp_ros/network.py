@@ -12,10 +12,11 @@ Training:
 
 - :func:`train_lm` follows MATLAB ``trainlm``: mu 1e-3, ×0.1 after a successful step, ×10 and retry
   within the epoch after a failed one until the loss drops or mu > 1e10; stops at 1000 epochs,
-  gradient below 1e-7, 6 validation failures in a row, or mu above 1e10; returns the weights of the
-  best validation epoch. ``JᵀJ`` is assembled from its block structure (hidden-hidden block as a
-  Hadamard product with ``W2ᵀW2``, output blocks shared by all six outputs) instead of from the
-  dense ``(6N) × P`` Jacobian.
+  gradient below 1e-7, 6 epochs with the validation MSE above its best, or mu above 1e10; returns
+  the weights of the best validation epoch. ``JᵀJ`` is never formed from the dense ``(6N) × P``
+  Jacobian: its blocks are built directly (hidden-hidden block as a Hadamard product with
+  ``W2ᵀW2``, one output block shared by all six outputs) and the step is solved by eliminating the
+  output parameters first (see :class:`NormalEquations`).
 - :func:`train_bp` is the "traditional BP" baseline: full-batch gradient descent with momentum and
   an adaptive learning rate (MATLAB ``traingdx`` rules), same network, data and stopping rules.
 """
@@ -427,13 +428,11 @@ class _Problem:
         )
 
 
-def _check_training_arguments(samples: int, hidden: int, epochs: int) -> None:
+def _check_training_arguments(hidden: int, epochs: int) -> None:
     if hidden < 1:
         raise ConfigError(f"hidden units must be >= 1, got {hidden}")
     if epochs < 1:
         raise ConfigError(f"epochs must be >= 1, got {epochs}")
-    if samples < 10:
-        raise ConfigError(f"samples must be >= 10 for a 7:1:2 split, got {samples}")
 
 
 class _Recorder:
@@ -486,7 +485,7 @@ def train_lm(
     ``seed``. ``time_limit`` (s) adds a wall-clock stop, for equal-time comparisons;
     ``max_fail=None`` disables the validation stop (the best validation epoch is still returned).
     """
-    _check_training_arguments(samples if dataset is None else 10, hidden, epochs)
+    _check_training_arguments(hidden, epochs)
     data = dataset if dataset is not None else make_dataset(platform, workspace, samples, seed)
     history = TrainingHistory(method="lm")
     with _SingleThread():
@@ -534,7 +533,7 @@ def _stop_reason(
     if gradient < MIN_GRADIENT:
         return f"gradient below {MIN_GRADIENT:.0e}"
     if max_fail is not None and recorder.failures >= max_fail:
-        return f"validation MSE rose {max_fail} epochs in a row"
+        return f"validation MSE above its best for {max_fail} epochs"
     if time_limit is not None and time.perf_counter() - recorder.start >= time_limit:
         return f"time limit ({time_limit:g} s) reached"
     return ""
@@ -573,7 +572,7 @@ def train_bp(
     validation stop and best-epoch weights as :func:`train_lm`. ``mu`` in the history is the
     learning rate. ``time_limit``, ``dataset`` and ``max_fail`` as for :func:`train_lm`.
     """
-    _check_training_arguments(samples if dataset is None else 10, hidden, epochs)
+    _check_training_arguments(hidden, epochs)
     data = dataset if dataset is not None else make_dataset(platform, workspace, samples, seed)
     history = TrainingHistory(method="bp")
     with _SingleThread():
