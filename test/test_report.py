@@ -125,6 +125,15 @@ def test_missing_or_broken_config_is_one_line_exit_2(tmp_path: Path, capsys, con
     assert not (tmp_path / "out").exists()
 
 
+def test_unusable_output_directory_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file, not a directory")
+    code = main(["report", "--out", str(blocker / "out"), "--quick"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.err.startswith("error: cannot create output directory")
+    assert captured.err.count("\n") == 1
+
+
 def test_shipped_config_is_the_default(quick_report: Path) -> None:
     metadata = json.loads((quick_report / "numbers.json").read_text())["metadata"]
     assert metadata["config"] == default_config_path().name and metadata["quick"] is True

@@ -74,7 +74,7 @@ def load_context(out_dir: str | Path, quick: bool, config: str | Path | None, se
     except OSError as error:
         raise FspError(f"cannot create output directory {directory}: {error.strerror}") from error
     return ReportContext(
-        platform=platform, parameters=parameters, workspaces=workspaces, config_path=config_path,
+        platform=platform, workspaces=workspaces, config_path=config_path,
         out_dir=directory, quick=quick, seed=seed, settings=QUICK if quick else FULL,
     )
 

@@ -41,7 +41,6 @@ class ReportContext:
     """Everything a step reads; ``cache`` holds results several steps share (trained networks)."""
 
     platform: Platform
-    parameters: dict[str, Any]  # flat dotted parameters of the configuration file
     workspaces: dict[str, Workspace]
     config_path: Path
     out_dir: Path

@@ -90,11 +90,10 @@ def tables_platform(context: ReportContext) -> Section:
         "load (platform + payload)", f"{paper.LOAD:g} N", f"{platform.weight:.2f} N",
         relative_difference(platform.weight, paper.LOAD), "50 kg at g = 9.8 m/s², as the paper",
     ))
-    max_voltage_force = platform.max_force
     section.comparisons.append(Comparison(
         "limits V_max / F_max", f"{paper.MAX_VOLTAGE:g} V / {paper.MAX_FORCE} N",
-        f"{platform.max_voltage:g} V / {max_voltage_force:.2f} N",
-        relative_difference(max_voltage_force, paper.MAX_FORCE),
+        f"{platform.max_voltage:g} V / {platform.max_force:.2f} N",
+        relative_difference(platform.max_force, paper.MAX_FORCE),
         "F_max = k n d33 V_max, with k = 2.262e9 N/m and d33 = 500 pm/V implied by the paper",
     ))
     section.numbers.update({

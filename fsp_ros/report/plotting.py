@@ -1,4 +1,4 @@
-"""Figure helpers: matplotlib's object API on the Agg canvas (no pyplot, no global state)."""
+"""Figure utilities: matplotlib's object API on the Agg canvas (no pyplot, no global state)."""
 
 from __future__ import annotations
 
