@@ -192,7 +192,8 @@ def load_parameters_file(path: str | Path, section: str = SHARED_SECTION) -> dic
     except OSError as error:
         raise ConfigError(f"cannot read parameters file {file_path}: {error.strerror}") from error
     except yaml.YAMLError as error:
-        raise ConfigError(f"parameters file {file_path} is not valid YAML: {error}") from error
+        reason = " ".join(str(error).split())  # PyYAML spreads its message over several lines
+        raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason}") from error
     if not isinstance(document, dict) or section not in document:
         raise ConfigError(f"parameters file {file_path} has no '{section}' section")
     body = document[section]

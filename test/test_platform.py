@@ -119,8 +119,9 @@ def test_yaml_errors_are_config_errors(tmp_path: Path) -> None:
         load_platform(tmp_path / "absent.yaml")
     broken = tmp_path / "broken.yaml"
     broken.write_text("/**: [unclosed\n")
-    with pytest.raises(ConfigError, match="not valid YAML"):
+    with pytest.raises(ConfigError, match="not valid YAML") as raised:
         load_platform(broken)
+    assert "\n" not in str(raised.value)  # the CLI prints errors as one line
     wrong = tmp_path / "wrong.yaml"
     wrong.write_text(yaml.safe_dump({"ik_node": {"ros__parameters": {}}}))
     with pytest.raises(ConfigError, match="no '/\\*\\*' section"):
