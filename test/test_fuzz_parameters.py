@@ -1,0 +1,225 @@
+"""Parameter fuzzing: random invalid values and types for every declared parameter of every node.
+
+Each change must be refused with a reason, and the node must keep its previous, valid state: the
+same parameter values and the same working configuration object. Most changes go through
+``Node.set_parameters`` (the path the parameter services use); a sample goes through the real
+``set_parameters`` service over DDS from another node.
+
+What counts as invalid is decided here, from the parameter's declared type, range, choices and
+read-only flag and from the platform model's documented rules (positive PZT constants, legs inside
+the stroke at home, V_min < V_max, distinct hinges, ...), not by asking the node.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from ros_helpers import isolated_domain, ros_context, spin_until
+
+#: Random invalid values drawn per parameter (on top of the fixed cases).
+RANDOM_PER_PARAMETER = 12
+#: Parameters changed through the DDS service per node, one invalid value each.
+SERVICE_SAMPLE = 12
+
+
+def random_string(rng: np.random.Generator) -> str:
+    alphabet = list("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-./ äß€")
+    return "".join(rng.choice(alphabet, size=int(rng.integers(0, 24))))
+
+
+def wrong_types(value: Any, rng: np.random.Generator) -> list[Any]:
+    """Values of every other parameter type than ``value``'s."""
+    candidates: list[Any] = [
+        True, int(rng.integers(-10**6, 10**6)), float(rng.normal()), random_string(rng) or "x",
+        [True, False], [int(v) for v in rng.integers(-9, 9, size=3)], rng.normal(size=4).tolist(),
+        ["a", random_string(rng)],
+    ]
+    kind = Parameter.Type.from_parameter_value(value)
+    return [c for c in candidates if Parameter.Type.from_parameter_value(c) != kind]
+
+
+def positive_breakers(rng: np.random.Generator) -> list[float]:
+    return [0.0, -0.0, -float(rng.exponential()), -float(10.0 ** rng.uniform(-300, 300))]
+
+
+#: Values the documented rules reject, per parameter name (the shipped configuration as context).
+SEMANTIC: dict[str, Callable[[np.random.Generator, Any], list[Any]]] = {
+    "geometry.home_height": lambda rng, v: [*positive_breakers(rng), 0.05, float(rng.uniform(0.4, 10.0))],
+    "leg.min_length": lambda rng, v: [*positive_breakers(rng), float(rng.uniform(0.2873, 0.38)), 0.5],
+    "leg.max_length": lambda rng, v: [float(rng.uniform(0.0, 0.287)), -1.0],
+    "load.mass": lambda rng, v: [-float(rng.exponential(50.0)), -1e-9],
+    "load.gravity": lambda rng, v: positive_breakers(rng),
+    "pzt.elastic_modulus": lambda rng, v: positive_breakers(rng),
+    "pzt.area": lambda rng, v: positive_breakers(rng),
+    "pzt.thickness": lambda rng, v: positive_breakers(rng),
+    "pzt.d33": lambda rng, v: positive_breakers(rng),
+    "pzt.layers": lambda rng, v: [0, -int(rng.integers(1, 10**9))],
+    "pzt.max_voltage": lambda rng, v: [0.0, -float(rng.exponential(100.0))],
+    "pzt.min_voltage": lambda rng, v: [150.0, 150.0 + float(rng.exponential(100.0))],
+    "geometry.base_hinges": lambda rng, v: hinge_breakers(rng, v),
+    "geometry.platform_hinges": lambda rng, v: hinge_breakers(rng, v),
+    "load.com": lambda rng, v: [[0.0, 0.0], [0.0] * 4, [math.nan, 0.0, 0.0]],
+    "profile.direction": lambda rng, v: [[0.0, 0.0, 0.0], [1e-12, 0.0, 0.0], [0.0, 1.0], [math.inf, 0.0, 0.0]],
+    "profile.application_point": lambda rng, v: [[0.0] * 2, [0.0] * 4, [0.0, math.nan, 0.0]],
+    "profile.sine_frequency": lambda rng, v: positive_breakers(rng),
+    "profile.shock_interval": lambda rng, v: [*positive_breakers(rng), 0.01],  # below the duration
+    "profile.shock_duration": lambda rng, v: [*positive_breakers(rng), 0.5, 1.0],  # not below the interval
+    "profile.shock_force": lambda rng, v: [-float(rng.exponential(100.0))],
+    "profile.seed": lambda rng, v: [-int(rng.integers(1, 10**6))],
+    "method": lambda rng, v: ["bp"],  # fk_node started with the LM network: BP needs a restart
+}
+
+
+def hinge_breakers(rng: np.random.Generator, value: list[float]) -> list[list[float]]:
+    hinges = np.array(value).reshape(6, 3)
+    coincide = hinges.copy()
+    coincide[1] = coincide[0] + rng.uniform(-1e-5, 1e-5, size=3)
+    sizes = [int(n) for n in rng.choice([1, 3, 17, 19, 36], size=2, replace=False)]
+    with_nan = hinges.ravel().copy()
+    with_nan[int(rng.integers(18))] = math.nan
+    return [
+        coincide.ravel().tolist(),
+        np.zeros(18).tolist(),
+        (hinges * 10.0).ravel().tolist(),  # legs far outside the stroke at home
+        *[rng.normal(scale=0.1, size=size).tolist() for size in sizes],
+        with_nan.tolist(),
+    ]
+
+
+def invalid_values(name: str, value: Any, descriptor: ParameterDescriptor, rng: np.random.Generator) -> list[Any]:
+    """Values of parameter ``name`` (now ``value``) that must be refused."""
+    if descriptor.read_only:
+        return [value, *wrong_types(value, rng)[:2]]
+    values = wrong_types(value, rng)
+    if isinstance(value, float):
+        values += [math.nan, math.inf, -math.inf]
+        for bounds in descriptor.floating_point_range:
+            values.append(bounds.from_value - float(rng.exponential()) * max(abs(bounds.from_value), 1.0))
+            if math.isfinite(bounds.to_value):
+                values.append(bounds.to_value + float(rng.exponential()) * max(abs(bounds.to_value), 1.0))
+    if isinstance(value, int) and not isinstance(value, bool):
+        for bounds in descriptor.integer_range:
+            values.append(bounds.from_value - int(rng.integers(1, 1000)))
+            values.append(bounds.to_value + int(rng.integers(1, 1000)))
+    if isinstance(value, str) and descriptor.additional_constraints.startswith("one of:"):
+        choices = [c.strip() for c in descriptor.additional_constraints[len("one of:"):].split(",")]
+        values += [s for s in (random_string(rng), "", value.upper() + "x", f" {value}") if s not in choices]
+    if isinstance(value, list) and value and isinstance(value[0], float):
+        values += [[*value, 0.0], value[:-1], [math.nan] * len(value), [*value[:-1], math.inf]]
+    values += SEMANTIC.get(name, lambda rng, v: [])(rng, value)
+    return values
+
+
+def declared(node: Node) -> dict[str, Parameter]:
+    """Every declared parameter of ``node`` by full name."""
+    return node.get_parameters_by_prefix("")
+
+
+def snapshot(node: Node) -> dict[str, Any]:
+    """Every declared parameter's value (arrays as lists)."""
+    return {
+        name: (list(parameter.value) if isinstance(parameter.value, (list, tuple, np.ndarray)) else parameter.value)
+        for name, parameter in declared(node).items()
+    }
+
+
+def node_factories(fk_model_file) -> dict[str, Callable[..., Node]]:
+    from fsp_ros.nodes.fk_node import FkNode
+    from fsp_ros.nodes.ik_node import IkNode
+    from fsp_ros.nodes.load_simulator import LoadSimulator
+    from fsp_ros.nodes.saturation_monitor import SaturationMonitor
+
+    return {
+        "ik_node": lambda **kw: IkNode(**kw),
+        "fk_node": lambda **kw: FkNode(
+            parameter_overrides=[Parameter("model_path", value=str(fk_model_file))], **kw
+        ),
+        "load_simulator": lambda **kw: LoadSimulator(**kw),
+        "saturation_monitor": lambda **kw: SaturationMonitor(**kw),
+    }
+
+
+#: A valid change per node: proves the mechanism accepts what it should (then it is undone).
+VALID_CHANGE = {
+    "ik_node": ("wrench_timeout", 0.25),
+    "fk_node": ("max_iterations", 12),
+    "load_simulator": ("profile.step_force", 123.0),
+    "saturation_monitor": ("warn_fraction", 0.8),
+}
+
+
+@pytest.mark.parametrize("node_name", ["ik_node", "fk_node", "load_simulator", "saturation_monitor"])
+def test_every_parameter_refuses_invalid_values(node_name: str, fk_model_file) -> None:
+    rng = np.random.default_rng(zlib.crc32(node_name.encode()))
+    with isolated_domain() as domain, ros_context(domain) as context:
+        node = node_factories(fk_model_file)[node_name](context=context)
+        try:
+            before, config = snapshot(node), node.config
+            refused = 0
+            for name in sorted(declared(node)):
+                descriptor = node.describe_parameter(name)
+                candidates = invalid_values(name, before[name], descriptor, rng)
+                assert candidates, name
+                for _ in range(RANDOM_PER_PARAMETER):
+                    candidates.append(candidates[int(rng.integers(len(candidates)))])
+                for value in candidates:
+                    result = node.set_parameters([Parameter(name, value=value)])[0]
+                    assert not result.successful, f"{node_name}: {name} = {value!r} was accepted"
+                    assert result.reason.strip(), f"{node_name}: {name} = {value!r} refused without a reason"
+                    assert snapshot(node) == before, f"{node_name}: {name} = {value!r} changed the parameters"
+                    assert node.config is config, f"{node_name}: {name} = {value!r} changed the configuration"
+                    refused += 1
+            # A set of changes with one bad value is refused as a whole.
+            good_name, good_value = VALID_CHANGE[node_name]
+            results = node.set_parameters_atomically(
+                [Parameter(good_name, value=good_value), Parameter("warn_throttle", value=math.nan)]
+            )
+            assert not results.successful and results.reason
+            assert snapshot(node) == before and node.config is config
+            # The mechanism does accept a valid change.
+            assert node.set_parameters([Parameter(good_name, value=good_value)])[0].successful
+            assert node.get_parameter(good_name).value == good_value and node.config is not config
+            assert node.set_parameters([Parameter(good_name, value=before[good_name])])[0].successful
+            assert refused > 10 * len(declared(node))
+        finally:
+            node.destroy_node()
+
+
+@pytest.mark.parametrize("node_name", ["ik_node", "load_simulator"])
+def test_invalid_values_over_the_parameter_service_are_refused(node_name: str, fk_model_file) -> None:
+    rng = np.random.default_rng(zlib.crc32(node_name.encode()) + 1)
+    with isolated_domain() as domain, ros_context(domain) as context:
+        node = node_factories(fk_model_file)[node_name](context=context)
+        caller = rclpy.create_node("parameter_fuzzer", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(caller)
+        try:
+            client = AsyncParameterClient(caller, node.get_name())
+            assert spin_until(executor, lambda: client.services_are_ready(), 30.0), "parameter services not up"
+            before, config = snapshot(node), node.config
+            names = [str(n) for n in rng.choice(sorted(declared(node)), size=SERVICE_SAMPLE, replace=False)]
+            for name in names:
+                candidates = invalid_values(name, before[name], node.describe_parameter(name), rng)
+                value = candidates[int(rng.integers(len(candidates)))]
+                future = client.set_parameters([Parameter(name, value=value)])
+                assert spin_until(executor, future.done, 30.0), f"no reply for {name}"
+                (result,) = future.result().results
+                assert not result.successful and result.reason.strip(), f"{name} = {value!r}"
+            assert snapshot(node) == before and node.config is config
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            caller.destroy_node()
+            node.destroy_node()
