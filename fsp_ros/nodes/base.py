@@ -141,8 +141,11 @@ class FspNode(Node, Generic[Config]):
         suppressed = self._suppressed.pop(kind, 0)
         suffix = f" ({suppressed} more like it since the last report)" if suppressed else ""
         self._last_warned[kind] = now
-        log = self.get_logger().error if error else self.get_logger().warning
-        log(text + suffix)
+        # One call site per severity: rclpy refuses a call site whose severity changes.
+        if error:
+            self.get_logger().error(text + suffix)
+        else:
+            self.get_logger().warning(text + suffix)
 
     # -- diagnostics ------------------------------------------------------------------------------
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
