@@ -80,14 +80,18 @@ class ForwardSolution:
     iterations: IntArray  # (N,) Newton + fallback iterations spent
     residual: FloatArray  # (N,) max_i |ℓ_i(pose) - ℓ_i,measured|, m (inf for invalid input)
     status: IntArray  # (N,) FkStatus values
-    jacobian: FloatArray  # (N, 6, 6) pose Jacobian dℓ/dx at the result
     measured: FloatArray  # (N, 6) the leg lengths asked for, m
     method: str
     tolerance: float  # m
-    stroke: tuple[float, float]  # (min_length, max_length) of the platform, m
+    platform: Platform
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
+
+    @cached_property
+    def jacobian(self) -> FloatArray:
+        """``(N, 6, 6)`` pose Jacobian dℓ/dx at the result (computed on first use)."""
+        return residual_and_jacobian(self.platform, self.poses)[1]
 
     @cached_property
     def condition(self) -> FloatArray:
@@ -122,7 +126,7 @@ class ForwardSolution:
                 return f"invalid input: leg {leg + 1} length is {float(lengths[leg])} (must be finite and > 0 m)"
             return "invalid input: the initial pose is not finite"
         if status is FkStatus.OUTSIDE_STROKE:
-            low, high = self.stroke
+            low, high = self.platform.min_length, self.platform.max_length
             leg = int(np.argmax(np.maximum(low - lengths, lengths - high)))
             return (
                 f"leg {leg + 1} length {lengths[leg]:.9g} m is outside the stroke [{low}, {high}] m, "
@@ -149,7 +153,10 @@ class ForwardSolution:
         )
 
 
-def _legs(platform: Platform, poses: FloatArray) -> tuple[list[FloatArray], list[FloatArray], FloatArray]:
+_Legs = tuple[list[FloatArray], list[FloatArray], FloatArray]
+
+
+def _legs(platform: Platform, poses: FloatArray) -> _Legs:
     """Components ``[x, y, z]`` of ``R b_i`` and of ``l_i = p + R b_i - a_i``, each ``(N, 6)``, and
     the lengths ``(N, 6)`` (m). Component-wise arrays keep every operation contiguous."""
     roll, pitch, yaw = poses[:, 3:4], poses[:, 4:5], poses[:, 5:6]
@@ -181,16 +188,19 @@ def residual_and_jacobian(
     Row i is ``[u_iᵀ, ((R b_i) × u_i)ᵀ E(rpy)]``; E has columns ``[cy cp, sy cp, -sp]``,
     ``[-sy, cy, 0]`` and ``[0, 0, 1]``.
     """
-    (rx, ry, rz), legs, lengths = _legs(platform, poses)
+    parts = _legs(platform, poses)
+    return parts[2], _jacobian(parts, poses)
+
+
+def _jacobian(parts: _Legs, poses: FloatArray) -> FloatArray:
+    """Pose Jacobian ``(N, 6, 6)`` from the output of :func:`_legs` at ``poses``."""
+    (rx, ry, rz), legs, lengths = parts
     inverse = 1.0 / lengths
     ux, uy, uz = legs[0] * inverse, legs[1] * inverse, legs[2] * inverse
     mx, my, mz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
     pitch, yaw = poses[:, 4:5], poses[:, 5:6]
     cp, sp, cy, sy = np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    jacobian = np.stack(
-        [ux, uy, uz, (mx * cy + my * sy) * cp - mz * sp, my * cy - mx * sy, mz], axis=-1
-    )
-    return lengths, jacobian
+    return np.stack([ux, uy, uz, (mx * cy + my * sy) * cp - mz * sp, my * cy - mx * sy, mz], axis=-1)
 
 
 def pose_jacobian(platform: Platform, poses: ArrayLike) -> FloatArray:
@@ -229,18 +239,20 @@ class _Search:
     best: FloatArray  # (N, 6) best iterate so far
     best_residual: FloatArray  # (N,) its max |r|
     best_errors: FloatArray  # (N, 6) its r = ℓ(x) - ℓ_measured
-    best_jacobian: FloatArray  # (N, 6, 6) pose Jacobian there
+    jacobian: FloatArray  # (N, 6, 6) the last pose Jacobian a step was taken with
+    linearised: BoolArray  # (N,) whether ``jacobian`` has been set
     iterations: IntArray  # (N,)
 
-    def record(
-        self, index: NDArray[np.intp], poses: FloatArray, errors: FloatArray, jacobian: FloatArray
-    ) -> None:
+    def record(self, index: NDArray[np.intp], poses: FloatArray, errors: FloatArray) -> None:
         residual = _max_abs(errors)
         better = residual < self.best_residual[index]
         self.best[index[better]] = poses[better]
         self.best_residual[index[better]] = residual[better]
         self.best_errors[index[better]] = errors[better]
-        self.best_jacobian[index[better]] = jacobian[better]
+
+    def linearise(self, index: NDArray[np.intp], jacobian: FloatArray) -> None:
+        self.jacobian[index] = jacobian
+        self.linearised[index] = True
 
 
 def _newton(
@@ -249,17 +261,22 @@ def _newton(
     """Undamped Newton steps on the ``active`` poses, starting from ``search.best``."""
     poses = search.best[active].copy()
     for iteration in range(max_iterations + 1):
-        lengths, jacobian = residual_and_jacobian(platform, poses)
-        residual = lengths - search.target[active]
+        legs = _legs(platform, poses)
+        residual = legs[2] - search.target[active]
         size = _max_abs(residual)
         finite = np.isfinite(size)
-        search.record(active[finite], poses[finite], residual[finite], jacobian[finite])
+        search.record(active[finite], poses[finite], residual[finite])
         search.iterations[active] = iteration
         keep = finite & (size > tolerance)
         if iteration == max_iterations or not np.any(keep):
             return
-        active, poses = active[keep], poses[keep]
-        poses = poses - _safe_solve(jacobian[keep], residual[keep])
+        # The Jacobian only where a step follows: converged iterates never need one.
+        if not np.all(keep):
+            active, poses, residual = active[keep], poses[keep], residual[keep]
+            legs = ([c[keep] for c in legs[0]], [c[keep] for c in legs[1]], legs[2][keep])
+        jacobian = _jacobian(legs, poses)
+        search.linearise(active, jacobian)
+        poses = poses - _safe_solve(jacobian, residual)
 
 
 def _levenberg_marquardt(
@@ -286,7 +303,8 @@ def _levenberg_marquardt(
         damping = np.where(accept, np.maximum(damping * 0.1, 1e-12), damping * 10.0)
         search.iterations[active] += 1
         size = _max_abs(residual)
-        search.record(active, poses, residual, jacobian)
+        search.record(active, poses, residual)
+        search.linearise(active, jacobian)
         keep = (size > tolerance) & (damping < 1e16)
         if not np.any(keep):
             return
@@ -298,15 +316,18 @@ def _polish(platform: Platform, search: _Search, converged: NDArray[np.intp]) ->
     """One more Newton step on converged poses above round-off, kept where it lowers the residual.
 
     Quadratic convergence takes a residual just below the tolerance to round-off in one step, so
-    results are as accurate as float64 allows. The Jacobian kept is the one of the previous
-    iterate (the pose moved by less than the tolerance, well below its resolution).
+    results are as accurate as float64 allows. The step reuses the Jacobian of the last Newton step
+    (an iterate at most one step away): the contraction stays quadratic-small.
     """
     if converged.size == 0:
         return
     poses = search.best[converged]
-    trial = poses - _safe_solve(search.best_jacobian[converged], search.best_errors[converged])
+    missing = converged[~search.linearised[converged]]
+    if missing.size:
+        search.linearise(missing, residual_and_jacobian(platform, search.best[missing])[1])
+    trial = poses - _safe_solve(search.jacobian[converged], search.best_errors[converged])
     errors = leg_lengths_of(platform, trial) - search.target[converged]
-    search.record(converged, trial, errors, search.best_jacobian[converged])
+    search.record(converged, trial, errors)
     search.iterations[converged] += 1
 
 
@@ -369,7 +390,8 @@ def solve_forward(
         best=start.copy(),
         best_residual=np.full(count, np.inf),
         best_errors=np.zeros((count, 6)),
-        best_jacobian=np.tile(np.eye(6), (count, 1, 1)),
+        jacobian=np.empty((count, 6, 6)),
+        linearised=np.zeros(count, dtype=bool),
         iterations=np.zeros(count, dtype=np.int64),
     )
     index = np.flatnonzero(valid)
@@ -384,17 +406,13 @@ def solve_forward(
         _polish(platform, search, index[(residual <= tolerance) & (residual > ROUND_OFF)])
     poses = _wrap_angles(search.best)
     residual = np.where(valid, search.best_residual, np.inf)
-    jacobian = search.best_jacobian
-    invalid = np.flatnonzero(~valid)
-    if invalid.size:
-        jacobian[invalid] = residual_and_jacobian(platform, poses[invalid])[1]
     inside = np.all((target >= platform.min_length) & (target <= platform.max_length), axis=1)
     converged = valid & inside & (residual <= tolerance)
     status = np.full(count, int(FkStatus.MAX_ITERATIONS), dtype=np.int64)
     # The trap is a failure of the iteration; network estimates alone are not classified.
     failed = np.flatnonzero(~converged) if method not in ("lm", "bp") else np.empty(0, dtype=np.intp)
     if failed.size:
-        condition = condition_number(jacobian[failed])
+        condition = condition_number(residual_and_jacobian(platform, poses[failed])[1])
         trapped = (condition > TRAP_CONDITION) & (condition < SINGULAR_CONDITION)
         status[failed[trapped]] = int(FkStatus.MATRIX_TRAP)
     status[converged] = int(FkStatus.CONVERGED)
@@ -406,11 +424,10 @@ def solve_forward(
         iterations=np.where(valid, search.iterations, 0),
         residual=residual,
         status=status,
-        jacobian=jacobian,
         measured=target,
         method=method,
         tolerance=float(tolerance),
-        stroke=(platform.min_length, platform.max_length),
+        platform=platform,
     )
 
 
