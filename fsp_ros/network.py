@@ -135,8 +135,14 @@ class FkNetwork:
         """
         source = Path(path)
         if not source.is_file():
-            raise ModelFileError(f"model file {source} does not exist")
+            raise ModelFileError(f"model file {source} does not exist (or is not a file)")
         try:
+            if not zipfile.is_zipfile(source):
+                with open(source, "rb") as handle:
+                    pickled = handle.read(1) == b"\x80"  # the pickle protocol marker
+                if pickled:
+                    raise ModelFileError(f"model file {source} contains pickled data; refusing to load it")
+                raise ModelFileError(f"model file {source} is corrupt or not a model (not an .npz archive)")
             with np.load(source, allow_pickle=False) as archive:
                 arrays = {name: archive[name] for name in archive.files}
         except ValueError as error:

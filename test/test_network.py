@@ -4,6 +4,7 @@ targets of the issue, the hybrid solver with a network, and safe model files."""
 from __future__ import annotations
 
 import math
+import pickle
 import zipfile
 
 import numpy as np
@@ -245,6 +246,14 @@ def test_model_file_errors_are_clear(tmp_path, platform, trained):
     np.savez(not_finite, **{**arrays, "hidden_bias": np.full(30, np.nan)})
     with pytest.raises(ModelFileError, match="finite"):
         FkNetwork.load(not_finite, platform)
+    bare_array = tmp_path / "bare.npy"
+    np.save(bare_array, np.zeros(3))
+    with pytest.raises(ModelFileError, match="not an .npz"):
+        FkNetwork.load(bare_array, platform)
+    raw_pickle = tmp_path / "raw.npz"
+    raw_pickle.write_bytes(pickle.dumps({"hidden_weights": [1.0]}))
+    with pytest.raises(ModelFileError, match="pickled"):
+        FkNetwork.load(raw_pickle, platform)
     other = platform.replace(home_height=platform.home_height + 0.001)
     with pytest.raises(ModelFileError, match="another platform"):
         FkNetwork.load(good, other)
