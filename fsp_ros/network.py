@@ -175,10 +175,17 @@ def _network_from_arrays(source: Path, arrays: dict[str, np.ndarray]) -> FkNetwo
     missing = [name for name in required if name not in arrays]
     if missing:
         raise corrupt(f"missing {', '.join(missing)}")
-    if arrays["format"].dtype.kind != "U" or str(arrays["format"]) != MODEL_FORMAT:
+    raw = [name for name in required if not isinstance(arrays[name], np.ndarray)]
+    if raw:
+        raise corrupt(f"{', '.join(raw)} not stored as arrays")
+    for name in ("format", "platform_digest", "method"):
+        if arrays[name].dtype.kind != "U" or arrays[name].shape != ():
+            raise corrupt(f"{name} must be a text scalar")
+    if str(arrays["format"]) != MODEL_FORMAT:
         raise corrupt(f"not a {MODEL_FORMAT} file")
-    if arrays["version"].shape != () or int(arrays["version"]) != MODEL_VERSION:
-        raise corrupt(f"unsupported version {arrays['version']!r} (expected {MODEL_VERSION})")
+    version = arrays["version"]
+    if version.dtype.kind not in "iu" or version.shape != () or int(version) != MODEL_VERSION:
+        raise corrupt(f"unsupported version {version!r} (expected integer {MODEL_VERSION})")
     numeric = {}
     for name in required[2:11]:
         value = arrays[name]
