@@ -46,14 +46,6 @@ class Workspace:
         if self.angle >= math.pi / 2:
             raise ConfigError(f"workspace angle half-width must be below pi/2 rad, got {self.angle!r}")
 
-    def lower(self, platform: Platform) -> FloatArray:
-        """Lowest corner of the box ``(6,)`` (m, rad)."""
-        return self.centre(platform) - self.half_widths
-
-    def upper(self, platform: Platform) -> FloatArray:
-        """Highest corner of the box ``(6,)`` (m, rad)."""
-        return self.centre(platform) + self.half_widths
-
     @property
     def half_widths(self) -> FloatArray:
         """``(6,)`` half-widths [position ×3, angle ×3] (m, rad)."""
