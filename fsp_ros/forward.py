@@ -45,8 +45,9 @@ IntArray = NDArray[np.int64]
 DEFAULT_TOLERANCE = 1e-12
 #: Newton iterations per solve (the LM fallback of ``hybrid`` has its own budget).
 DEFAULT_MAX_ITERATIONS = 30
-#: Leg residuals (m) below this are round-off of ~0.3 m lengths: no polishing step is taken.
-ROUND_OFF = 1e-15
+#: Leg residuals (m) at or below this are round-off (one ulp of a 0.29 m length is 5.6e-17 m):
+#: converged solves above it take one polishing Newton step.
+ROUND_OFF = 1e-16
 #: Iterations of the damped (LM in pose space) fallback of the hybrid solver.
 FALLBACK_ITERATIONS = 200
 #: A non-converged solve whose Jacobian condition number exceeds this is a matrix trap.
