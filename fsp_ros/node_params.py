@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from fsp_ros.errors import ConfigError
@@ -62,9 +63,20 @@ class Accepted(Generic[Config]):
     config: Config
 
 
+def shipped_parameters_file() -> Path:
+    """The shipped parameters file: ``<prefix>/share/fsp_ros/config`` next to an installed package
+    (found without a sourced environment), else the source tree's."""
+    package = Path(__file__).resolve().parent  # <prefix>/lib/pythonX.Y/site-packages/fsp_ros when installed
+    if len(package.parents) > 3:
+        installed = package.parents[3] / "share" / "fsp_ros" / "config" / "fsp_params.yaml"
+        if installed.is_file():
+            return installed
+    return default_config_path()
+
+
 def shared_defaults() -> dict[str, Any]:
     """The ``/**`` values of the shipped parameters file (flat dotted names)."""
-    return load_parameters_file(default_config_path())
+    return load_parameters_file(shipped_parameters_file())
 
 
 def platform_specs(read_only: bool = False) -> list[ParameterSpec]:
