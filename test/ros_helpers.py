@@ -5,24 +5,31 @@
 - :func:`spin_until`: spin an executor until a condition holds, with a timeout.
 - :class:`NodeProcess`: a node started from the colcon install (``install/fsp_ros/lib/fsp_ros``,
   built by ``make build``) in its own process, stopped by signal, with its output kept.
+- :class:`Probe`: the test's own node talking to node processes (inputs, outputs, statuses).
 - :func:`socket_summary`: what sockets a process holds, read from ``/proc``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from domain_coordinator import domain_id
+from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
-from rclpy.executors import Executor
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 INSTALL = REPOSITORY / "install"
@@ -73,6 +80,29 @@ def spin_for(executor: Executor, seconds: float, step: float = 0.01) -> None:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=step)
+
+
+def shipped_parameters_file() -> Path:
+    """The parameters YAML of the install (what ``ros2 run ... --params-file`` would be given)."""
+    path = INSTALL / "fsp_ros" / "share" / "fsp_ros" / "config" / "fsp_params.yaml"
+    assert path.is_file(), f"{path.relative_to(REPOSITORY)} is missing: run `make build` first"
+    return path
+
+
+def node_arguments(node: str, workdir: Path, **parameters: object) -> list[str]:
+    """``--params-file`` of the install, then an overlay file with ``parameters`` for ``node``.
+
+    An overlay file, not ``-p``: values in the shipped file's ``/**/<node>`` section are more
+    specific than a ``-p`` override and would win over it.
+    """
+    result = ["--params-file", str(shipped_parameters_file())]
+    if parameters:
+        overlay = workdir / f"{node}_overrides.yaml"
+        lines = [f"/**/{node}:", "  ros__parameters:"]
+        lines += [f"    {name}: {json.dumps(str(value) if isinstance(value, Path) else value)}" for name, value in parameters.items()]
+        overlay.write_text("\n".join(lines) + "\n")
+        result += ["--params-file", str(overlay)]
+    return result
 
 
 def executable(name: str) -> Path:
@@ -156,6 +186,20 @@ class NodeProcess:
                 self.process.kill()
                 self.process.wait(timeout=timeout)
         return int(self.process.returncode)
+
+    def signal(self, signum: int) -> None:
+        """Send ``signum`` once."""
+        assert self.process is not None and self.process.poll() is None, f"{self.name} is not running"
+        self.process.send_signal(signum)
+
+    def wait(self, timeout: float) -> int:
+        """The exit code, waiting up to ``timeout`` s (then SIGKILL, and the test will fail on it)."""
+        assert self.process is not None
+        try:
+            return int(self.process.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise AssertionError(f"{self.name} did not exit within {timeout} s:\n{self.output()}") from None
 
     def kill(self) -> None:
         """SIGKILL, as a crash would end it."""
@@ -269,3 +313,81 @@ def port_classes(entries: list[SocketEntry], domain: int) -> set[tuple[str, str]
             label = f"{entry.port - index} + participant index"
         classes.add((entry.table, label))
     return classes
+
+
+def target_pose(platform_home_height: float, phase: float, stamp: Any, frame_id: str = "fsp_base") -> PoseStamped:
+    """A valid target near home that moves with ``phase`` (rad): ±5 mm, ±1 deg."""
+    message = PoseStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    position = message.pose.position
+    position.x, position.y = 0.005 * math.sin(phase), 0.005 * math.cos(phase)
+    position.z = platform_home_height + 0.002 * math.sin(2 * phase)
+    half_angle = 0.5 * math.radians(1.0) * math.sin(phase)
+    message.pose.orientation.x = math.sin(half_angle)
+    message.pose.orientation.w = math.cos(half_angle)
+    return message
+
+
+@dataclass
+class Received:
+    """Messages of one topic with their arrival times (``time.monotonic()``)."""
+
+    times: list[float] = field(default_factory=list)
+    messages: list[Any] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def after(self, moment: float) -> list[Any]:
+        """Messages (or, if not kept, arrival times) that arrived after ``moment``."""
+        if len(self.messages) != len(self.times):
+            return [time_ for time_ in self.times if time_ > moment]
+        return [message for time_, message in zip(self.times, self.messages) if time_ > moment]
+
+
+class Probe:
+    """The test's own node on the nodes' domain: publishes inputs, records outputs and statuses."""
+
+    def __init__(self, context: Context, name: str = "probe") -> None:
+        self.node = rclpy.create_node(name, context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.statuses: dict[str, list[tuple[float, DiagnosticStatus]]] = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, QoSProfile(depth=100))
+
+    def _on_diagnostics(self, array: DiagnosticArray) -> None:
+        now = time.monotonic()
+        for status in array.status:
+            self.statuses.setdefault(status.name, []).append((now, status))
+
+    def record(self, message_type: type, topic: str, best_effort: bool = False, keep: bool = True) -> Received:
+        """Subscribe ``topic``; the returned record fills as messages arrive."""
+        received = Received()
+        qos = qos_profile_sensor_data if best_effort else QoSProfile(depth=1000)
+
+        def store(message: Any) -> None:
+            received.times.append(time.monotonic())
+            if keep:
+                received.messages.append(message)
+
+        self.node.create_subscription(message_type, topic, store, qos)
+        return received
+
+    def levels_since(self, name: str, moment: float) -> list[tuple[float, int]]:
+        """(arrival time, level) of the statuses named ``name`` that arrived after ``moment``."""
+        return [(t, status.level[0]) for t, status in self.statuses.get(name, []) if t > moment]
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        return spin_until(self.executor, condition, timeout, step=0.005)
+
+    def spin_for(self, seconds: float) -> None:
+        spin_for(self.executor, seconds, step=0.005)
+
+    def wait_for_nodes(self, names: Iterable[str], timeout: float) -> bool:
+        wanted = set(names)
+        return self.spin_until(lambda: wanted <= set(self.node.get_node_names()), timeout)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()

@@ -1,0 +1,313 @@
+"""Faults, with the nodes as separate processes from the colcon install (``make build``).
+
+- ``load_simulator`` killed (SIGKILL) mid-stream and restarted: ``fk_node`` reports STALE within
+  2x its input timeout, ``ik_node`` answers every target meanwhile, and estimates resume within
+  1 s of the restarted simulator being up.
+- ``fk_node`` killed and restarted: it loads the model it cached (no retraining) and publishes its
+  first estimate within 2 s of the restart.
+- A corrupt or foreign model file: ``fk_node`` says so; a bad cache file is retrained and
+  replaced, an explicitly configured bad file stops the node with a one-line reason (exit 2).
+- SIGINT / SIGTERM: every node exits 0 with no traceback, also in the middle of training.
+
+Times are measured with ``time.monotonic()`` in this process, from the moment the signal is sent
+or the process is spawned.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState
+
+from fsp_ros.dataset import Workspace, workspaces_from_parameters
+from fsp_ros.kinematics import leg_lengths
+from fsp_ros.messages import joint_state_message
+from fsp_ros.model_cache import TrainingSettings, cached_model_path
+from fsp_ros.network import FkNetwork, train_lm
+from fsp_ros.platform import Platform, load_parameters_file
+from fsp_ros.rotations import rpy_to_matrix
+
+from ros_helpers import (
+    NODE_NAMES,
+    NodeProcess,
+    Probe,
+    isolated_domain,
+    node_arguments,
+    node_processes,
+    ros_context,
+    shipped_parameters_file,
+    target_pose,
+)
+
+#: fk_node's input timeout in these tests (s) and its diagnostics period (s).
+FK_STALE_TIMEOUT = 0.5
+DIAGNOSTICS_PERIOD = 0.05
+#: Rate of the target / feedback streams the probe publishes (Hz).
+STREAM_RATE = 100.0
+#: Small start-up training, so that a test trains in about a second.
+TRAINING = {"training.samples": 300, "training.hidden": 12, "training.epochs": 40}
+STARTUP_TIMEOUT = 60.0
+STALE, OK = 3, 0
+
+
+def assert_clean_exit(node: NodeProcess, code: int) -> None:
+    output = node.output()
+    assert code == 0, f"{node.name} exited {code}:\n{output}"
+    assert "Traceback" not in output, f"{node.name} printed a traceback:\n{output}"
+
+
+class TargetStream:
+    """Targets published by the probe at STREAM_RATE, stamped with the probe's clock."""
+
+    def __init__(self, probe: Probe, home_height: float) -> None:
+        self.sent: list[int] = []  # stamps in ns
+        self.publisher = probe.node.create_publisher(PoseStamped, "target_pose", 10)
+        self.probe, self.home_height = probe, home_height
+        probe.node.create_timer(1.0 / STREAM_RATE, self.publish)
+
+    def publish(self) -> None:
+        now = self.probe.node.get_clock().now()
+        phase = 2 * math.pi * 0.5 * now.nanoseconds * 1e-9
+        self.publisher.publish(target_pose(self.home_height, phase, now.to_msg()))
+        self.sent.append(now.nanoseconds)
+
+
+def stamp_ns(message: object) -> int:
+    stamp = message.header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path, platform: Platform) -> None:
+    fk_parameters = dict(model_path=fk_model_file, stale_timeout=FK_STALE_TIMEOUT, diagnostics_period=DIAGNOSTICS_PERIOD)
+    with isolated_domain() as domain, ros_context(domain) as context:
+        probe = Probe(context)
+        ik = NodeProcess("ik_node", domain, tmp_path, node_arguments("ik_node", tmp_path))
+        simulator = NodeProcess("load_simulator", domain, tmp_path, node_arguments("load_simulator", tmp_path))
+        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, **fk_parameters))
+        try:
+            with node_processes(ik, simulator, fk):
+                commands = probe.record(JointState, "leg_lengths")
+                estimates = probe.record(PoseStamped, "estimated_pose")
+                wrenches = probe.record(WrenchStamped, "load_wrench", best_effort=True, keep=False)
+                assert probe.wait_for_nodes(["ik_node", "load_simulator", "fk_node"], STARTUP_TIMEOUT), (
+                    ik.output() + simulator.output() + fk.output()
+                )
+                stream = TargetStream(probe, platform.home_height)
+                assert probe.spin_until(lambda: len(estimates) >= 20, 30.0), "no estimates before the fault"
+
+                killed = time.monotonic()
+                sent_before_kill = len(stream.sent)
+                simulator.kill()
+                probe.spin_for(2.5 * FK_STALE_TIMEOUT + 0.5)
+                stale = [t for t, level in probe.levels_since("/fk_node", killed) if level == STALE]
+                outage = list(stream.sent[sent_before_kill:])
+                probe.spin_for(0.2)  # the last targets of the outage get their commands
+                answered = {stamp_ns(message) for message in commands.messages}
+
+                simulator.start()
+                spawned = time.monotonic()
+                # Up = its first load_wrench (the killed one's name lingers in the graph for a while).
+                assert probe.spin_until(lambda: bool(wrenches.after(spawned)), STARTUP_TIMEOUT), simulator.output()
+                up = min(t for t in wrenches.times if t > spawned)
+
+                def recovered() -> bool:
+                    return bool(estimates.after(up)) and any(
+                        level == OK for _, level in probe.levels_since("/fk_node", up)
+                    )
+
+                probe.spin_until(recovered, 10.0)
+                recovery = time.monotonic()
+        finally:
+            probe.close()
+
+    missing = [ns for ns in outage if ns not in answered]
+    resumed = estimates.after(up)
+    facts = {
+        "targets during the outage": len(outage),
+        "of them unanswered by ik_node": len(missing),
+        "fk_node STALE after (s)": round(stale[0] - killed, 3) if stale else None,
+        "restarted simulator up after spawn (s)": round(up - spawned, 3),
+        "estimates resumed after up (s)": round(min(t for t in estimates.times if t > up) - up, 3) if resumed else None,
+        "recovered (estimates and fk_node OK) after up (s)": round(recovery - up, 3) if recovered() else None,
+    }
+    problems = []
+    if not outage or missing:
+        problems.append("ik_node did not answer every target during the outage")
+    if not stale:
+        problems.append("fk_node never reported STALE after its feedback stopped (it has no input timeout)")
+    elif stale[0] - killed > 2 * FK_STALE_TIMEOUT:
+        problems.append(f"STALE later than 2 x {FK_STALE_TIMEOUT} s")
+    if not recovered() or recovery - up > 1.0:
+        problems.append("no full recovery within 1 s of the restarted simulator being up")
+    assert not problems, f"{problems}; measured: {facts}"
+
+
+def feedback_message(platform: Platform, stamp: object) -> JointState:
+    """A valid leg_length_feedback for a pose near home."""
+    pose = np.array([0.002, -0.001, platform.home_height + 0.001, 0.01, -0.005, 0.02])
+    lengths = leg_lengths(platform, pose[:3], rpy_to_matrix(pose[3:]))
+    return joint_state_message(stamp, lengths)
+
+
+class FeedbackStream:
+    """leg_length_feedback published by the probe at STREAM_RATE."""
+
+    def __init__(self, probe: Probe, platform: Platform) -> None:
+        self.publisher = probe.node.create_publisher(JointState, "leg_length_feedback", 10)
+        self.probe, self.platform = probe, platform
+        probe.node.create_timer(1.0 / STREAM_RATE, self.publish)
+
+    def publish(self) -> None:
+        self.publisher.publish(feedback_message(self.platform, self.probe.node.get_clock().now().to_msg()))
+
+
+def cache_files(ros_home: Path) -> list[Path]:
+    return sorted((ros_home / "fsp_ros" / "fk_models").glob("*.npz"))
+
+
+def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platform) -> None:
+    with isolated_domain() as domain, ros_context(domain) as context:
+        probe = Probe(context)
+        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, **TRAINING))
+        try:
+            with node_processes(fk):
+                estimates = probe.record(PoseStamped, "estimated_pose")
+                FeedbackStream(probe, platform)
+                assert probe.spin_until(lambda: len(estimates) > 5, STARTUP_TIMEOUT), fk.output()
+                first_log = fk.output()
+                (cached,) = cache_files(tmp_path / "ros_home")
+                trained_at = cached.stat().st_mtime_ns
+
+                fk.kill()
+                fk.start()
+                spawned = time.monotonic()
+                # Up = its first status (the killed one's name lingers in the graph for a while).
+                assert probe.spin_until(lambda: bool(probe.levels_since("/fk_node", spawned)), STARTUP_TIMEOUT)
+                visible = probe.levels_since("/fk_node", spawned)[0][0] - spawned
+                assert probe.spin_until(lambda: bool(estimates.after(spawned)), STARTUP_TIMEOUT), fk.output()
+                first_estimate = min(t for t in estimates.times if t > spawned) - spawned
+        finally:
+            probe.close()
+    second_log = fk.output()[len(first_log):]
+    assert "training the" in first_log and "cached as" in first_log, first_log
+    assert "loaded from cache" in second_log and "training the" not in second_log, second_log
+    assert cache_files(tmp_path / "ros_home") == [cached] and cached.stat().st_mtime_ns == trained_at
+    assert first_estimate <= 2.0, (
+        f"first estimate {first_estimate:.2f} s after the restart (its first status after {visible:.2f} s)"
+    )
+
+
+def test_fk_node_replaces_a_corrupt_cached_model(
+    tmp_path: Path, platform: Platform, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    shipped = load_parameters_file(shipped_parameters_file())
+    workspace = workspaces_from_parameters(shipped)["nominal"]
+    settings = TrainingSettings(
+        samples=TRAINING["training.samples"], hidden=TRAINING["training.hidden"],
+        epochs=TRAINING["training.epochs"], seed=0, method="lm",
+    )
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "ros_home"))  # where the node will look
+    cache = cached_model_path(platform, workspace, settings)
+    cache.parent.mkdir(parents=True)
+    cache.write_bytes(b"PK\x03\x04 this is not a model")
+    with isolated_domain() as domain, ros_context(domain) as context:
+        probe = Probe(context)
+        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, **TRAINING))
+        try:
+            with node_processes(fk):
+                estimates = probe.record(PoseStamped, "estimated_pose")
+                FeedbackStream(probe, platform)
+                assert probe.spin_until(lambda: len(estimates) > 5, STARTUP_TIMEOUT), fk.output()
+                code = fk.stop(signal.SIGINT)
+        finally:
+            probe.close()
+    log = fk.output()
+    assert "cached model unusable" in log and "corrupt" in log and "training the" in log, log
+    assert_clean_exit(fk, code)
+    FkNetwork.load(cache, platform)  # replaced by a good model
+
+
+def foreign_model(platform: Platform, path: Path) -> Path:
+    """A valid model file, trained for a platform 5 mm taller than ``platform``."""
+    other = platform.replace(home_height=platform.home_height + 0.005)
+    network, _ = train_lm(other, Workspace(0.02, 0.087), samples=100, hidden=4, epochs=5, seed=0)
+    network.save(path)
+    return path
+
+
+@pytest.mark.parametrize("kind", ["foreign", "corrupt", "pickled"])
+def test_fk_node_refuses_a_bad_configured_model_file(tmp_path: Path, platform: Platform, kind: str) -> None:
+    path = tmp_path / "model.npz"
+    marker = tmp_path / "ran"
+    if kind == "foreign":
+        foreign_model(platform, path)
+        expected = "another platform"
+    elif kind == "corrupt":
+        path.write_bytes(b"\x93NUMPY" + np.random.default_rng(0).bytes(4096))  # a broken .npy header
+        expected = "corrupt"
+    else:
+        import pickle
+
+        from test_security import TouchMarker
+
+        path.write_bytes(pickle.dumps(TouchMarker(marker)))
+        expected = "model file"
+    with isolated_domain() as domain:
+        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, model_path=path))
+        with node_processes(fk):
+            deadline = time.monotonic() + STARTUP_TIMEOUT
+            while fk.running() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            code = fk.stop(signal.SIGINT)
+    output = fk.output()
+    assert code == 2, output
+    assert expected in output and str(path) in output, output
+    assert "Traceback" not in output, output
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_every_node_exits_cleanly_on_a_signal(tmp_path: Path, fk_model_file: Path, platform: Platform, signum: int) -> None:
+    with isolated_domain() as domain, ros_context(domain) as context:
+        probe = Probe(context)
+        nodes = [
+            NodeProcess(
+                name, domain, tmp_path,
+                node_arguments(name, tmp_path, **({"model_path": fk_model_file} if name == "fk_node" else {})),
+            )
+            for name in NODE_NAMES
+        ]
+        try:
+            with node_processes(*nodes):
+                assert probe.wait_for_nodes(NODE_NAMES, STARTUP_TIMEOUT), [node.output() for node in nodes]
+                estimates = probe.record(PoseStamped, "estimated_pose")
+                TargetStream(probe, platform.home_height)
+                assert probe.spin_until(lambda: len(estimates) >= 10, 30.0), "the loop is not running"
+                for node in nodes:  # one signal each, as a supervisor sends it
+                    node.signal(signum)
+                codes = [node.wait(timeout=20.0) for node in nodes]
+        finally:
+            probe.close()
+    for node, code in zip(nodes, codes):
+        assert_clean_exit(node, code)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_fk_node_exits_cleanly_when_signalled_during_training(tmp_path: Path, signum: int) -> None:
+    with isolated_domain() as domain:
+        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path))  # full training
+        with node_processes(fk):
+            deadline = time.monotonic() + STARTUP_TIMEOUT
+            while "training epoch" not in fk.output() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert "training epoch" in fk.output(), fk.output()
+            fk.signal(signum)
+            code = fk.wait(timeout=20.0)
+    assert_clean_exit(fk, code)
+    assert not cache_files(tmp_path / "ros_home"), "an interrupted training left a cache file"
