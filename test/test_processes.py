@@ -1,0 +1,105 @@
+"""The four nodes as separate processes from a real colcon install, talking over DDS."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from fsp_ros.kinematics import solve_inverse
+from fsp_ros.messages import stamp_seconds
+from fsp_ros.node_processes import NODE_EXECUTABLES, NodeProcesses, parameters_file
+from ros_harness import (  # noqa: F401 (fixtures)
+    Harness,
+    colcon_install,
+    ros_context,
+    small_model,
+    target_message,
+)
+
+TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
+START = 120.0  # s; four Python processes starting on a loaded 2-core machine
+
+
+def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, small_model, tmp_path) -> None:
+    with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
+        nodes.start("ik_node")
+        nodes.start("load_simulator")
+        nodes.start("fk_node", ["-p", f"model_path:={small_model}"])
+        nodes.start("saturation_monitor")
+        rig = Harness(context)
+        try:
+            estimates = rig.collect(PoseStamped, "estimated_pose")
+            targets = rig.publisher(PoseStamped, "target_pose")
+            seen = {f"/{name}" for name in NODE_EXECUTABLES}
+            assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
+                nodes.exited(), sorted(rig.diagnostics), {n: nodes.log_tail(n) for n in NODE_EXECUTABLES})
+            sent = []
+
+            def answered() -> bool:
+                return any(stamp_seconds(e.header.stamp) in sent for e in estimates)
+
+            for attempt in range(200):
+                sent.append(1000.0 + attempt)
+                targets.publish(target_message(TARGET, sent[-1]))
+                if rig.spin_until(answered, timeout=0.5):
+                    break
+            estimate = next(e for e in estimates if stamp_seconds(e.header.stamp) in sent)
+            p, o = estimate.pose.position, estimate.pose.orientation
+            assert np.linalg.norm(np.array([p.x, p.y, p.z]) - TARGET[:3]) < 1e-9
+            angle = (Rotation.from_quat([o.x, o.y, o.z, o.w]).inv() * Rotation.from_euler("xyz", TARGET[3:])).magnitude()
+            assert angle < 1e-8
+            legs = rig.fresh_status("/saturation_monitor: legs")
+            assert legs.level == b"\x00", legs.message
+        finally:
+            rig.close()
+        pids = {name: process.pid for name, process in nodes.processes.items()}
+        nodes.processes["ik_node"].send_signal(signal.SIGTERM)
+        assert nodes.processes["ik_node"].wait(timeout=30) == 0
+    assert nodes.exit_codes == {name: 0 for name in pids}, {n: nodes.log_tail(n) for n in pids}
+    for pid in pids.values():
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_command_line_overrides_beat_the_parameters_file(platform, colcon_install, tmp_path) -> None:
+    """``-p compensate:=false`` after ``--params-file`` wins over the file's ik_node section."""
+    with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
+        nodes.start("ik_node", ["-p", "compensate:=false"])
+        rig = Harness(context)
+        try:
+            voltages = rig.collect(Float64MultiArray, "pzt_voltage")
+            lengths = rig.collect(JointState, "leg_lengths")
+            targets = rig.publisher(PoseStamped, "target_pose")
+            rig.wait_connected(targets, "pzt_voltage", "leg_lengths", timeout=START)
+            targets.publish(target_message(TARGET, 1.0))
+            assert rig.spin_until(lambda: voltages and lengths)
+        finally:
+            rig.close()
+    assert list(voltages[0].data) == [0.0] * 6
+    rotation = Rotation.from_euler("xyz", TARGET[3:]).as_matrix()
+    np.testing.assert_allclose(lengths[0].position, solve_inverse(platform, TARGET[:3], rotation).lengths, atol=1e-15)
+
+
+def test_executables_run_without_a_sourced_environment(colcon_install) -> None:
+    """Only the install's Python path: a bad parameter ends the node with exit code 2 and a reason."""
+    site = colcon_install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    environment = {"PATH": os.environ.get("PATH", ""), "PYTHONPATH": str(site), "HOME": os.environ.get("HOME", "/tmp"),
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    result = subprocess.run(
+        [str(colcon_install / "lib" / "fsp_ros" / "ik_node"), "--ros-args",
+         "--params-file", str(parameters_file(colcon_install)), "-p", "saturation_policy:=sometimes"],
+        env=environment, capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 2, result.stderr
+    assert "error: saturation_policy must be one of reject, clamp, got 'sometimes'" in result.stderr
+    assert "Traceback" not in result.stderr
