@@ -139,10 +139,10 @@ def run(quick: bool) -> list[dict[str, object]]:
     platform = Platform.from_parameters(parameters)
     workspaces = workspaces_from_parameters(parameters)
     count = 1_000 if quick else 10_000
-    scipy_count = 200 if quick else 10_000
+    scipy_count = 100 if quick else 10_000
     repeats = 3 if quick else 7
-    single_calls = 50 if quick else 300
-    training, networks = _training_rows(platform, workspaces["nominal"], 150 if quick else 1000)
+    single_calls = 30 if quick else 300
+    training, networks = _training_rows(platform, workspaces["nominal"], 100 if quick else 1000)
     rows: list[dict[str, object]] = []
     for offset, name in enumerate(("nominal", "out_of_range")):
         poses = sample_pose_set(platform, workspaces[name], count, np.random.default_rng([7, offset]))
