@@ -7,6 +7,7 @@ builders take numpy values and return the message objects the nodes publish.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -54,20 +55,20 @@ def parse_pose(message: PoseStamped, frame_id: str, quaternion_tolerance: float)
     if message.header.frame_id != frame_id:
         return Rejected("frame_id", f"frame_id is {message.header.frame_id!r}, expected {frame_id!r}")
     point, orientation = message.pose.position, message.pose.orientation
-    position = np.array([point.x, point.y, point.z])
-    quaternion = np.array([orientation.x, orientation.y, orientation.z, orientation.w])
-    if not np.all(np.isfinite(position)):
-        return Rejected("non_finite", f"position is not finite: {position.tolist()}")
-    if not np.all(np.isfinite(quaternion)):
-        return Rejected("non_finite", f"orientation is not finite: {quaternion.tolist()}")
-    norm = float(np.linalg.norm(quaternion))
+    position = (point.x, point.y, point.z)
+    quaternion = (orientation.x, orientation.y, orientation.z, orientation.w)
+    if not all(map(math.isfinite, position)):
+        return Rejected("non_finite", f"position is not finite: {list(position)}")
+    if not all(map(math.isfinite, quaternion)):
+        return Rejected("non_finite", f"orientation is not finite: {list(quaternion)}")
+    norm = math.sqrt(sum(value * value for value in quaternion))
     if not abs(norm - 1.0) <= quaternion_tolerance:
         return Rejected(
             "quaternion",
             f"quaternion norm is {norm:.6g}, not within {quaternion_tolerance:g} of 1",
         )
-    unit = quaternion / norm
-    return Pose(position, unit, quaternion_to_matrix(unit))
+    unit = np.array(quaternion) / norm
+    return Pose(np.array(position), unit, quaternion_to_matrix(unit))
 
 
 def parse_joint_state(
@@ -175,4 +176,4 @@ def all_finite(*arrays: Any) -> bool:
 
 
 def _floats(values: FloatArray) -> list[float]:
-    return [float(value) for value in values]
+    return np.asarray(values, dtype=np.float64).tolist()

@@ -43,15 +43,18 @@ def reach(
     commanded_lengths: ArrayLike,
     disturbance: ArrayLike | None = None,
     initial: ArrayLike | None = None,
+    compression: ArrayLike | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
 ) -> PlantState:
     """Reached poses for commanded lengths ``(N, 6)`` or ``(6,)`` (m) under a disturbance wrench.
 
     ``disturbance`` ``(6,)`` or ``(N, 6)`` (N, N·m, fsp_base axes, about the platform origin) adds
-    to gravity; ``initial`` ``(6,)`` or ``(N, 6)`` is a starting pose guess (default home).
+    to gravity. ``initial`` (pose, ``(6,)`` or ``(N, 6)``, default home) and ``compression``
+    (``(6,)`` or ``(N, 6)`` m, default 0) are starting guesses, e.g. the last reached state: with
+    both close, one forward solve suffices.
     """
     commanded = np.atleast_2d(np.asarray(commanded_lengths, dtype=np.float64))
-    target = commanded.copy()
+    target = commanded if compression is None else commanded - np.asarray(compression, dtype=np.float64)
     guess = initial
     for _ in range(MAX_PLANT_ITERATIONS):
         forward = solve_forward(platform, target, method="newton", initial=guess, tolerance=tolerance)

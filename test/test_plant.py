@@ -102,3 +102,14 @@ def test_feedback_noise_is_seeded_and_has_the_requested_spread(platform) -> None
     many = np.concatenate([feedback_lengths(state, 1e-7, np.random.default_rng(seed)) - exact for seed in range(300)])
     assert np.std(many) == pytest.approx(1e-7, rel=0.05)
     assert abs(np.mean(many)) < 1e-8
+
+
+def test_a_good_compression_guess_gives_the_same_state(platform) -> None:
+    disturbance = LoadProfile(kind="step").wrench(2.0)
+    command = leg_lengths(platform, POSES[:, :3], rpy_to_matrix(POSES[:, 3:]))
+    cold = reach(platform, command, disturbance)
+    warm = reach(platform, command, disturbance, initial=cold.poses, compression=cold.compression * 1.01)
+    assert np.all(warm.converged)
+    # both satisfy ℓ + δ = L to ~1e-14 m; the pose Jacobian (κ ~ 30) spreads that a little
+    np.testing.assert_allclose(warm.poses, cold.poses, atol=5e-13, rtol=0)
+    np.testing.assert_allclose(warm.lengths + warm.compression, command, atol=1e-13, rtol=0)

@@ -22,7 +22,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.kinematics import check_limits, condition_number, solve_inverse
+from fsp_ros.kinematics import check_limits, solve_inverse
 from fsp_ros.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
     Rejected,
@@ -150,7 +150,8 @@ class IkNode(FspNode[IkConfig]):
         solution = solve_inverse(
             platform, pose.position, pose.rotation, self.current_disturbance(), compensate=config.compensate
         )
-        kappa = float(condition_number(solution.jacobian))
+        singular_values = np.linalg.svd(solution.jacobian, compute_uv=False)
+        kappa = float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0 else math.inf
         if not (kappa <= config.max_condition and np.all(np.isfinite(solution.forces))):
             self.reject("target_pose", Rejected(
                 "singular",

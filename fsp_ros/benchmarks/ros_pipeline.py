@@ -1,0 +1,255 @@
+"""ROS pipeline: ik_node latency in one process, the 1 kHz target stream, the closed loop across processes.
+
+Latency is receipt time minus the target's stamp (one machine clock), ping-pong: one target in
+flight at a time. Peers in the same run: an echo node that answers a target with a JointState and
+does no kinematics (the cost of rclpy and DDS alone), the probe's own reception of the 1 kHz
+stream (what DDS delivers to a second subscriber), and ik_node's latency as a process for the
+closed loop. The processes are the installed executables (``make build``) with the shipped
+parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
+(trained first if absent; a small one in quick mode).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from domain_coordinator import domain_id
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from fsp_ros.dataset import workspaces_from_parameters
+from fsp_ros.messages import joint_state_message, pose_message, stamp_seconds
+from fsp_ros.model_cache import TrainingSettings, cached_model_path, prepare_model, train
+from fsp_ros.node_params import shipped_parameters_file
+from fsp_ros.node_processes import NodeProcesses, find_install_prefix
+from fsp_ros.nodes.ik_node import IkNode
+from fsp_ros.platform import load_parameters_file, load_platform
+from fsp_ros.rotations import rpy_to_quaternion
+
+TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz stream, closed loop across processes"
+
+#: A workspace pose (m, rad) every target uses.
+TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
+STREAM_RATE = 1000.0  # Hz
+
+
+class EchoNode(Node):
+    """Answers every target with a JointState of zeros carrying its stamp (no kinematics)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("echo_node", **kwargs)
+        self.publisher = self.create_publisher(JointState, "leg_lengths", 10)
+        self.create_subscription(PoseStamped, "target_pose", self.on_target, 10)
+
+    def on_target(self, message: PoseStamped) -> None:
+        self.publisher.publish(joint_state_message(message.header.stamp, np.zeros(6), np.zeros(6)))
+
+
+class Probe:
+    """Publishes targets, records when answers with each stamp arrive (node clock, s)."""
+
+    def __init__(self, context: Context, answer_type: type, answer_topic: str) -> None:
+        self.node = Node("bench_probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.publisher = self.node.create_publisher(PoseStamped, "target_pose", 10)
+        self.arrivals: dict[float, float] = {}
+        self.echoes = 0
+        self.node.create_subscription(answer_type, answer_topic, self.on_answer, 10)
+        self.quaternion = rpy_to_quaternion(TARGET[3:])
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def on_answer(self, message: Any) -> None:
+        self.arrivals[stamp_seconds(message.header.stamp)] = self.now()
+
+    def send(self) -> float:
+        """Publish one target stamped now; its stamp."""
+        message = pose_message(self.node.get_clock().now().to_msg(), "fsp_base", TARGET[:3], self.quaternion)
+        self.publisher.publish(message)
+        return stamp_seconds(message.header.stamp)
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.001)
+        return True
+
+    def ping_pong(self, count: int, timeout: float = 5.0) -> np.ndarray:
+        """Latencies (s) of ``count`` targets sent one at a time (a warm-up target first)."""
+        assert self.spin_until(lambda: self.publisher.get_subscription_count() > 0, 60.0), "no subscriber"
+        latencies = []
+        for index in range(count + 1):
+            sent = self.send()
+            if not self.spin_until(lambda: sent in self.arrivals, timeout):
+                # lost (best-effort hop) or the pipeline is still starting: the next target retries
+                continue
+            if index:
+                latencies.append(self.arrivals[sent] - sent)
+        return np.array(latencies)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
+def _latency_row(name: str, latencies: np.ndarray, sent: int, peer: float | None) -> dict[str, object]:
+    p50 = float(np.median(latencies)) if latencies.size else float("nan")
+    row: dict[str, object] = {
+        "case": name,
+        "answered": f"{latencies.size}/{sent}",
+        "p50 (ms)": p50 * 1e3,
+        "p99 (ms)": float(np.percentile(latencies, 99)) * 1e3 if latencies.size else float("nan"),
+        "max (ms)": float(np.max(latencies)) * 1e3 if latencies.size else float("nan"),
+    }
+    if peer is not None:
+        row["p50 / peer"] = p50 / peer
+    return row
+
+
+def in_process_rows(count: int) -> list[dict[str, object]]:
+    """ik_node and the probe in one process and one executor, against the echo node."""
+    rows = []
+    medians: dict[str, float] = {}
+    for name, factory in (("echo node, one process (peer)", EchoNode), ("ik_node, one process", IkNode)):
+        with domain_id() as domain:
+            context = Context()
+            rclpy.init(context=context, domain_id=domain)
+            try:
+                probe = Probe(context, JointState, "leg_lengths")
+                node = factory(context=context)
+                probe.executor.add_node(node)
+                latencies = probe.ping_pong(count)
+                probe.close()
+                node.destroy_node()
+            finally:
+                rclpy.try_shutdown(context=context)
+        medians[name] = float(np.median(latencies))
+        peer = medians["echo node, one process (peer)"] if "ik_node" in name else None
+        rows.append(_latency_row(name + ": target -> leg_lengths", latencies, count, peer))
+    return rows
+
+
+def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
+    """A 1 kHz target stream into the ik_node process; drops counted against the probe's own copy."""
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+        nodes.start("ik_node")
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            probe = Probe(context, JointState, "leg_lengths")
+            loopback: list[float] = []
+            probe.node.create_subscription(
+                PoseStamped, "target_pose", lambda m: loopback.append(stamp_seconds(m.header.stamp)), 10
+            )
+            probe.ping_pong(5, timeout=60.0)  # the node is up and matched
+            probe.arrivals.clear()
+            total = int(seconds * STREAM_RATE)
+            stamps: list[float] = []
+            behind = [0.0]
+
+            def sender() -> None:
+                start = time.perf_counter()
+                for index in range(total):
+                    due = start + index / STREAM_RATE
+                    delay = due - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                    else:
+                        behind[0] = max(behind[0], -delay)
+                    stamps.append(probe.send())
+
+            thread = threading.Thread(target=sender)
+            begin = time.perf_counter()
+            thread.start()
+            while thread.is_alive():
+                probe.executor.spin_once(timeout_sec=0.001)
+            send_time = time.perf_counter() - begin
+            wanted = set(stamps)
+            probe.spin_until(lambda: wanted <= probe.arrivals.keys() and len(loopback) >= total, 5.0)
+            received = len(wanted & probe.arrivals.keys())
+            seen = len(wanted & set(loopback))
+            probe.close()
+        finally:
+            rclpy.try_shutdown(context=context)
+    rate = total / send_time
+    return [
+        {"case": "1 kHz stream: probe's own copy of target_pose (peer)", "sent": total,
+         "received": seen, "drops": total - seen, "rate (Hz)": rate},
+        {"case": "1 kHz stream: leg_lengths from the ik_node process", "sent": total,
+         "received": received, "drops": total - received, "rate (Hz)": rate,
+         "sender max lag (ms)": behind[0] * 1e3},
+    ]
+
+
+def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path) -> list[dict[str, object]]:
+    """ik_node alone as a process, then the full loop of processes, target -> estimated_pose."""
+    rows = []
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+        nodes.start("ik_node")
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            probe = Probe(context, JointState, "leg_lengths")
+            probe.ping_pong(3, timeout=60.0)
+            ik_latencies = probe.ping_pong(count)
+            probe.close()
+        finally:
+            rclpy.try_shutdown(context=context)
+    peer = float(np.median(ik_latencies))
+    rows.append(_latency_row("ik_node process: target -> leg_lengths (peer)", ik_latencies, count, None))
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+        nodes.start("ik_node")
+        nodes.start("load_simulator")
+        nodes.start("fk_node", ["-p", "method:=hybrid", "-p", f"model_path:={model_path}"])
+        nodes.start("saturation_monitor")
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            probe = Probe(context, PoseStamped, "estimated_pose")
+            assert probe.spin_until(lambda: probe.node.count_publishers("estimated_pose") > 0, 120.0), "fk_node not up"
+            probe.ping_pong(5, timeout=2.0)
+            loop_latencies = probe.ping_pong(count)
+            probe.close()
+        finally:
+            rclpy.try_shutdown(context=context)
+    rows.append(_latency_row("4 processes: target -> estimated_pose", loop_latencies, count, peer))
+    return rows
+
+
+def _model(quick: bool, directory: Path) -> Path:
+    """The hybrid method's network: the cached one of the shipped settings, or a small one."""
+    platform = load_platform(shipped_parameters_file())
+    workspace = workspaces_from_parameters(load_parameters_file(shipped_parameters_file()))["nominal"]
+    settings = TrainingSettings(samples=300, hidden=12, epochs=40) if quick else TrainingSettings()
+    if quick:
+        path = directory / "fk_quick.npz"
+        train(platform, workspace, settings)[0].save(path)
+        return path
+    prepare_model(platform, workspace, settings)
+    return cached_model_path(platform, workspace, settings)
+
+
+def run(quick: bool) -> list[dict[str, object]]:
+    prefix = find_install_prefix()
+    count = 200 if quick else 2000
+    with tempfile.TemporaryDirectory(prefix="fsp_bench_") as scratch:
+        directory = Path(scratch)
+        model = _model(quick, directory)
+        rows = in_process_rows(count)
+        rows += stream_rows(prefix, 2.0 if quick else 10.0, directory / "logs")
+        rows += process_rows(prefix, count // 2, model, directory / "logs")
+    return rows
