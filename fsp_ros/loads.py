@@ -65,7 +65,7 @@ class LoadProfile:
             raise ConfigError(f"profile.direction must be a non-zero vector, got {list(self.direction)}")
         object.__setattr__(self, "direction", tuple((direction / norm).tolist()))
         object.__setattr__(
-            self, "application_point", tuple(_vector3("application_point", self.application_point))
+            self, "application_point", tuple(_vector3("application_point", self.application_point).tolist())
         )
         for name in ("step_force", "step_time", "sine_amplitude", "mass_change", "mass_change_time"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
