@@ -200,6 +200,11 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy's signal handler shuts the context down from another thread; a wait or a publish
+        # in flight then fails with RCLError. That is the requested shutdown, not a failure.
+        if rclpy.ok():
+            raise
     except (FspError, ParameterException) as error:
         print(f"error: {error}", file=sys.stderr)
         return START_FAILURE
