@@ -285,32 +285,27 @@ def socket_summary(pid: int) -> list[SocketEntry]:
     return [*found.values(), *unlisted]
 
 
-def participant_index(entries: list[SocketEntry], domain: int) -> int | None:
-    """The RTPS participant index of a process, from its metatraffic unicast port (7410 + 250 d + 2 i)."""
-    base = 7400 + 250 * domain + 10
-    ports = sorted(
-        entry.port for entry in entries
-        if entry.port is not None and entry.table.startswith("udp") and entry.port >= base
-        and (entry.port - base) % 2 == 0 and entry.port < 7400 + 250 * (domain + 1)
-    )
-    return (ports[0] - base) // 2 if ports else None
+#: Fast DDS also binds one UDP port per process from 7000 up, the first free one on the host
+#: (shared by every domain, so its number depends on what else runs).
+FAST_DDS_HOST_PORTS = range(7000, 7400)
 
 
 def port_classes(entries: list[SocketEntry], domain: int) -> set[tuple[str, str]]:
-    """(table, class) of each socket: inet ports as ``dds`` (the domain's RTPS ports), ``ephemeral``,
-    or the port number less the participant index (Fast DDS also binds 7000 + that index); others ``-``."""
+    """(table, class) of each socket: inet ports as ``dds`` (the domain's RTPS ports), ``host``
+    (:data:`FAST_DDS_HOST_PORTS`), ``ephemeral``, or the port number; others ``-``."""
     low, high = (int(value) for value in Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split())
-    index = participant_index(entries, domain) or 0
     classes = set()
     for entry in entries:
         if entry.port is None:
             label = "-"
         elif 7400 + 250 * domain <= entry.port < 7400 + 250 * (domain + 1):
             label = "dds"
+        elif entry.port in FAST_DDS_HOST_PORTS:
+            label = "host"
         elif low <= entry.port <= high:
             label = "ephemeral"
         else:
-            label = f"{entry.port - index} + participant index"
+            label = str(entry.port)
         classes.add((entry.table, label))
     return classes
 
