@@ -21,10 +21,6 @@ from fsp_ros.errors import ConfigError, ModelFileError
 from fsp_ros.network import FkNetwork, Progress, TrainingHistory, train_bp, train_lm
 from fsp_ros.platform import Platform
 
-#: Training method of the network each forward-kinematics method uses (None: no network).
-NETWORK_OF_METHOD: dict[str, str | None] = {"hybrid": "lm", "lm": "lm", "bp": "bp", "newton": None}
-
-
 @dataclass(frozen=True)
 class TrainingSettings:
     """How a network is trained: data-set size, hidden units, epochs, seed, method ("lm"/"bp")."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
@@ -14,7 +16,7 @@ from fsp_ros.kinematics import leg_lengths
 from fsp_ros.messages import LEG_NAMES, stamp_seconds
 from fsp_ros.model_cache import cache_directory
 from fsp_ros.nodes.fk_node import FkNode
-from ros_harness import harness, overrides, small_model, stamp, status_values  # noqa: F401 (fixture)
+from ros_harness import harness, overrides, ros_context, small_model, stamp, status_values  # noqa: F401
 
 POSES = np.array([
     [0.012, -0.008, 0.281, 0.03, -0.05, 0.07],
@@ -39,6 +41,8 @@ class FkRig:
     def __init__(self, rig, **parameters) -> None:
         self.rig = rig
         self.node = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(diagnostics_period=0.1, **parameters)))
+        assert rig.spin_until(lambda: self.node.started or self.node.fatal_error is not None), "network not ready"
+        assert self.node.fatal_error is None, self.node.fatal_error
         self.feedback = rig.publisher(JointState, "leg_length_feedback", qos_profile_sensor_data)
         self.poses = rig.collect(PoseStamped, "estimated_pose")
         rig.wait_connected(self.feedback, "estimated_pose")
@@ -159,6 +163,31 @@ def test_corrupt_cache_is_retrained(platform, tmp_path, monkeypatch) -> None:
 
 def test_unusable_model_path_stops_the_node(tmp_path) -> None:
     missing = tmp_path / "absent.npz"
+    with ros_context() as (context, _):
+        node = FkNode(context=context, parameter_overrides=overrides(model_path=str(missing)))
+        deadline = time.monotonic() + 60.0
+        while (node.fatal_error is None or context.ok()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.fatal_error is not None and "does not exist" in node.fatal_error
+        assert not context.ok()  # the node shut its context down: its process exits with code 2
+        node.destroy_node()
+
+
+def test_hybrid_answers_while_the_network_is_prepared(platform, tmp_path, monkeypatch) -> None:
+    """Start-up training runs in the background; meanwhile Newton from the last estimate answers."""
+    monkeypatch.setenv("ROS_HOME", str(tmp_path))
     with harness() as rig:
-        with pytest.raises(ModelFileError, match="does not exist"):
-            FkNode(context=rig.context, parameter_overrides=overrides(model_path=str(missing)))
+        node = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(
+            diagnostics_period=0.1, training__samples=2000, training__hidden=30, training__epochs=300)))
+        feedback = rig.publisher(JointState, "leg_length_feedback", qos_profile_sensor_data)
+        poses = rig.collect(PoseStamped, "estimated_pose")
+        rig.wait_connected(feedback, "estimated_pose")
+        message = _feedback(_lengths(platform, POSES[0]), 5.0)
+        for _ in range(100):
+            feedback.publish(message)
+            if rig.spin_until(lambda: bool(poses), timeout=0.2):
+                break
+        assert not node.started, "training finished before the first answer: nothing was tested"
+        _check_pose(poses[0], POSES[0], 1e-12)
+        status = rig.fresh_status("/fk_node")
+        assert "being prepared" in status.message

@@ -36,6 +36,7 @@ class Loop:
         self.ik = rig.add(IkNode(context=rig.context, parameter_overrides=sim_time() + overrides(compensate=compensate)))
         self.sim = rig.add(LoadSimulator(context=rig.context, parameter_overrides=sim_time() + overrides(profile__kind=profile)))
         self.fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(method="hybrid", model_path=model_path)))
+        assert rig.spin_until(lambda: self.fk.started), "fk_node's network did not load"
         self.clock = rig.publisher(Clock, "/clock")
         self.targets = rig.publisher(PoseStamped, "target_pose")
         self.wrenches = rig.collect(WrenchStamped, "load_wrench", qos_profile_sensor_data)

@@ -124,6 +124,7 @@ def test_invalid_changes_are_rejected_with_a_reason(node_class, name, value, rea
 def test_fk_method_changes_follow_the_network(platform, small_model) -> None:
     with harness() as rig:
         fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(model_path=str(small_model))))
+        assert rig.spin_until(lambda: fk.started)
         assert fk.set_parameters([Parameter("method", value="lm")])[0].successful
         moved = platform.platform_hinges.copy()
         moved[:, 2] += 1e-3

@@ -92,6 +92,7 @@ class FspNode(Node, Generic[Config]):
             raise ConfigError(problem)
         self.config: Config = self.build_config(values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.fatal_error: str | None = None
         self.rejections: Counter[str] = Counter()
         self.last_rejection = ""
         self._reported_rejections = 0
@@ -122,6 +123,12 @@ class FspNode(Node, Generic[Config]):
             return SetParametersResult(successful=True)
         self.get_logger().warning(f"parameter change rejected ({', '.join(sorted(changes))}): {verdict}")
         return SetParametersResult(successful=False, reason=verdict)
+
+    def fail(self, reason: str) -> None:
+        """Stop the node from any thread: log ``reason``; :func:`run` then exits with code 2."""
+        self.fatal_error = reason
+        self.get_logger().error(reason)
+        self.context.try_shutdown()
 
     # -- rejected input ---------------------------------------------------------------------------
     def reject(self, topic: str, rejected: Rejected) -> None:
@@ -212,4 +219,8 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    failure = getattr(node, "fatal_error", None)
+    if failure:
+        print(f"error: {failure}", file=sys.stderr)
+        return START_FAILURE
     return 0

@@ -5,15 +5,19 @@ effort) and publishes ``estimated_pose`` (geometry_msgs/PoseStamped in ``frame_i
 from the feedback). ``method``: ``hybrid`` (default; LM network guess refined by Newton steps, a
 damped fallback where Newton stalls), ``newton`` (from the last estimate), ``lm`` or ``bp`` (the
 network alone). With ``model_path`` empty the network is trained at start-up from the configured
-nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.model_cache`). A solve that does
-not converge gives no output; its reason is logged (throttled) and counted in the diagnostics.
+nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.model_cache`). The network is
+loaded or trained in the background, so the node answers from its first second: until the network
+is ready, ``hybrid`` starts Newton from the last estimate (or home), ``lm`` and ``bp`` answer
+nothing. A solve that does not converge gives no output; its reason is logged (throttled) and
+counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -22,18 +26,21 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.dataset import workspaces_from_parameters
-from fsp_ros.errors import ConfigError
+from fsp_ros.errors import ConfigError, FspError
 from fsp_ros.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
 from fsp_ros.messages import Rejected, parse_joint_state, pose_message
-from fsp_ros.model_cache import NETWORK_OF_METHOD, TrainingSettings, prepare_model
 from fsp_ros.monitor import Level
-from fsp_ros.network import FkNetwork, Progress
 from fsp_ros.node_params import ParameterSpec, platform_specs, workspace_specs
 from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.platform import Platform
 
+if TYPE_CHECKING:  # the network module loads torch (~2 s): imported in the background thread
+    from fsp_ros.network import FkNetwork, Progress
+
 #: Seconds between two training progress lines in the log.
 PROGRESS_PERIOD = 2.0
+#: Training method of the network each forward-kinematics method uses (None: no network).
+NETWORK_OF_METHOD: dict[str, str | None] = {"hybrid": "lm", "lm": "lm", "bp": "bp", "newton": None}
 
 SPECS = (
     *platform_specs(),
@@ -66,6 +73,10 @@ SPECS = (
     ParameterSpec(
         "max_iterations", DEFAULT_MAX_ITERATIONS, "Newton iterations per solve", bounds=(1, 1000),
     ),
+    ParameterSpec(
+        "stale_timeout", 1.0, "status STALE when no leg_length_feedback arrived for this long (s)",
+        bounds=(1e-3, 3600.0),
+    ),
 )
 
 
@@ -78,6 +89,7 @@ class FkConfig:
     frame_id: str
     tolerance: float  # m, for the solve of the configured method
     max_iterations: int
+    stale_timeout: float  # s
 
 
 class FkNode(FspNode[FkConfig]):
@@ -86,41 +98,68 @@ class FkNode(FspNode[FkConfig]):
     def __init__(self, **kwargs: Any) -> None:
         self.network: FkNetwork | None = None
         self.model_origin = "none (method newton)"
-        self.started = False  # False while the start-up configuration is built
+        self.started = False  # True once the network the method needs is ready
         super().__init__("fk_node", SPECS, **kwargs)
         self.last_pose: np.ndarray | None = None
+        self.last_feedback: float | None = None  # node clock, s
         self.solves = 0
         self.published = 0
         self.last_iterations = 0
         self.last_residual = float("nan")
-        self.network = self.prepare_network(self.parameter_values())
-        self.started = True
         self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
-        self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 10)
+        self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 100)
+        if NETWORK_OF_METHOD[self.config.method] is None:
+            self.ready()
+        else:
+            self.model_origin = "being prepared"
+            self.stopping = threading.Event()
+            self.preparation = threading.Thread(
+                target=self.prepare_network, args=(self.parameter_values(),), name="fk_network", daemon=True
+            )
+            self.preparation.start()
+
+    def destroy_node(self) -> None:
+        """Stop a training still running (it checks between epochs) before the node goes."""
+        preparation = getattr(self, "preparation", None)
+        if preparation is not None and preparation.is_alive():
+            self.stopping.set()
+            preparation.join(timeout=30.0)
+        super().destroy_node()
+
+    def ready(self) -> None:
+        self.started = True
         self.get_logger().info(f"ready: method {self.config.method}, network {self.model_origin}")
 
-    def prepare_network(self, values: dict[str, Any]) -> FkNetwork | None:
-        """Load or train the network the configured method needs (None for newton)."""
-        kind = NETWORK_OF_METHOD[self.config.method]
-        if kind is None:
-            return None
-        settings = TrainingSettings(
-            samples=values["training.samples"], hidden=values["training.hidden"],
-            epochs=values["training.epochs"], seed=values["training.seed"], method=kind,
-        )
-        workspace = workspaces_from_parameters(values)["nominal"]
-        prepared = prepare_model(
-            self.config.platform, workspace, settings, values["model_path"],
-            progress=self._training_progress(), log=self.get_logger().info,
-        )
+    def prepare_network(self, values: dict[str, Any]) -> None:
+        """Load or train the network the configured method needs (in the background thread)."""
+        from fsp_ros.model_cache import TrainingSettings, prepare_model
+
+        kind = NETWORK_OF_METHOD[values["method"]]
+        assert kind is not None
+        try:
+            settings = TrainingSettings(
+                samples=values["training.samples"], hidden=values["training.hidden"],
+                epochs=values["training.epochs"], seed=values["training.seed"], method=kind,
+            )
+            workspace = workspaces_from_parameters(values)["nominal"]
+            prepared = prepare_model(
+                self.config.platform, workspace, settings, values["model_path"],
+                progress=self._training_progress(), log=self.get_logger().info,
+            )
+        except ExternalShutdownException:
+            return  # shut down while training
+        except FspError as error:
+            self.fail(str(error))
+            return
         self.model_origin = prepared.origin
-        return prepared.network
+        self.network = prepared.network
+        self.ready()
 
     def _training_progress(self) -> Progress:
         last = [-PROGRESS_PERIOD]
 
         def report(epoch: int, mu: float, train_mse: float, validation_mse: float) -> None:
-            if not self.context.ok():
+            if self.stopping.is_set() or not self.context.ok():
                 raise ExternalShutdownException()
             now = time.monotonic()
             if now - last[0] >= PROGRESS_PERIOD:
@@ -149,17 +188,24 @@ class FkNode(FspNode[FkConfig]):
                     "use hybrid or newton with a changed geometry"
                 )
         tolerance = values["network_tolerance"] if method in ("lm", "bp") else values["tolerance"]
-        return FkConfig(platform, method, values["frame_id"], tolerance, values["max_iterations"])
+        return FkConfig(
+            platform, method, values["frame_id"], tolerance, values["max_iterations"], values["stale_timeout"]
+        )
 
     def on_feedback(self, message: JointState) -> None:
         arrays = parse_joint_state(message, ("position",))
         if isinstance(arrays, Rejected):
             self.reject("leg_length_feedback", arrays)
             return
+        self.last_feedback = self.seconds_now()
         config = self.config
-        initial = self.last_pose if config.method == "newton" else None
+        network = self.network
+        if network is None and config.method in ("lm", "bp"):
+            self.reject("leg_length_feedback", Rejected("not_ready", "the network is still being prepared"))
+            return
+        initial = self.last_pose if network is None or config.method == "newton" else None
         solution = solve_forward(
-            config.platform, arrays["position"], method=config.method, network=self.network,
+            config.platform, arrays["position"], method=config.method, network=network,
             initial=initial, tolerance=config.tolerance, max_iterations=config.max_iterations,
         )
         self.solves += 1
@@ -184,6 +230,14 @@ class FkNode(FspNode[FkConfig]):
             "last iterations": self.last_iterations,
             "last residual (m)": self.last_residual,
         }
+        if self.last_feedback is None:
+            return Level.STALE, "no leg_length_feedback received yet", values
+        age = self.seconds_now() - self.last_feedback
+        values["feedback age (s)"] = age
+        if age > self.config.stale_timeout:
+            return Level.STALE, f"no leg_length_feedback for {age:.2f} s", values
+        if not self.started:
+            return Level.WARN, "network being prepared: Newton from the last estimate meanwhile", values
         return Level.OK, f"method {self.config.method}", values
 
 

@@ -37,6 +37,8 @@ from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.platform import Platform
 
 SATURATION_POLICIES = ("reject", "clamp")
+#: History depth of the reliable outputs.
+OUTPUT_DEPTH = 100
 
 SPECS = (
     *platform_specs(),
@@ -96,11 +98,12 @@ class IkNode(FspNode[IkConfig]):
         self.published = 0
         self.clamped = 0
         self._reported_clamped = 0
-        reliable = QoSProfile(depth=10)
-        self.leg_publisher = self.create_publisher(JointState, "leg_lengths", reliable)
-        self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", reliable)
-        self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", reliable)
-        self.create_subscription(PoseStamped, "target_pose", self.on_target, reliable)
+        # Outputs keep 100 samples for slow reliable readers (1 s at 100 Hz) before dropping any.
+        outputs = QoSProfile(depth=OUTPUT_DEPTH)
+        self.leg_publisher = self.create_publisher(JointState, "leg_lengths", outputs)
+        self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
+        self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", outputs)
+        self.create_subscription(PoseStamped, "target_pose", self.on_target, QoSProfile(depth=10))
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
 
     def build_config(self, values: dict[str, Any]) -> IkConfig:
