@@ -35,6 +35,7 @@
     tolerance: 1.0e-12          # m, leg residual of a converged solve
     network_tolerance: 1.0e-4   # m, accepted residual of the network alone (lm, bp)
     max_iterations: 30
+    stale_timeout: 1.0          # s without leg_length_feedback -> status STALE
     diagnostics_period: 1.0
     warn_throttle: 1.0
 
