@@ -78,6 +78,12 @@ class TargetStream:
         self.sent.append(now.nanoseconds)
 
 
+def wait_until_ready(probe: Probe, fk: NodeProcess, since: int = 0) -> None:
+    """Spin until fk_node logs that its network is ready (it is loaded or trained in the background)."""
+    ready = probe.spin_until(lambda: "ready: method" in fk.output()[since:], STARTUP_TIMEOUT)
+    assert ready, fk.output()
+
+
 def stamp_ns(message: object) -> int:
     stamp = message.header.stamp
     return stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -99,6 +105,7 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
                     ik.output() + simulator.output() + fk.output()
                 )
                 stream = TargetStream(probe, platform.home_height)
+                wait_until_ready(probe, fk)  # the fault hits the steady state
                 assert probe.spin_until(lambda: len(estimates) >= 20, 30.0), "no estimates before the fault"
 
                 killed = time.monotonic()
@@ -107,8 +114,6 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
                 probe.spin_for(2.5 * FK_STALE_TIMEOUT + 0.5)
                 stale = [t for t, level in probe.levels_since("/fk_node", killed) if level == STALE]
                 outage = list(stream.sent[sent_before_kill:])
-                probe.spin_for(0.2)  # the last targets of the outage get their commands
-                answered = {stamp_ns(message) for message in commands.messages}
 
                 simulator.start()
                 spawned = time.monotonic()
@@ -123,6 +128,7 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
 
                 probe.spin_until(recovered, 10.0)
                 recovery = time.monotonic()
+                answered = {stamp_ns(message) for message in commands.messages}
         finally:
             probe.close()
 
@@ -179,6 +185,7 @@ def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platfo
             with node_processes(fk):
                 estimates = probe.record(PoseStamped, "estimated_pose")
                 FeedbackStream(probe, platform)
+                wait_until_ready(probe, fk)
                 assert probe.spin_until(lambda: len(estimates) > 5, STARTUP_TIMEOUT), fk.output()
                 first_log = fk.output()
                 (cached,) = cache_files(tmp_path / "ros_home")
@@ -192,6 +199,7 @@ def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platfo
                 visible = probe.levels_since("/fk_node", spawned)[0][0] - spawned
                 assert probe.spin_until(lambda: bool(estimates.after(spawned)), STARTUP_TIMEOUT), fk.output()
                 first_estimate = min(t for t in estimates.times if t > spawned) - spawned
+                wait_until_ready(probe, fk, since=len(first_log))
         finally:
             probe.close()
     second_log = fk.output()[len(first_log):]
@@ -223,6 +231,7 @@ def test_fk_node_replaces_a_corrupt_cached_model(
             with node_processes(fk):
                 estimates = probe.record(PoseStamped, "estimated_pose")
                 FeedbackStream(probe, platform)
+                wait_until_ready(probe, fk)
                 assert probe.spin_until(lambda: len(estimates) > 5, STARTUP_TIMEOUT), fk.output()
                 code = fk.stop(signal.SIGINT)
         finally:
