@@ -113,6 +113,25 @@ def test_stale_wrench_falls_back_to_nominal_with_a_warning(platform) -> None:
         assert level(status) == 1 and "stale" in status.message
 
 
+def test_queued_targets_are_answered_together_and_each_correctly(platform) -> None:
+    cases = [POSES[0], POSES[1], "wrong_frame", POSES[2], "outside_stroke", POSES[1], "near_singular", POSES[0]]
+    with harness() as rig:
+        ik = IkRig(rig)
+        for index, case in enumerate(cases):  # published without spinning: they queue at ik_node
+            message = target_message(case, 10.0 + index) if not isinstance(case, str) else _bad_target(case)
+            message.header.stamp = stamp(10.0 + index)
+            ik.send(message)
+        good = [i for i, case in enumerate(cases) if not isinstance(case, str)]
+        assert rig.spin_until(lambda: len(ik.lengths) == len(good) and len(ik.voltages) == len(good))
+        assert ik.node.largest_batch > 1
+        assert [stamp_seconds(m.header.stamp) for m in ik.lengths] == [10.0 + i for i in good]
+        for message, voltages, i in zip(ik.lengths, ik.voltages, good):
+            expected = _expected(platform, cases[i])
+            np.testing.assert_allclose(message.position, expected.commanded_lengths, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(voltages.data, expected.voltages, rtol=1e-12)
+        assert ik.node.rejections == {"frame_id": 1, "stroke": 1, "singular": 1}
+
+
 def test_quaternion_slightly_off_unit_is_normalised(platform) -> None:
     with harness() as rig:
         ik = IkRig(rig)

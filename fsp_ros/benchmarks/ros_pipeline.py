@@ -2,15 +2,19 @@
 
 Latency is receipt time minus the target's stamp (one machine clock), ping-pong: one target in
 flight at a time. Peers in the same run: an echo node that answers a target with a JointState and
-does no kinematics (the cost of rclpy and DDS alone), the probe's own reception of the 1 kHz
-stream (what DDS delivers to a second subscriber), and ik_node's latency as a process for the
-closed loop. The processes are the installed executables (``make build``) with the shipped
+does no kinematics (the cost of rclpy and DDS alone), in the probe's process for the latency and
+as a process of its own for the 1 kHz stream, and ik_node's latency as a process for the closed
+loop. For the stream, ik_node's own counters (from its /diagnostics status) tell drops at the
+node from drops on the way back to the probe. The processes are the installed executables (``make build``) with the shipped
 parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
 (trained first if absent; a small one in quick mode).
 """
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -20,10 +24,11 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from domain_coordinator import domain_id
 from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -31,7 +36,7 @@ from fsp_ros.dataset import workspaces_from_parameters
 from fsp_ros.messages import joint_state_message, pose_message, stamp_seconds
 from fsp_ros.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.node_params import shipped_parameters_file
-from fsp_ros.node_processes import NodeProcesses, find_install_prefix
+from fsp_ros.node_processes import NodeProcesses, find_install_prefix, node_environment
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.platform import load_parameters_file, load_platform
 from fsp_ros.rotations import rpy_to_quaternion
@@ -41,6 +46,8 @@ TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz stream, closed loop 
 #: A workspace pose (m, rad) every target uses.
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 STREAM_RATE = 1000.0  # Hz
+#: History of the probe's answer subscription: deep, so that a slow probe does not count as a drop.
+ANSWER_DEPTH = 1000
 
 
 class EchoNode(Node):
@@ -65,7 +72,7 @@ class Probe:
         self.publisher = self.node.create_publisher(PoseStamped, "target_pose", 10)
         self.arrivals: dict[float, float] = {}
         self.echoes = 0
-        self.node.create_subscription(answer_type, answer_topic, self.on_answer, 10)
+        self.node.create_subscription(answer_type, answer_topic, self.on_answer, ANSWER_DEPTH)
         self.quaternion = rpy_to_quaternion(TARGET[3:])
 
     def now(self) -> float:
@@ -143,56 +150,96 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
     return rows
 
 
+def serve_echo() -> None:
+    """Run an :class:`EchoNode` until interrupted (the 1 kHz stream's peer process)."""
+    rclpy.init()
+    node = EchoNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _stream(probe: Probe, seconds: float) -> tuple[int, int, float]:
+    """Targets at STREAM_RATE from a sender thread; (sent, answered, sender's worst lag in s)."""
+    probe.ping_pong(5, timeout=60.0)  # the node is up and matched
+    probe.arrivals.clear()
+    total = int(seconds * STREAM_RATE)
+    stamps: list[float] = []
+    lag = [0.0]
+
+    def sender() -> None:
+        start = time.perf_counter()
+        for index in range(total):
+            delay = start + index / STREAM_RATE - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                lag[0] = max(lag[0], -delay)
+            stamps.append(probe.send())
+
+    thread = threading.Thread(target=sender)
+    thread.start()
+    while thread.is_alive():
+        probe.executor.spin_once(timeout_sec=0.001)
+    wanted = set(stamps)
+    probe.spin_until(lambda: wanted <= probe.arrivals.keys(), 5.0)
+    return total, len(wanted & probe.arrivals.keys()), lag[0]
+
+
+def _ik_counters(probe: Probe) -> dict[str, str]:
+    """The latest /ik_node status values (targets received, commands published, rejections)."""
+    latest: dict[str, str] = {}
+
+    def on_diagnostics(array: DiagnosticArray) -> None:
+        for status in array.status:
+            if status.name == "/ik_node":
+                latest.update({item.key: item.value for item in status.values})
+
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
+    probe.spin_until(lambda: bool(latest), 5.0)
+    latest.clear()
+    probe.spin_until(lambda: bool(latest), 5.0)  # one published after the stream ended
+    return latest
+
+
 def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
-    """A 1 kHz target stream into the ik_node process; drops counted against the probe's own copy."""
-    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-        nodes.start("ik_node")
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        try:
-            probe = Probe(context, JointState, "leg_lengths")
-            loopback: list[float] = []
-            probe.node.create_subscription(
-                PoseStamped, "target_pose", lambda m: loopback.append(stamp_seconds(m.header.stamp)), 10
+    """A 1 kHz target stream into the ik_node process and, as the peer, into an echo process."""
+    rows = []
+    for name in ("echo node process (peer)", "ik_node process"):
+        with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+            if name.startswith("echo"):
+                echo = subprocess.Popen(
+                    [sys.executable, "-c", "from fsp_ros.benchmarks.ros_pipeline import serve_echo; serve_echo()"],
+                    env=node_environment(prefix, domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                )
+            else:
+                nodes.start("ik_node")
+            context = Context()
+            rclpy.init(context=context, domain_id=domain)
+            try:
+                probe = Probe(context, JointState, "leg_lengths")
+                sent, answered, lag = _stream(probe, seconds)
+                counters = {} if name.startswith("echo") else _ik_counters(probe)
+                probe.close()
+            finally:
+                rclpy.try_shutdown(context=context)
+                if name.startswith("echo"):
+                    echo.send_signal(signal.SIGINT)
+                    echo.wait(timeout=30)
+        row: dict[str, object] = {
+            "case": f"1 kHz stream: {name}", "sent": sent, "answers at the probe": answered,
+            "drops": sent - answered, "sender max lag (ms)": lag * 1e3,
+        }
+        if counters:
+            row["ik_node: received / published"] = (
+                f"{counters.get('targets received', '?')} / {counters.get('commands published', '?')}"
             )
-            probe.ping_pong(5, timeout=60.0)  # the node is up and matched
-            probe.arrivals.clear()
-            total = int(seconds * STREAM_RATE)
-            stamps: list[float] = []
-            behind = [0.0]
-
-            def sender() -> None:
-                start = time.perf_counter()
-                for index in range(total):
-                    due = start + index / STREAM_RATE
-                    delay = due - time.perf_counter()
-                    if delay > 0:
-                        time.sleep(delay)
-                    else:
-                        behind[0] = max(behind[0], -delay)
-                    stamps.append(probe.send())
-
-            thread = threading.Thread(target=sender)
-            begin = time.perf_counter()
-            thread.start()
-            while thread.is_alive():
-                probe.executor.spin_once(timeout_sec=0.001)
-            send_time = time.perf_counter() - begin
-            wanted = set(stamps)
-            probe.spin_until(lambda: wanted <= probe.arrivals.keys() and len(loopback) >= total, 5.0)
-            received = len(wanted & probe.arrivals.keys())
-            seen = len(wanted & set(loopback))
-            probe.close()
-        finally:
-            rclpy.try_shutdown(context=context)
-    rate = total / send_time
-    return [
-        {"case": "1 kHz stream: probe's own copy of target_pose (peer)", "sent": total,
-         "received": seen, "drops": total - seen, "rate (Hz)": rate},
-        {"case": "1 kHz stream: leg_lengths from the ik_node process", "sent": total,
-         "received": received, "drops": total - received, "rate (Hz)": rate,
-         "sender max lag (ms)": behind[0] * 1e3},
-    ]
+        rows.append(row)
+    return rows
 
 
 def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path) -> list[dict[str, object]]:

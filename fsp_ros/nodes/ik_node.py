@@ -22,9 +22,10 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.kinematics import check_limits, solve_inverse
+from fsp_ros.kinematics import InverseSolution, LimitReport, check_limits, solve_inverse
 from fsp_ros.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
+    Pose,
     Rejected,
     joint_state_message,
     leg_array_message,
@@ -39,6 +40,8 @@ from fsp_ros.platform import Platform
 SATURATION_POLICIES = ("reject", "clamp")
 #: History depth of the reliable outputs.
 OUTPUT_DEPTH = 100
+#: Most targets answered in one batch (the one the executor hands over and those queued behind it).
+MAX_BATCH = 64
 
 SPECS = (
     *platform_specs(),
@@ -98,12 +101,15 @@ class IkNode(FspNode[IkConfig]):
         self.published = 0
         self.clamped = 0
         self._reported_clamped = 0
+        self.largest_batch = 0
         # Outputs keep 100 samples for slow reliable readers (1 s at 100 Hz) before dropping any.
         outputs = QoSProfile(depth=OUTPUT_DEPTH)
         self.leg_publisher = self.create_publisher(JointState, "leg_lengths", outputs)
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
         self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", outputs)
-        self.create_subscription(PoseStamped, "target_pose", self.on_target, QoSProfile(depth=10))
+        self.target_subscription = self.create_subscription(
+            PoseStamped, "target_pose", self.on_target, QoSProfile(depth=10)
+        )
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
 
     def build_config(self, values: dict[str, Any]) -> IkConfig:
@@ -143,41 +149,84 @@ class IkNode(FspNode[IkConfig]):
         return self.wrench
 
     def on_target(self, message: PoseStamped) -> None:
-        self.targets += 1
+        """Answer this target and every other one already waiting, solved as one batch."""
+        batch = [message, *self.waiting_targets()]
+        self.targets += len(batch)
+        self.largest_batch = max(self.largest_batch, len(batch))
         config = self.config
-        pose = parse_pose(message, config.frame_id, config.quaternion_tolerance)
-        if isinstance(pose, Rejected):
-            self.reject("target_pose", pose)
-            return
-        platform = config.platform
+        accepted: list[tuple[PoseStamped, Pose]] = []
+        for item in batch:
+            pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
+            if isinstance(pose, Rejected):
+                self.reject("target_pose", pose)
+            else:
+                accepted.append((item, pose))
+        if accepted:
+            self.answer(accepted)
+
+    def answer(self, accepted: list[tuple[PoseStamped, Pose]]) -> None:
+        """Inverse kinematics of valid targets in one batch; publish or reject each."""
+        config = self.config
+        positions = np.array([pose.position for _, pose in accepted])
+        rotations = np.array([pose.rotation for _, pose in accepted])
         solution = solve_inverse(
-            platform, pose.position, pose.rotation, self.current_disturbance(), compensate=config.compensate
+            config.platform, positions, rotations, self.current_disturbance(), compensate=config.compensate
         )
+        if len(accepted) > 1 and not np.all(np.isfinite(solution.forces)):
+            for pair in accepted:  # an exactly singular pose fails the batched solve for all
+                self.answer([pair])
+            return
         singular_values = np.linalg.svd(solution.jacobian, compute_uv=False)
-        kappa = float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0 else math.inf
-        if not (kappa <= config.max_condition and np.all(np.isfinite(solution.forces))):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            conditions = singular_values[:, 0] / singular_values[:, -1]
+        limits = check_limits(config.platform, solution)
+        for index, (message, _) in enumerate(accepted):
+            self.command(message, index, solution, float(conditions[index]), limits)
+
+    def waiting_targets(self) -> list[PoseStamped]:
+        """Targets already queued behind the one being handled (up to MAX_BATCH - 1)."""
+        taken: list[PoseStamped] = []
+        handle = self.target_subscription.handle
+        while len(taken) < MAX_BATCH - 1:
+            with handle:
+                message_and_info = handle.take_message(PoseStamped, False)
+            if message_and_info is None:
+                break
+            taken.append(message_and_info[0])
+        return taken
+
+    def command(
+        self, message: PoseStamped, index: int, solution: InverseSolution, kappa: float, limits: LimitReport
+    ) -> None:
+        """Judge pose ``index`` of a batch solution and publish its command, or reject it."""
+        config = self.config
+        platform = config.platform
+        forces = solution.forces[index]
+        if not (kappa <= config.max_condition and np.all(np.isfinite(forces))):
             self.reject("target_pose", Rejected(
                 "singular",
                 f"pose too close to a singularity: condition number {kappa:.4g} > {config.max_condition:g}",
             ))
             return
-        limits = check_limits(platform, solution)
-        if not np.all(limits.within_stroke):
-            leg = int(np.argmin(np.minimum(limits.stroke_low, limits.stroke_high)))
+        stroke_room = np.minimum(limits.stroke_low[index], limits.stroke_high[index])
+        commanded = solution.commanded_lengths[index]
+        if np.any(stroke_room < 0.0):
+            leg = int(np.argmin(stroke_room))
             self.reject("target_pose", Rejected(
                 "stroke",
-                f"leg {leg + 1} would need {solution.commanded_lengths[leg]:.6f} m, outside the stroke "
+                f"leg {leg + 1} would need {commanded[leg]:.6f} m, outside the stroke "
                 f"[{platform.min_length}, {platform.max_length}] m",
             ))
             return
-        voltages = solution.voltages if config.compensate else np.zeros(6)
-        compression = solution.compression if config.compensate else np.zeros(6)
-        commanded = solution.commanded_lengths
-        saturated = ~limits.within_force | (~limits.within_voltage if config.compensate else False)
+        voltages = solution.voltages[index] if config.compensate else np.zeros(6)
+        compression = solution.compression[index] if config.compensate else np.zeros(6)
+        saturated = ~limits.within_force[index]
+        if config.compensate:
+            saturated |= ~limits.within_voltage[index]
         if np.any(saturated):
             leg = int(np.flatnonzero(saturated)[0])
             reason = (
-                f"leg {leg + 1} needs {solution.voltages[leg]:.2f} V / {solution.forces[leg]:.2f} N, "
+                f"leg {leg + 1} needs {solution.voltages[index, leg]:.2f} V / {forces[leg]:.2f} N, "
                 f"limits [{platform.min_voltage}, {platform.max_voltage}] V / {platform.max_force:.2f} N"
             )
             if not config.clamp:
@@ -186,10 +235,10 @@ class IkNode(FspNode[IkConfig]):
             voltages = np.clip(voltages, platform.min_voltage, platform.max_voltage)
             if config.compensate:
                 compression = voltages * platform.stroke_per_volt
-                commanded = solution.lengths + compression
+                commanded = solution.lengths[index] + compression
             self.clamped += 1
             self.warn_throttled("saturation/clamp", f"clamped command published: {reason}", error=True)
-        self.leg_publisher.publish(joint_state_message(message.header.stamp, commanded, solution.forces))
+        self.leg_publisher.publish(joint_state_message(message.header.stamp, commanded, forces))
         self.voltage_publisher.publish(leg_array_message(voltages))
         self.compensation_publisher.publish(leg_array_message(compression))
         self.published += 1
@@ -199,6 +248,7 @@ class IkNode(FspNode[IkConfig]):
             "targets received": self.targets,
             "commands published": self.published,
             "commands clamped (total)": self.clamped,
+            "largest batch (targets queued together)": self.largest_batch,
             "compensation": "on" if self.config.compensate else "off",
             "saturation_policy": "clamp" if self.config.clamp else "reject",
         }
