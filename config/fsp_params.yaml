@@ -43,6 +43,7 @@
   ros__parameters:
     frame_id: fsp_base
     publish_rate: 100.0         # Hz
+    feedback_rate: 100.0        # Hz, re-published reached lengths while a command holds
     noise_std: 0.0              # m, leg-length sensor noise
     noise_seed: 0
     profile:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -168,11 +167,6 @@ def wrench_message(stamp: Time, frame_id: str, wrench: FloatArray) -> WrenchStam
     message.wrench.force.x, message.wrench.force.y, message.wrench.force.z = fx, fy, fz
     message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = mx, my, mz
     return message
-
-
-def all_finite(*arrays: Any) -> bool:
-    """True when every value of every array is finite."""
-    return all(bool(np.all(np.isfinite(np.asarray(array, dtype=np.float64)))) for array in arrays)
 
 
 def _floats(values: FloatArray) -> list[float]:

@@ -11,7 +11,6 @@ from rclpy.qos import qos_profile_sensor_data
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from fsp_ros.errors import ModelFileError
 from fsp_ros.kinematics import leg_lengths
 from fsp_ros.messages import LEG_NAMES, stamp_seconds
 from fsp_ros.model_cache import cache_directory

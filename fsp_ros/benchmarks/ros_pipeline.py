@@ -5,7 +5,8 @@ flight at a time. Peers in the same run: an echo node that answers a target with
 does no kinematics (the cost of rclpy and DDS alone), in the probe's process for the latency and
 as a process of its own for the 1 kHz stream, and ik_node's latency as a process for the closed
 loop. For the stream, ik_node's own counters (from its /diagnostics status) tell drops at the
-node from drops on the way back to the probe. The processes are the installed executables (``make build``) with the shipped
+node from drops on the way back to the probe. load_simulator's 1 kHz row compares the load_wrench
+rate the probe sees with the rate asked for. The processes are the installed executables (``make build``) with the shipped
 parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
 (trained first if absent; a small one in quick mode).
 """
@@ -26,22 +27,24 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from domain_coordinator import domain_id
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.dataset import workspaces_from_parameters
+from fsp_ros.kinematics import solve_inverse
 from fsp_ros.messages import joint_state_message, pose_message, stamp_seconds
 from fsp_ros.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.node_params import shipped_parameters_file
 from fsp_ros.node_processes import NodeProcesses, find_install_prefix, node_environment
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.platform import load_parameters_file, load_platform
-from fsp_ros.rotations import rpy_to_quaternion
+from fsp_ros.rotations import rpy_to_matrix, rpy_to_quaternion
 
-TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz stream, closed loop across processes"
+TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz streams, closed loop across processes"
 
 #: A workspace pose (m, rad) every target uses.
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
@@ -242,6 +245,41 @@ def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[
     return rows
 
 
+def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
+    """load_simulator publishing at 1 kHz under the sine profile with a command held."""
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+        nodes.start("load_simulator", ["-p", "publish_rate:=1000.0", "-p", "profile.kind:=sine"])
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            probe = Probe(context, JointState, "leg_length_feedback")
+            arrivals: list[float] = []
+            probe.node.create_subscription(
+                WrenchStamped, "load_wrench", lambda _: arrivals.append(time.monotonic()), qos_profile_sensor_data
+            )
+            commands = probe.node.create_publisher(JointState, "leg_lengths", 10)
+            platform = load_platform(shipped_parameters_file())
+            command = solve_inverse(platform, TARGET[:3], rpy_to_matrix(TARGET[3:])).commanded_lengths
+            assert probe.spin_until(lambda: len(arrivals) > 10 and commands.get_subscription_count() > 0, 60.0)
+            commands.publish(joint_state_message(probe.node.get_clock().now().to_msg(), command))
+            probe.arrivals.clear()
+            begin = time.monotonic()
+            arrivals.clear()
+            while time.monotonic() - begin < seconds:
+                probe.executor.spin_once(timeout_sec=0.001)
+            elapsed = time.monotonic() - begin
+            feedback = len(probe.arrivals)
+            probe.close()
+        finally:
+            rclpy.try_shutdown(context=context)
+    rate = len(arrivals) / elapsed
+    return [{
+        "case": "load_simulator at publish_rate 1 kHz, sine, command held",
+        "wrenches at the probe": len(arrivals), "rate (Hz)": rate, "rate / requested": rate / 1000.0,
+        "feedback re-published (Hz)": feedback / elapsed,
+    }]
+
+
 def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path) -> list[dict[str, object]]:
     """ik_node alone as a process, then the full loop of processes, target -> estimated_pose."""
     rows = []
@@ -298,5 +336,6 @@ def run(quick: bool) -> list[dict[str, object]]:
         model = _model(quick, directory)
         rows = in_process_rows(count)
         rows += stream_rows(prefix, 2.0 if quick else 10.0, directory / "logs")
+        rows += simulator_rows(prefix, 2.0 if quick else 5.0, directory / "logs")
         rows += process_rows(prefix, count // 2, model, directory / "logs")
     return rows

@@ -7,7 +7,8 @@ lengths) it finds the pose the platform settles at under the true load (commande
 the PZT compression there) and publishes ``leg_length_feedback`` (JointState, best effort):
 ``position`` = the geometric leg lengths reached plus optional sensor noise (m), ``effort`` = the
 true axial forces (N), stamp copied from the command. When the load changes while the command
-holds, the feedback is published again (stamped with the current time) on the next tick.
+holds, the feedback is published again (stamped with the current time) on a tick, at most at
+``feedback_rate``.
 The profile clock restarts whenever a profile parameter changes.
 """
 
@@ -61,6 +62,12 @@ SPECS = (
     ParameterSpec("frame_id", "fsp_base", "frame of the published load wrench"),
     ParameterSpec("publish_rate", 100.0, "rate of load_wrench (Hz)", bounds=(0.1, 10000.0)),
     ParameterSpec(
+        "feedback_rate", 100.0,
+        "highest rate at which the reached lengths are published again while a command holds and "
+        "the load changes (Hz); every new command is answered at once",
+        bounds=(0.1, 10000.0),
+    ),
+    ParameterSpec(
         "noise_std", 0.0, "standard deviation of the Gaussian leg-length sensor noise (m)",
         bounds=(0.0, 1e-3),
     ),
@@ -84,6 +91,7 @@ class SimulatorConfig:
     profile: LoadProfile
     frame_id: str
     publish_rate: float  # Hz
+    feedback_rate: float  # Hz
     noise_std: float  # m
     noise_seed: int
 
@@ -98,6 +106,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.command: np.ndarray | None = None
         self.reached: PlantState | None = None
         self.reached_wrench: np.ndarray | None = None
+        self.resettled_at = -np.inf  # node clock of the last feedback published by the timer, s
         self.commands = 0
         self.feedbacks = 0
         self.wrench_publisher = self.create_publisher(WrenchStamped, "load_wrench", qos_profile_sensor_data)
@@ -115,6 +124,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             profile=LoadProfile.from_parameters(profile_values),
             frame_id=values["frame_id"],
             publish_rate=values["publish_rate"],
+            feedback_rate=values["feedback_rate"],
             noise_std=values["noise_std"],
             noise_seed=values["noise_seed"],
         )
@@ -143,9 +153,13 @@ class LoadSimulator(FspNode[SimulatorConfig]):
 
     def on_tick(self) -> None:
         wrench = self.true_wrench()
-        stamp = self.get_clock().now().to_msg()
+        now = self.get_clock().now()
+        stamp = now.to_msg()
         self.wrench_publisher.publish(wrench_message(stamp, self.config.frame_id, wrench))
-        if self.command is not None and not np.array_equal(wrench, self.reached_wrench):
+        seconds = now.nanoseconds * 1e-9
+        due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
+        if self.command is not None and due and not np.array_equal(wrench, self.reached_wrench):
+            self.resettled_at = seconds
             self.settle(self.command, wrench, stamp)
 
     def on_command(self, message: JointState) -> None:
