@@ -152,7 +152,7 @@ def plot(recording: Recording, platform: Platform, path: str) -> None:
         axes[4].semilogy(times, np.maximum(positions * 1e9, floor), ".", markersize=3, label="position (nm)")
         axes[4].semilogy(times, np.maximum(angles * 1e9, floor), ".", markersize=3, label="orientation (nrad)")
         axes[4].legend(fontsize=8, loc="center left")
-    axes[4].set_ylabel("FK estimate − target")
+    axes[4].set_ylabel("FK estimate − target\n(1e-6 stands for exact)")
     axes[4].set_xlabel("time since the script started (s)")
     for t, text in recording.events:
         for axis in axes:

@@ -259,9 +259,8 @@ class Driver:
     def run_script(self, platform: Any) -> None:
         for phase, label, pose, hold, checkpoints in SCRIPT:
             if phase != self.phase:
-                self.set_profile(phase)
                 self.recording.events.append((self.elapsed(), f"profile {phase}"))
-                self.recording.events.append((self.elapsed() + STEP_TIME, "step +200 N"))
+                self.set_profile(phase)
                 self.phase = phase
             self.target = pose
             begin = self.elapsed()
@@ -270,6 +269,9 @@ class Driver:
                 self.print_block(platform, phase, label, pose)
         self.target = None
         self.spin_for(0.3)
+        step = next((t for t, wrench in self.recording.wrenches if wrench[2] < -100.0), None)
+        if step is not None:
+            self.recording.events.append((step, "step +200 N"))
         print(f"script done in {self.elapsed():.1f} s")
 
     def print_block(self, platform: Any, phase: str, label: str, pose: FloatArray) -> None:
