@@ -151,6 +151,9 @@ def test_sustained_1khz_then_10khz_burst(
                 streamer = Streamer(probe, platform.home_height)
                 while streamer.publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
                     time.sleep(0.1)
+                fk = next(node for node in nodes if node.name == "fk_node")
+                while "ready: method" not in fk.output() and time.monotonic() < deadline:
+                    time.sleep(0.1)  # its network is loaded in the background
                 streamer.run(RATE, WARM_UP)
                 before = memory(nodes)
                 sustained = streamer.run(RATE, DURATION)
