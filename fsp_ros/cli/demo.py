@@ -62,6 +62,8 @@ SCRIPT: tuple[tuple[str, str, FloatArray, float, tuple[float, ...]], ...] = (
 )
 #: Seconds to wait for all four nodes (fk_node may train its network first).
 START_TIMEOUT = 180.0
+#: Seconds a table block waits for the first estimate of the current target beyond its hold.
+ANSWER_TIMEOUT = 10.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -277,9 +279,19 @@ class Driver:
     def print_block(self, platform: Any, phase: str, label: str, pose: FloatArray) -> None:
         """Print the state reached for the current target and keep it for the summary."""
         rec = self.recording
-        answered = next((e for e in reversed(rec.estimates) if e[1] in self.commands), None)
+
+        def answer_for_this_target() -> tuple[float, float, FloatArray, FloatArray] | None:
+            for estimate in reversed(rec.estimates):
+                found = rec.target_for(estimate[1]) if estimate[1] in self.commands else None
+                if found is not None and np.array_equal(found[0], pose):
+                    return estimate
+            return None
+
+        deadline = time.monotonic() + ANSWER_TIMEOUT  # a loaded machine may lag behind the script
+        while (answered := answer_for_this_target()) is None and time.monotonic() < deadline:
+            self.spin_for(0.05)
         if answered is None or not rec.voltages or not rec.compensation:
-            print(f"t = {self.elapsed():5.2f} s  {phase} {label}: no complete data yet")
+            print(f"t = {self.elapsed():5.2f} s  {phase} {label}: no estimate for this target yet")
             return
         _, stamp, position, quaternion = answered
         command = self.commands[stamp]
