@@ -19,6 +19,7 @@
     wrench_timeout: 0.5         # s; an older load_wrench is stale -> nominal load, WARN
     max_condition_number: 1000.0
     quaternion_tolerance: 0.001 # |‖q‖ - 1| normalised within this, rejected beyond
+    target_depth: 10            # target_pose history (reliable); raise it for 1 kHz on a busy CPU
     diagnostics_period: 1.0     # s
     warn_throttle: 1.0          # s
 

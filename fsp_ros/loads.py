@@ -128,7 +128,13 @@ class LoadProfile:
         point = np.asarray(self.application_point)
         arm = point if rotations is None else np.matmul(np.asarray(rotations, dtype=np.float64), point)
         arm = np.broadcast_to(arm, force.shape)
-        return np.concatenate([force, np.cross(arm, force)], axis=-1)
+        wrench = np.empty(force.shape[:-1] + (6,))
+        wrench[..., :3] = force
+        # (R r) × F, written out: np.cross costs more than the rest of a 1 kHz tick
+        wrench[..., 3] = arm[..., 1] * force[..., 2] - arm[..., 2] * force[..., 1]
+        wrench[..., 4] = arm[..., 2] * force[..., 0] - arm[..., 0] * force[..., 2]
+        wrench[..., 5] = arm[..., 0] * force[..., 1] - arm[..., 1] * force[..., 0]
+        return wrench
 
     def _shock(self, t: FloatArray) -> FloatArray:
         """Half-sine impulses, one per window, parameters drawn from ``(seed, window)``."""

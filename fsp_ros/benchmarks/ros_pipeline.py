@@ -31,7 +31,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.dataset import workspaces_from_parameters
@@ -68,14 +68,16 @@ class EchoNode(Node):
 class Probe:
     """Publishes targets, records when answers with each stamp arrive (node clock, s)."""
 
-    def __init__(self, context: Context, answer_type: type, answer_topic: str) -> None:
+    def __init__(
+        self, context: Context, answer_type: type, answer_topic: str, answer_qos: QoSProfile | None = None
+    ) -> None:
         self.node = Node("bench_probe", context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.publisher = self.node.create_publisher(PoseStamped, "target_pose", 10)
         self.arrivals: dict[float, float] = {}
         self.echoes = 0
-        self.node.create_subscription(answer_type, answer_topic, self.on_answer, ANSWER_DEPTH)
+        self.node.create_subscription(answer_type, answer_topic, self.on_answer, answer_qos or ANSWER_DEPTH)
         self.quaternion = rpy_to_quaternion(TARGET[3:])
 
     def now(self) -> float:
@@ -212,25 +214,30 @@ def _ik_counters(probe: Probe) -> dict[str, str]:
 def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
     """A 1 kHz target stream into the ik_node process and, as the peer, into an echo process."""
     rows = []
-    for name in ("echo node process (peer)", "ik_node process"):
+    cases = {
+        "echo node process (peer)": None,
+        "ik_node process, target_depth 10 (default)": 10,
+        "ik_node process, target_depth 100": 100,
+    }
+    for name, depth in cases.items():
         with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-            if name.startswith("echo"):
+            if depth is None:
                 echo = subprocess.Popen(
                     [sys.executable, "-c", "from fsp_ros.benchmarks.ros_pipeline import serve_echo; serve_echo()"],
                     env=node_environment(prefix, domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 )
             else:
-                nodes.start("ik_node")
+                nodes.start("ik_node", ["-p", f"target_depth:={depth}"])
             context = Context()
             rclpy.init(context=context, domain_id=domain)
             try:
                 probe = Probe(context, JointState, "leg_lengths")
                 sent, answered, lag = _stream(probe, seconds)
-                counters = {} if name.startswith("echo") else _ik_counters(probe)
+                counters = {} if depth is None else _ik_counters(probe)
                 probe.close()
             finally:
                 rclpy.try_shutdown(context=context)
-                if name.startswith("echo"):
+                if depth is None:
                     echo.send_signal(signal.SIGINT)
                     echo.wait(timeout=30)
         row: dict[str, object] = {
@@ -252,7 +259,7 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         try:
-            probe = Probe(context, JointState, "leg_length_feedback")
+            probe = Probe(context, JointState, "leg_length_feedback", qos_profile_sensor_data)
             arrivals: list[float] = []
             probe.node.create_subscription(
                 WrenchStamped, "load_wrench", lambda _: arrivals.append(time.monotonic()), qos_profile_sensor_data

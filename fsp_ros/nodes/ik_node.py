@@ -69,6 +69,12 @@ SPECS = (
         bounds=(1.0, math.inf),
     ),
     ParameterSpec(
+        "target_depth", 10,
+        "history depth of the reliable target_pose subscription: targets that can wait while the "
+        "node is busy before the oldest is dropped",
+        read_only=True, bounds=(1, 100000),
+    ),
+    ParameterSpec(
         "quaternion_tolerance", DEFAULT_QUATERNION_TOLERANCE,
         "largest deviation of a target quaternion's norm from 1 that is normalised; beyond it the "
         "target is rejected",
@@ -108,7 +114,7 @@ class IkNode(FspNode[IkConfig]):
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
         self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", outputs)
         self.target_subscription = self.create_subscription(
-            PoseStamped, "target_pose", self.on_target, QoSProfile(depth=10)
+            PoseStamped, "target_pose", self.on_target, QoSProfile(depth=self.get_parameter("target_depth").value)
         )
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
 
