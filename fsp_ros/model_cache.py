@@ -18,8 +18,9 @@ from pathlib import Path
 
 from fsp_ros.dataset import Workspace
 from fsp_ros.errors import ConfigError, ModelFileError
-from fsp_ros.network import FkNetwork, Progress, TrainingHistory, train_bp, train_lm
+from fsp_ros.network import FkNetwork, Progress, TrainingHistory
 from fsp_ros.platform import Platform
+
 
 @dataclass(frozen=True)
 class TrainingSettings:
@@ -69,6 +70,8 @@ def train(
     platform: Platform, workspace: Workspace, settings: TrainingSettings, progress: Progress | None = None
 ) -> tuple[FkNetwork, TrainingHistory]:
     """Train a network as ``settings`` say (deterministic in the seed)."""
+    from fsp_ros.training import train_bp, train_lm  # torch (~2 s to import): only when training
+
     trainer = train_lm if settings.method == "lm" else train_bp
     return trainer(
         platform, workspace, samples=settings.samples, hidden=settings.hidden, seed=settings.seed,

@@ -23,7 +23,7 @@ def rng() -> np.random.Generator:
 def fk_model_file(tmp_path_factory: pytest.TempPathFactory, platform: Platform):
     """A small LM network for the shipped platform (nominal workspace), saved for fk_node's model_path."""
     from fsp_ros.dataset import Workspace
-    from fsp_ros.network import train_lm
+    from fsp_ros.training import train_lm
 
     network, _ = train_lm(platform, Workspace(0.02, np.deg2rad(5.0)), samples=300, hidden=12, epochs=40, seed=1)
     path = tmp_path_factory.mktemp("fk_model") / "fk_small.npz"

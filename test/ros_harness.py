@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 from fsp_ros.dataset import Workspace
-from fsp_ros.network import train_lm
+from fsp_ros.training import train_lm
 from fsp_ros.platform import Platform, load_platform
 from fsp_ros.rotations import rpy_to_quaternion
 

@@ -29,7 +29,8 @@ from fsp_ros.dataset import Workspace, workspaces_from_parameters
 from fsp_ros.kinematics import leg_lengths
 from fsp_ros.messages import joint_state_message
 from fsp_ros.model_cache import TrainingSettings, cached_model_path
-from fsp_ros.network import FkNetwork, train_lm
+from fsp_ros.network import FkNetwork
+from fsp_ros.training import train_lm
 from fsp_ros.platform import Platform, load_parameters_file
 from fsp_ros.rotations import rpy_to_matrix
 

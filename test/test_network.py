@@ -12,16 +12,15 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from fsp_ros import network as net_module
+from fsp_ros import training as net_module
 from fsp_ros.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses, workspaces_from_parameters
 from fsp_ros.errors import ModelFileError
 from fsp_ros.forward import DEFAULT_TOLERANCE, FkStatus, solve_forward
-from fsp_ros.network import (
-    FkNetwork,
+from fsp_ros.network import FkNetwork, relative_errors
+from fsp_ros.training import (
     grid_search_hidden,
     nguyen_widrow,
     normal_equations,
-    relative_errors,
     sample_size_ablation,
     train_bp,
     train_lm,

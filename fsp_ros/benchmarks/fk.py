@@ -19,7 +19,8 @@ from scipy.optimize import least_squares
 from fsp_ros.benchmarks import median_seconds
 from fsp_ros.dataset import PoseSet, Workspace, home_pose, sample_pose_set, workspaces_from_parameters
 from fsp_ros.forward import DEFAULT_TOLERANCE, residual_and_jacobian, solve_forward
-from fsp_ros.network import FkNetwork, pose_errors, train_bp, train_lm
+from fsp_ros.network import FkNetwork, pose_errors
+from fsp_ros.training import train_bp, train_lm
 from fsp_ros.platform import Platform, default_config_path, load_parameters_file
 from fsp_ros.rotations import FloatArray
 

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from fsp_ros.dataset import make_dataset, workspaces_from_parameters
-from fsp_ros.network import TrainingHistory, train_bp, train_lm
+from fsp_ros.network import TrainingHistory
+from fsp_ros.training import train_bp, train_lm
 from fsp_ros.platform import Platform, default_config_path, load_parameters_file
 
 TITLE = "FK network training (one core): LM vs BP to the paper's validation MSE 0.001307 (normalised units)"

@@ -10,7 +10,8 @@ import numpy as np
 
 from fsp_ros.dataset import Workspace, make_test_sets, workspaces_from_parameters
 from fsp_ros.errors import ConfigError, ModelFileError
-from fsp_ros.network import EPOCHS, FkNetwork, TrainingHistory, pose_errors, train_bp, train_lm
+from fsp_ros.network import FkNetwork, TrainingHistory, pose_errors
+from fsp_ros.training import EPOCHS, train_bp, train_lm
 from fsp_ros.platform import Platform, default_config_path, load_parameters_file
 
 

@@ -34,7 +34,7 @@ from fsp_ros.node_params import ParameterSpec, platform_specs, workspace_specs
 from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.platform import Platform
 
-if TYPE_CHECKING:  # the network module loads torch (~2 s): imported in the background thread
+if TYPE_CHECKING:  # imported in the background thread, off the executor's start-up path
     from fsp_ros.network import FkNetwork, Progress
 
 #: Seconds between two training progress lines in the log.

@@ -16,16 +16,8 @@ from fsp_ros.dataset import (
     sample_pose_set,
 )
 from fsp_ros.forward import TRAP_CONDITION, FkStatus, newton_trace, solve_forward
-from fsp_ros.network import (
-    FkNetwork,
-    TrainingHistory,
-    grid_search_hidden,
-    pose_errors,
-    relative_errors,
-    sample_size_ablation,
-    train_bp,
-    train_lm,
-)
+from fsp_ros.network import FkNetwork, TrainingHistory, pose_errors, relative_errors
+from fsp_ros.training import grid_search_hidden, sample_size_ablation, train_bp, train_lm
 from fsp_ros.report import paper
 from fsp_ros.report.content import Comparison, FigureFile, Section, Table, relative_difference
 from fsp_ros.report.context import ReportContext
