@@ -174,11 +174,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
     def settle(self, command: np.ndarray, wrench: np.ndarray, stamp: Time) -> None:
         """Find the reached pose under ``wrench`` and publish the leg-length feedback."""
         last = self.reached
-        state = reach(
-            self.config.platform, command, wrench,
-            initial=None if last is None else last.poses[0],
-            compression=None if last is None else last.compression[0],
-        )
+        state = reach(self.config.platform, command, wrench, initial=None if last is None else last.poses[0])
         self.reached_wrench = wrench
         if not state.converged[0]:
             self.reject("leg_lengths", Rejected("unreachable", f"command not reachable: {state.reasons[0]}"))
