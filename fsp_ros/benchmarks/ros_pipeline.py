@@ -5,8 +5,9 @@ flight at a time. Peers in the same run: an echo node that answers a target with
 does no kinematics (the cost of rclpy and DDS alone), in the probe's process for the latency and
 as a process of its own for the 1 kHz stream, and ik_node's latency as a process for the closed
 loop. For the stream, ik_node's own counters (from its /diagnostics status) tell drops at the
-node from drops on the way back to the probe. load_simulator's 1 kHz row compares the load_wrench
-rate the probe sees with the rate asked for. The processes are the installed executables (``make build``) with the shipped
+node from drops on the way back to the probe; a sweep raises the rate until ik_node drops a
+target (the highest sustained rate; the sender thread's lag tells when Python cannot send faster).
+load_simulator's 1 kHz row compares the load_wrench rate the probe sees with the rate asked for. The processes are the installed executables (``make build``) with the shipped
 parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
 (trained first if absent; a small one in quick mode).
 """
@@ -49,6 +50,8 @@ TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz streams, closed loop
 #: A workspace pose (m, rad) every target uses.
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 STREAM_RATE = 1000.0  # Hz
+#: Target rates tried, in order, for ik_node's highest sustained rate (stops at the first drop).
+SWEEP_RATES = (1000.0, 1500.0, 2000.0, 3000.0, 4000.0)
 #: History of the probe's answer subscription: deep, so that a slow probe does not count as a drop.
 ANSWER_DEPTH = 1000
 
@@ -168,18 +171,18 @@ def serve_echo() -> None:
         rclpy.try_shutdown()
 
 
-def _stream(probe: Probe, seconds: float) -> tuple[int, int, float]:
-    """Targets at STREAM_RATE from a sender thread; (sent, answered, sender's worst lag in s)."""
+def _stream(probe: Probe, seconds: float, rate: float = STREAM_RATE) -> tuple[int, int, float]:
+    """Targets at ``rate`` (Hz) from a sender thread; (sent, answered, sender's worst lag in s)."""
     probe.ping_pong(5, timeout=60.0)  # the node is up and matched
     probe.arrivals.clear()
-    total = int(seconds * STREAM_RATE)
+    total = int(seconds * rate)
     stamps: list[float] = []
     lag = [0.0]
 
     def sender() -> None:
         start = time.perf_counter()
         for index in range(total):
-            delay = start + index / STREAM_RATE - time.perf_counter()
+            delay = start + index / rate - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
             else:
@@ -241,7 +244,7 @@ def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[
                     echo.send_signal(signal.SIGINT)
                     echo.wait(timeout=30)
         row: dict[str, object] = {
-            "case": f"1 kHz stream: {name}", "sent": sent, "answers at the probe": answered,
+            "case": f"1 kHz stream: {name}", "sent": sent, "received": answered,
             "drops": sent - answered, "sender max lag (ms)": lag * 1e3,
         }
         if counters:
@@ -250,6 +253,33 @@ def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[
             )
         rows.append(row)
     return rows
+
+
+def rate_sweep_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
+    """The highest target rate the ik_node process answers without a drop (default parameters)."""
+    results: dict[float, tuple[int, int, float]] = {}
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+        nodes.start("ik_node")
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        try:
+            probe = Probe(context, JointState, "leg_lengths")
+            for rate in SWEEP_RATES:
+                sent, answered, lag = _stream(probe, seconds, rate)
+                results[rate] = (sent, answered, lag)
+                if answered < sent:
+                    break
+            probe.close()
+        finally:
+            rclpy.try_shutdown(context=context)
+    clean = [rate for rate, (sent, answered, _) in results.items() if answered == sent]
+    highest = max(clean) if clean else 0.0
+    return [{
+        "case": "ik_node process: target rate sweep",
+        "highest sustained rate (Hz)": highest,
+        "drops per rate tried": ", ".join(f"{rate:.0f} Hz: {sent - answered}" for rate, (sent, answered, _) in results.items()),
+        "sender max lag (ms)": max(lag for _, _, lag in results.values()) * 1e3,
+    }]
 
 
 def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
@@ -282,7 +312,7 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
     rate = len(arrivals) / elapsed
     return [{
         "case": "load_simulator at publish_rate 1 kHz, sine, command held",
-        "wrenches at the probe": len(arrivals), "rate (Hz)": rate, "rate / requested": rate / 1000.0,
+        "received": len(arrivals), "rate (Hz)": rate, "rate / requested": rate / 1000.0,
         "feedback re-published (Hz)": feedback / elapsed,
     }]
 
@@ -343,6 +373,7 @@ def run(quick: bool) -> list[dict[str, object]]:
         model = _model(quick, directory)
         rows = in_process_rows(count)
         rows += stream_rows(prefix, 2.0 if quick else 10.0, directory / "logs")
+        rows += rate_sweep_rows(prefix, 1.0 if quick else 3.0, directory / "logs")
         rows += simulator_rows(prefix, 2.0 if quick else 5.0, directory / "logs")
         rows += process_rows(prefix, count // 2, model, directory / "logs")
     return rows
