@@ -198,8 +198,21 @@ def _plain(value: Any) -> Any:
     return list(value)
 
 
+def _quiet_half_built_task(unraisable: Any) -> None:
+    """Drop the one harmless ``__del__`` error a Ctrl-C can leave behind; report all others.
+
+    A KeyboardInterrupt raised while rclpy constructs a Task leaves a half-built object whose
+    ``Future.__del__`` then fails with AttributeError when collected; nothing is lost by it.
+    """
+    obj = getattr(unraisable, "object", None)
+    if isinstance(unraisable.exc_value, AttributeError) and getattr(obj, "__qualname__", "") == "Future.__del__":
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin until Ctrl-C / SIGTERM / external shutdown, clean up; the exit code."""
+    sys.unraisablehook = _quiet_half_built_task
     rclpy.init(args=args)
     node: Node | None = None
     try:
