@@ -3,36 +3,21 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+from ros_harness import colcon_install  # noqa: F401  (the session fixture that builds)
+
 EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
-SOURCES = ("package.xml", "setup.py", "setup.cfg", "resource", "fsp_ros", "config")
 
 
 @pytest.fixture(scope="module")
-def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    workspace = tmp_path_factory.mktemp("colcon_ws")
-    source = workspace / "src" / "fsp_ros"
-    source.mkdir(parents=True)
-    for name in SOURCES:
-        origin = REPO / name
-        if origin.is_dir():
-            shutil.copytree(origin, source / name, ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            shutil.copy2(origin, source / name)
-    colcon = Path(sys.executable).parent / "colcon"
-    result = subprocess.run(
-        [str(colcon), "build", "--event-handlers", "console_direct-"],
-        cwd=workspace, capture_output=True, text=True, timeout=300,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
-    return workspace / "install"
+def install(colcon_install: Path) -> Path:
+    """The install prefix (``install/``) of the real colcon build of a copy of the sources."""
+    return colcon_install.parent
 
 
 def test_executables_are_where_ros2_run_looks(install: Path) -> None:
