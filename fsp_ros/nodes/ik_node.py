@@ -22,7 +22,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.kinematics import InverseSolution, LimitReport, check_limits, solve_inverse
+from fsp_ros.kinematics import InverseSolution, LimitReport, check_limits, condition_number, solve_inverse
 from fsp_ros.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
     Pose,
@@ -182,9 +182,7 @@ class IkNode(FspNode[IkConfig]):
             for pair in accepted:  # an exactly singular pose fails the batched solve for all
                 self.answer([pair])
             return
-        singular_values = np.linalg.svd(solution.jacobian, compute_uv=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            conditions = singular_values[:, 0] / singular_values[:, -1]
+        conditions = condition_number(solution.jacobian)
         limits = check_limits(config.platform, solution)
         for index, (message, _) in enumerate(accepted):
             self.command(message, index, solution, float(conditions[index]), limits)
