@@ -18,17 +18,7 @@ from fsp_ros.dataset import (
     workspaces_from_parameters,
 )
 from fsp_ros.errors import ConfigError
-from fsp_ros.platform import default_config_path, load_parameters_file, load_platform
-
-
-@pytest.fixture(scope="module")
-def platform():
-    return load_platform()
-
-
-@pytest.fixture(scope="module")
-def workspaces():
-    return workspaces_from_parameters(load_parameters_file(default_config_path()))
+from fsp_ros.platform import default_config_path, load_parameters_file
 
 
 def test_workspaces_match_the_issue_boxes(workspaces):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.dataset import home_pose, make_test_sets, pose_lengths, sample_poses, workspaces_from_parameters
+from fsp_ros.dataset import home_pose, make_test_sets, pose_lengths, sample_poses
 from fsp_ros.errors import LegLengthError
 from fsp_ros.forward import (
     DEFAULT_TOLERANCE,
@@ -17,22 +17,11 @@ from fsp_ros.forward import (
     pose_jacobian,
     solve_forward,
 )
-from fsp_ros.platform import default_config_path, load_parameters_file, load_platform
 
 #: Leg lengths inside the stroke that no pose reaches (scipy least_squares from 30 random starts
 #: stays above 6e-2 m residual).
 UNREACHABLE = np.array([0.20, 0.38, 0.20, 0.38, 0.20, 0.38])
 POSE_NEAR_HOME = np.array([0.004, 0.002, 0.268, 0.01, -0.02, 0.015])
-
-
-@pytest.fixture(scope="module")
-def platform():
-    return load_platform()
-
-
-@pytest.fixture(scope="module")
-def workspaces():
-    return workspaces_from_parameters(load_parameters_file(default_config_path()))
 
 
 def independent_lengths(platform, pose):

@@ -13,7 +13,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from fsp_ros import training as net_module
-from fsp_ros.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses, workspaces_from_parameters
+from fsp_ros.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses
 from fsp_ros.errors import ModelFileError
 from fsp_ros.forward import DEFAULT_TOLERANCE, FkStatus, solve_forward
 from fsp_ros.network import FkNetwork, relative_errors
@@ -25,20 +25,9 @@ from fsp_ros.training import (
     train_bp,
     train_lm,
 )
-from fsp_ros.platform import default_config_path, load_parameters_file, load_platform
 
 #: Components with |true| below this fraction of the workspace half-width are "near zero".
 RELATIVE_FLOOR = 0.25
-
-
-@pytest.fixture(scope="module")
-def platform():
-    return load_platform()
-
-
-@pytest.fixture(scope="module")
-def workspaces():
-    return workspaces_from_parameters(load_parameters_file(default_config_path()))
 
 
 @pytest.fixture(scope="module")
