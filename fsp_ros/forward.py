@@ -34,7 +34,7 @@ from fsp_ros.dataset import home_pose
 from fsp_ros.errors import LegLengthError
 from fsp_ros.kinematics import BoolArray, condition_number
 from fsp_ros.platform import Platform
-from fsp_ros.rotations import FloatArray, matrix_to_quaternion, rpy_to_matrix
+from fsp_ros.rotations import FloatArray, rpy_to_matrix, rpy_to_quaternion
 
 if TYPE_CHECKING:
     from fsp_ros.network import FkNetwork
@@ -112,7 +112,7 @@ class ForwardSolution:
     @property
     def quaternions(self) -> FloatArray:
         """``(N, 4)`` unit quaternions (x, y, z, w)."""
-        return matrix_to_quaternion(self.rotations)
+        return rpy_to_quaternion(self.poses[:, 3:])
 
     def reason(self, index: int) -> str:
         """One line saying how solve ``index`` ended."""

@@ -52,41 +52,45 @@ def quaternion_to_matrix(quaternion: ArrayLike) -> FloatArray:
 def matrix_to_quaternion(matrix: ArrayLike) -> FloatArray:
     """Unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order with ``w >= 0``."""
     m = np.asarray(matrix, dtype=np.float64)
-    trace = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    # Shepperd's method: build from the largest of 4w², 4x², 4y², 4z² for stability.
-    candidates = np.stack(
+    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    # Shepperd's method: row k is the quaternion times 4 q_k, whose own component 4 q_k² sits on
+    # the diagonal; the row with the largest diagonal is the numerically stable one.
+    rows = np.stack(
         [
-            1.0 + 2.0 * m[..., 0, 0] - trace,
-            1.0 + 2.0 * m[..., 1, 1] - trace,
-            1.0 + 2.0 * m[..., 2, 2] - trace,
-            1.0 + trace,
+            1.0 + m00 - m11 - m22, m01 + m10, m02 + m20, m21 - m12,
+            m01 + m10, 1.0 - m00 + m11 - m22, m12 + m21, m02 - m20,
+            m02 + m20, m12 + m21, 1.0 - m00 - m11 + m22, m10 - m01,
+            m21 - m12, m02 - m20, m10 - m01, 1.0 + m00 + m11 + m22,
+        ],
+        axis=-1,
+    ).reshape(m.shape[:-2] + (4, 4))
+    choice = np.argmax(np.diagonal(rows, axis1=-2, axis2=-1), axis=-1)
+    q = np.take_along_axis(rows, choice[..., None, None], axis=-2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., 3:4] < 0.0, -q, q)
+
+
+def rpy_to_quaternion(rpy: ArrayLike) -> FloatArray:
+    """Unit quaternions ``(..., 4)`` ``(x, y, z, w)``, ``w >= 0``, of X-Y-Z angles ``(..., 3)``, rad.
+
+    The same rotation as :func:`rpy_to_matrix`, composed directly: ``q = q_z(yaw) q_y(pitch)
+    q_x(roll)``.
+    """
+    half = 0.5 * np.asarray(rpy, dtype=np.float64)
+    cos, sin = np.cos(half), np.sin(half)
+    cr, cp, cy = cos[..., 0], cos[..., 1], cos[..., 2]
+    sr, sp, sy = sin[..., 0], sin[..., 1], sin[..., 2]
+    q = np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
         ],
         axis=-1,
     )
-    choice = np.argmax(candidates, axis=-1)
-    q = np.empty(m.shape[:-2] + (4,))
-    antisym = np.stack(
-        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]],
-        axis=-1,
-    )
-    sym = np.stack(
-        [m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1]],
-        axis=-1,
-    )
-    # choice 3: w largest
-    w_big = choice == 3
-    q[w_big, 3] = candidates[w_big, 3]
-    q[w_big, 0:3] = antisym[w_big]
-    # choice 0..2: x, y or z largest
-    pairs = {0: (0, 1, 0), 1: (0, 2, 1), 2: (1, 2, 2)}
-    for axis, (first_sym, second_sym, anti) in pairs.items():
-        big = choice == axis
-        others = [i for i in range(3) if i != axis]
-        q[big, axis] = candidates[big, axis]
-        q[big, others[0]] = sym[big, first_sym]
-        q[big, others[1]] = sym[big, second_sym]
-        q[big, 3] = antisym[big, anti]
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., 3:4] < 0.0, -q, q)
 
 
@@ -143,11 +147,6 @@ def rpy_rate_matrix(rpy: ArrayLike) -> FloatArray:
 def quaternion_to_rpy(quaternion: ArrayLike) -> FloatArray:
     """Fixed-axis X-Y-Z angles from ``(x, y, z, w)`` quaternions."""
     return matrix_to_rpy(quaternion_to_matrix(quaternion))
-
-
-def rpy_to_quaternion(rpy: ArrayLike) -> FloatArray:
-    """``(x, y, z, w)`` quaternions from fixed-axis X-Y-Z angles."""
-    return matrix_to_quaternion(rpy_to_matrix(rpy))
 
 
 def zyz_to_matrix(zyz: ArrayLike) -> FloatArray:
