@@ -1,30 +1,62 @@
-"""The nodes' ``run()`` helper: what it hides of Ctrl-C's aftermath, and what it does not."""
+"""The nodes' spin loop: each executor serves callbacks and stops soon after it is asked to.
+
+``run()`` installs SIGINT / SIGTERM handlers that only set the stop event given to :func:`spin`;
+the signals themselves are sent to node processes in ``test_faults.py``.
+"""
 
 from __future__ import annotations
 
-import gc
-import sys
+import threading
+import time
+from collections.abc import Callable
 
 import pytest
-from rclpy.task import Task
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
 
-from fsp_ros.nodes.base import _quiet_half_built_task
+from fsp_ros.nodes.base import EXECUTORS, SPIN_PERIOD, spin
+
+from ros_helpers import isolated_domain, ros_context
+
+#: Slack on top of one bounded wait for the loop to notice (a loaded 2-core machine).
+STOP_SLACK = 2.0
 
 
-class _Fails:
-    def __del__(self) -> None:
-        raise AttributeError("a real bug")
+def spin_then_stop(executor: str, ask_to_stop: Callable[[Context, threading.Event], None]) -> tuple[int, float, bool]:
+    """Spin a node with a 100 Hz timer until it ticked 5 times, then ask it to stop.
+
+    Returns the ticks, the seconds from asking until the loop returned, and whether it returned.
+    """
+    with isolated_domain() as domain, ros_context(domain) as context:
+        node = Node("spin_probe", context=context)
+        ticks: list[float] = []
+        node.create_timer(0.01, lambda: ticks.append(time.monotonic()))
+        stop = threading.Event()
+        thread = threading.Thread(target=spin, args=(node, executor, stop), daemon=True)
+        thread.start()
+        deadline = time.monotonic() + 10.0
+        while len(ticks) < 5 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        asked = time.monotonic()
+        ask_to_stop(context, stop)
+        thread.join(timeout=SPIN_PERIOD + STOP_SLACK + 5.0)
+        stopped_after = time.monotonic() - asked
+        returned = not thread.is_alive()
+        if returned:
+            node.destroy_node()
+    return len(ticks), stopped_after, returned
 
 
-def test_half_built_task_is_quiet_other_errors_are_not(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    monkeypatch.setattr(sys, "unraisablehook", _quiet_half_built_task)
-    half_built = Task.__new__(Task)  # as left by a KeyboardInterrupt inside Task.__init__
-    del half_built
-    gc.collect()
-    assert "Future.__del__" not in capsys.readouterr().err
-    failing = _Fails()
-    del failing
-    gc.collect()
-    assert "a real bug" in capsys.readouterr().err
+@pytest.mark.parametrize("executor", EXECUTORS)
+def test_spin_stops_when_the_stop_event_is_set(executor: str) -> None:
+    ticks, stopped_after, returned = spin_then_stop(executor, lambda context, stop: stop.set())
+    assert ticks >= 5, "the timer callback was not served"
+    assert returned and stopped_after < SPIN_PERIOD + STOP_SLACK, f"stopped after {stopped_after:.2f} s"
+
+
+@pytest.mark.parametrize("executor", EXECUTORS)
+def test_spin_stops_when_the_context_shuts_down(executor: str) -> None:
+    ticks, stopped_after, returned = spin_then_stop(executor, lambda context, stop: rclpy.try_shutdown(context=context))
+    assert ticks >= 5, "the timer callback was not served"
+    assert returned and stopped_after < SPIN_PERIOD + STOP_SLACK, f"stopped after {stopped_after:.2f} s"

@@ -41,6 +41,7 @@ from fsp_ros.messages import joint_state_message, pose_message, stamp_seconds
 from fsp_ros.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.node_params import shipped_parameters_file
 from fsp_ros.node_processes import NodeProcesses, find_install_prefix, node_environment
+from fsp_ros.nodes.base import spin
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.platform import load_parameters_file, load_platform
 from fsp_ros.rotations import rpy_to_matrix, rpy_to_quaternion
@@ -159,11 +160,15 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
 
 
 def serve_echo() -> None:
-    """Run an :class:`EchoNode` until interrupted (the 1 kHz stream's peer process)."""
+    """Run an :class:`EchoNode` until interrupted (the 1 kHz stream's peer process).
+
+    It is spun as the nodes are by default (:func:`fsp_ros.nodes.base.spin`), so that the two differ
+    by the node's work alone.
+    """
     rclpy.init()
     node = EchoNode()
     try:
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -217,30 +222,32 @@ def _ik_counters(probe: Probe) -> dict[str, str]:
 def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
     """A 1 kHz target stream into the ik_node process and, as the peer, into an echo process."""
     rows = []
-    cases = {
+    cases: dict[str, dict[str, object] | None] = {
         "echo node process (peer)": None,
-        "ik_node process, target_depth 10 (default)": 10,
-        "ik_node process, target_depth 100": 100,
+        "ik_node process, shipped parameters (events executor, target_depth 1000)": {},
+        "ik_node process, single_threaded executor, target_depth 10": {
+            "executor": "single_threaded", "target_depth": 10,
+        },
     }
-    for name, depth in cases.items():
+    for name, overrides in cases.items():
         with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-            if depth is None:
+            if overrides is None:
                 echo = subprocess.Popen(
                     [sys.executable, "-c", "from fsp_ros.benchmarks.ros_pipeline import serve_echo; serve_echo()"],
                     env=node_environment(prefix, domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 )
             else:
-                nodes.start("ik_node", ["-p", f"target_depth:={depth}"])
+                nodes.start("ik_node", [arg for key, value in overrides.items() for arg in ("-p", f"{key}:={value}")])
             context = Context()
             rclpy.init(context=context, domain_id=domain)
             try:
                 probe = Probe(context, JointState, "leg_lengths")
                 sent, answered, lag = _stream(probe, seconds)
-                counters = {} if depth is None else _ik_counters(probe)
+                counters = {} if overrides is None else _ik_counters(probe)
                 probe.close()
             finally:
                 rclpy.try_shutdown(context=context)
-                if depth is None:
+                if overrides is None:
                     echo.send_signal(signal.SIGINT)
                     echo.wait(timeout=30)
         row: dict[str, object] = {

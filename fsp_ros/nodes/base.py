@@ -6,18 +6,22 @@
 - Rejected input messages: counted per category, a throttled warning with the reason.
 - A ``diagnostic_msgs/DiagnosticStatus`` of the node on ``/diagnostics`` every
   ``diagnostics_period`` seconds (plus whatever statuses the node adds).
-- :func:`run`: the body of every node's ``main()``.
+- :func:`run`: the body of every node's ``main()``; :func:`spin` with the executor the
+  ``executor`` parameter names.
 """
 
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import Any, Generic, TypeVar
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
@@ -27,9 +31,12 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from fsp_ros.errors import ConfigError, FspError
 from fsp_ros.messages import Rejected
@@ -38,11 +45,22 @@ from fsp_ros.node_params import Accepted, ParameterSpec, first_problem, validate
 
 Config = TypeVar("Config")
 
+#: Choices of the ``executor`` parameter.
+EXECUTORS = ("events", "single_threaded")
+#: Longest wait of one spin (s); the loop then checks that it should go on.
+SPIN_PERIOD = 0.1
+
 #: Parameters every node has.
 COMMON_SPECS = (
     ParameterSpec(
         "diagnostics_period", 1.0, "period of this node's status on /diagnostics (s)",
         read_only=True, bounds=(0.01, 60.0),
+    ),
+    ParameterSpec(
+        "executor", "events",
+        "how the node is spun when run as a process: events (rclpy's events executor, the "
+        "cheaper per message) or single_threaded (rclpy's SingleThreadedExecutor)",
+        read_only=True, choices=EXECUTORS,
     ),
     ParameterSpec(
         "warn_throttle", 1.0,
@@ -52,6 +70,9 @@ COMMON_SPECS = (
 )
 #: ``hardware_id`` of every status the nodes publish.
 HARDWARE_ID = "fsp"
+#: Most messages of one topic handled in one callback: the one the executor hands over and those
+#: already queued behind it (see :meth:`FspNode.take_waiting`).
+MAX_BATCH = 64
 #: Exit code of a node that could not start (bad parameters).
 START_FAILURE = 2
 
@@ -130,6 +151,23 @@ class FspNode(Node, Generic[Config]):
         self.get_logger().error(reason)
         self.context.try_shutdown()
 
+    # -- input ------------------------------------------------------------------------------------
+    def take_waiting(self, subscription: Subscription, limit: int = MAX_BATCH - 1) -> list[Any]:
+        """Up to ``limit`` messages already queued on ``subscription``, oldest first.
+
+        Taken past the executor, so that a node that fell behind catches up in one batch instead
+        of one callback per message.
+        """
+        taken: list[Any] = []
+        handle = subscription.handle
+        while len(taken) < limit:
+            with handle:
+                message_and_info = handle.take_message(subscription.msg_type, subscription.raw)
+            if message_and_info is None:
+                break
+            taken.append(message_and_info[0])
+        return taken
+
     # -- rejected input ---------------------------------------------------------------------------
     def reject(self, topic: str, rejected: Rejected) -> None:
         """Count a message that is not used and log a throttled warning with the reason."""
@@ -198,31 +236,49 @@ def _plain(value: Any) -> Any:
     return list(value)
 
 
-def _quiet_half_built_task(unraisable: Any) -> None:
-    """Drop the one harmless ``__del__`` error a Ctrl-C can leave behind; report all others.
+def spin(node: Node, executor: str = "events", stop: threading.Event | None = None) -> None:
+    """Spin ``node`` with one of :data:`EXECUTORS` until its context shuts down or ``stop`` is set.
 
-    A KeyboardInterrupt raised while rclpy constructs a Task leaves a half-built object whose
-    ``Future.__del__`` then fails with AttributeError when collected; nothing is lost by it.
+    Every wait is bounded by :data:`SPIN_PERIOD`, so the loop sees ``stop`` (set by a signal
+    handler) within that time; an unbounded ``spin_once()`` of the events executor never returned
+    in a node process here, not even on SIGINT.
     """
-    obj = getattr(unraisable, "object", None)
-    if isinstance(unraisable.exc_value, AttributeError) and getattr(obj, "__qualname__", "") == "Future.__del__":
-        return
-    sys.__unraisablehook__(unraisable)
+    spinner: Executor
+    if executor == "events":
+        spinner = EventsExecutor(context=node.context)
+    else:
+        spinner = SingleThreadedExecutor(context=node.context)
+    spinner.add_node(node)
+    try:
+        while node.context.ok() and not (stop is not None and stop.is_set()):
+            spinner.spin_once(timeout_sec=SPIN_PERIOD)
+    except ExternalShutdownException:
+        pass  # the context was shut down while waiting
+    finally:
+        spinner.remove_node(node)
 
 
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Create the node, spin until Ctrl-C / SIGTERM / external shutdown, clean up; the exit code."""
-    sys.unraisablehook = _quiet_half_built_task
-    rclpy.init(args=args)
+    """Create the node, spin until SIGINT / SIGTERM / external shutdown, clean up; the exit code.
+
+    SIGINT and SIGTERM only ask the spin loop to stop (rclpy's own handlers are not installed):
+    the node is then destroyed and the context shut down from the main thread, never from a
+    signal while a callback runs.
+    """
+    # Every output is checked for finiteness and refused with a reason; numpy's own warnings about
+    # overflow in garbage input would only add noise to the log.
+    np.seterr(all="ignore")
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     try:
         node = factory()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin(node, node.get_parameter("executor").value, stop)
     except RuntimeError:
-        # rclpy's signal handler shuts the context down from another thread; a wait or a publish
-        # in flight then fails with RCLError. That is the requested shutdown, not a failure.
+        # fail() shuts the context down from the network thread; a wait or a publish in flight
+        # then fails with RCLError. The node stops with its fatal error, below.
         if rclpy.ok():
             raise
     except (FspError, ParameterException) as error:
