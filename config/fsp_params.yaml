@@ -19,9 +19,10 @@
     wrench_timeout: 0.5         # s; an older load_wrench is stale -> nominal load, WARN
     max_condition_number: 1000.0
     quaternion_tolerance: 0.001 # |‖q‖ - 1| normalised within this, rejected beyond
-    target_depth: 10            # target_pose history (reliable); raise it for 1 kHz on a busy CPU
+    target_depth: 1000          # target_pose history (reliable): 1 s of a 1 kHz stream may wait
     diagnostics_period: 1.0     # s
     warn_throttle: 1.0          # s
+    executor: events
 
 /**/fk_node:
   ros__parameters:
@@ -39,6 +40,7 @@
     stale_timeout: 1.0          # s without leg_length_feedback -> status STALE
     diagnostics_period: 1.0
     warn_throttle: 1.0
+    executor: events
 
 /**/load_simulator:
   ros__parameters:
@@ -63,6 +65,7 @@
       application_point: [0.0, 0.0, 0.0]  # m, in fsp_platform
     diagnostics_period: 1.0
     warn_throttle: 1.0
+    executor: events
 
 /**/saturation_monitor:
   ros__parameters:
@@ -70,6 +73,7 @@
     stale_timeout: 1.0          # s
     diagnostics_period: 0.5     # s, the monitor's publishing period
     warn_throttle: 1.0
+    executor: events
 
 /**:
   ros__parameters:

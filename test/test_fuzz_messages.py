@@ -273,10 +273,9 @@ class Rig:
         message in (the object holding the latest value).
         """
         subscription = next(sub for sub in self.node.subscriptions if sub.topic_name.lstrip("/") == topic)
-        if topic == "target_pose":
-            # ik_node answers queued targets together, taking them past the callback; the judge
-            # needs one message per call, so each fuzzed target is handled on its own here.
-            self.node.waiting_targets = list
+        # The nodes take queued messages past the callback to handle them as a batch; the judge
+        # needs one message per call, so each fuzzed message is handled on its own here.
+        self.node.take_waiting = lambda subscription, limit=0: []
         original = subscription.callback
         delivery = self.deliveries.setdefault(topic, Delivery())
         node = self.node

@@ -106,7 +106,9 @@ class FkNode(FspNode[FkConfig]):
         self.published = 0
         self.last_iterations = 0
         self.last_residual = float("nan")
-        self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
+        self.feedback_subscription = self.create_subscription(
+            JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data
+        )
         self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 100)
         if NETWORK_OF_METHOD[self.config.method] is None:
             self.ready()
@@ -193,33 +195,42 @@ class FkNode(FspNode[FkConfig]):
         )
 
     def on_feedback(self, message: JointState) -> None:
-        arrays = parse_joint_state(message, ("position",))
-        if isinstance(arrays, Rejected):
-            self.reject("leg_length_feedback", arrays)
+        """Estimate the pose of this feedback and of all queued behind it, solved as one batch."""
+        accepted: list[tuple[JointState, np.ndarray]] = []
+        for item in [message, *self.take_waiting(self.feedback_subscription)]:
+            arrays = parse_joint_state(item, ("position",))
+            if isinstance(arrays, Rejected):
+                self.reject("leg_length_feedback", arrays)
+            else:
+                accepted.append((item, arrays["position"]))
+        if not accepted:
             return
         self.last_feedback = self.seconds_now()
         config = self.config
         network = self.network
         if network is None and config.method in ("lm", "bp"):
-            self.reject("leg_length_feedback", Rejected("not_ready", "the network is still being prepared"))
+            for _ in accepted:
+                self.reject("leg_length_feedback", Rejected("not_ready", "the network is still being prepared"))
             return
         initial = self.last_pose if network is None or config.method == "newton" else None
         solution = solve_forward(
-            config.platform, arrays["position"], method=config.method, network=network,
-            initial=initial, tolerance=config.tolerance, max_iterations=config.max_iterations,
+            config.platform, np.array([lengths for _, lengths in accepted]), method=config.method,
+            network=network, initial=initial, tolerance=config.tolerance, max_iterations=config.max_iterations,
         )
-        self.solves += 1
-        self.last_iterations = int(solution.iterations[0])
-        self.last_residual = float(solution.residual[0])
-        if not solution.converged[0] or not np.all(np.isfinite(solution.poses[0])):
-            status = FkStatus(int(solution.status[0]))
-            self.reject("leg_length_feedback", Rejected(status.name.lower(), solution.reason(0)))
-            return
-        self.last_pose = solution.poses[0]
-        self.publisher.publish(
-            pose_message(message.header.stamp, config.frame_id, solution.positions[0], solution.quaternions[0])
-        )
-        self.published += 1
+        self.solves += len(accepted)
+        self.last_iterations = int(solution.iterations[-1])
+        self.last_residual = float(solution.residual[-1])
+        positions, quaternions = solution.positions, solution.quaternions
+        for index, (item, _) in enumerate(accepted):
+            if not solution.converged[index] or not np.all(np.isfinite(solution.poses[index])):
+                status = FkStatus(int(solution.status[index]))
+                self.reject("leg_length_feedback", Rejected(status.name.lower(), solution.reason(index)))
+                continue
+            self.last_pose = solution.poses[index]
+            self.publisher.publish(
+                pose_message(item.header.stamp, config.frame_id, positions[index], quaternions[index])
+            )
+            self.published += 1
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         values: dict[str, Any] = {

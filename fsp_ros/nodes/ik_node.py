@@ -38,10 +38,8 @@ from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.platform import Platform
 
 SATURATION_POLICIES = ("reject", "clamp")
-#: History depth of the reliable outputs.
-OUTPUT_DEPTH = 100
-#: Most targets answered in one batch (the one the executor hands over and those queued behind it).
-MAX_BATCH = 64
+#: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
+OUTPUT_DEPTH = 1000
 
 SPECS = (
     *platform_specs(),
@@ -69,9 +67,9 @@ SPECS = (
         bounds=(1.0, math.inf),
     ),
     ParameterSpec(
-        "target_depth", 10,
+        "target_depth", 1000,
         "history depth of the reliable target_pose subscription: targets that can wait while the "
-        "node is busy before the oldest is dropped",
+        "node is busy (they are then answered as one batch) before the oldest is dropped",
         read_only=True, bounds=(1, 100000),
     ),
     ParameterSpec(
@@ -108,7 +106,6 @@ class IkNode(FspNode[IkConfig]):
         self.clamped = 0
         self._reported_clamped = 0
         self.largest_batch = 0
-        # Outputs keep 100 samples for slow reliable readers (1 s at 100 Hz) before dropping any.
         outputs = QoSProfile(depth=OUTPUT_DEPTH)
         self.leg_publisher = self.create_publisher(JointState, "leg_lengths", outputs)
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
@@ -156,7 +153,7 @@ class IkNode(FspNode[IkConfig]):
 
     def on_target(self, message: PoseStamped) -> None:
         """Answer this target and every other one already waiting, solved as one batch."""
-        batch = [message, *self.waiting_targets()]
+        batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
         self.largest_batch = max(self.largest_batch, len(batch))
         config = self.config
@@ -187,18 +184,6 @@ class IkNode(FspNode[IkConfig]):
         for index, (message, _) in enumerate(accepted):
             self.command(message, index, solution, float(conditions[index]), limits)
 
-    def waiting_targets(self) -> list[PoseStamped]:
-        """Targets already queued behind the one being handled (up to MAX_BATCH - 1)."""
-        taken: list[PoseStamped] = []
-        handle = self.target_subscription.handle
-        while len(taken) < MAX_BATCH - 1:
-            with handle:
-                message_and_info = handle.take_message(PoseStamped, False)
-            if message_and_info is None:
-                break
-            taken.append(message_and_info[0])
-        return taken
-
     def command(
         self, message: PoseStamped, index: int, solution: InverseSolution, kappa: float, limits: LimitReport
     ) -> None:
@@ -206,10 +191,17 @@ class IkNode(FspNode[IkConfig]):
         config = self.config
         platform = config.platform
         forces = solution.forces[index]
-        if not (kappa <= config.max_condition and np.all(np.isfinite(forces))):
+        if not kappa <= config.max_condition:
             self.reject("target_pose", Rejected(
                 "singular",
                 f"pose too close to a singularity: condition number {kappa:.4g} > {config.max_condition:g}",
+            ))
+            return
+        if not np.all(np.isfinite(forces)):
+            self.reject("target_pose", Rejected(
+                "load",
+                "the leg forces are not finite under the external wrench (gravity plus load_wrench) "
+                f"[{' '.join(f'{v:.3g}' for v in solution.external_wrench[index])}]: the load is out of range",
             ))
             return
         stroke_room = np.minimum(limits.stroke_low[index], limits.stroke_high[index])

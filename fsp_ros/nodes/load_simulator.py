@@ -6,7 +6,8 @@ origin. For every command on ``leg_lengths`` (sensor_msgs/JointState, ``position
 lengths) it finds the pose the platform settles at under the true load (commanded length minus
 the PZT compression there) and publishes ``leg_length_feedback`` (JointState, best effort):
 ``position`` = the geometric leg lengths reached plus optional sensor noise (m), ``effort`` = the
-true axial forces (N), stamp copied from the command. When the load changes while the command
+true axial forces (N), stamp copied from the command. Commands that queued up while it was busy
+are superseded by the newest: the platform goes straight there. When the load changes while the command
 holds, the feedback is published again (stamped with the current time) on a tick, at most at
 ``feedback_rate``.
 The profile clock restarts whenever a profile parameter changes.
@@ -108,12 +109,15 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.reached_wrench: np.ndarray | None = None
         self.resettled_at = -np.inf  # node clock of the last feedback published by the timer, s
         self.commands = 0
+        self.superseded = 0
         self.feedbacks = 0
         self.wrench_publisher = self.create_publisher(WrenchStamped, "load_wrench", qos_profile_sensor_data)
         self.feedback_publisher = self.create_publisher(
             JointState, "leg_length_feedback", qos_profile_sensor_data
         )
-        self.create_subscription(JointState, "leg_lengths", self.on_command, QoSProfile(depth=10))
+        self.command_subscription = self.create_subscription(
+            JointState, "leg_lengths", self.on_command, QoSProfile(depth=10)
+        )
         self.timer: Timer = self.create_timer(1.0 / self.config.publish_rate, self.on_tick)
 
     def build_config(self, values: dict[str, Any]) -> SimulatorConfig:
@@ -163,13 +167,25 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.settle(self.command, wrench, stamp)
 
     def on_command(self, message: JointState) -> None:
-        arrays = parse_joint_state(message, ("position",))
-        if isinstance(arrays, Rejected):
-            self.reject("leg_lengths", arrays)
+        """Settle at the newest valid command of this one and those queued behind it.
+
+        The platform goes straight to the newest command: older ones still queued are checked and
+        counted as superseded, not simulated.
+        """
+        newest: tuple[JointState, np.ndarray] | None = None
+        for item in [message, *self.take_waiting(self.command_subscription)]:
+            arrays = parse_joint_state(item, ("position",))
+            if isinstance(arrays, Rejected):
+                self.reject("leg_lengths", arrays)
+                continue
+            self.commands += 1
+            if newest is not None:
+                self.superseded += 1
+            newest = (item, arrays["position"])
+        if newest is None:
             return
-        self.commands += 1
-        self.command = arrays["position"]
-        self.settle(self.command, self.true_wrench(), message.header.stamp)
+        command_message, self.command = newest
+        self.settle(self.command, self.true_wrench(), command_message.header.stamp)
 
     def settle(self, command: np.ndarray, wrench: np.ndarray, stamp: Time) -> None:
         """Find the reached pose under ``wrench`` and publish the leg-length feedback."""
@@ -191,6 +207,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             "profile time (s)": self.profile_time(),
             "disturbance [Fx Fy Fz Mx My Mz]": " ".join(f"{v:.6g}" for v in wrench),
             "commands received": self.commands,
+            "commands superseded (a newer one was queued)": self.superseded,
             "feedback published": self.feedbacks,
             "noise std (m)": self.config.noise_std,
         }
