@@ -253,3 +253,14 @@ def test_repeated_rejections_are_counted_but_the_warning_is_throttled(capfd) -> 
     logged = capfd.readouterr().err
     assert logged.count("ignored target_pose message") == 1
     assert "expected 'fsp_base'" in logged
+
+
+def test_a_load_too_large_for_finite_forces_is_refused_as_such() -> None:
+    with harness() as rig:
+        ik = IkRig(rig)
+        ik.set_wrench(np.full(6, 1.7e308))  # finite, but the forces it takes overflow
+        ik.send(target_message(POSES[0], 70.0))
+        assert rig.spin_until(lambda: sum(ik.node.rejections.values()) == 1)
+        rig.spin_until(lambda: False, timeout=0.2)  # an answer would arrive meanwhile
+        assert len(ik.lengths) == 0 and ik.node.rejections == {"load": 1}
+        assert "load is out of range" in ik.node.last_rejection

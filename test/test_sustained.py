@@ -1,15 +1,12 @@
 """Sustained load through the closed loop, the four nodes as processes from the colcon install.
 
-A 1 kHz target stream for 60 s (after a short warm-up): ``ik_node`` must answer every target it
-receives (its "commands published" equals its "targets received": nothing is lost inside the
-node), and the resident memory of each node may grow by at most 10 MB. How many of the sent
-targets reach ``ik_node`` at all is measured and printed, not asserted: on a 2-core machine that
-runs the four Python nodes and this probe at once, rclpy's single-threaded executor does not keep
-up with 1 kHz and the depth-10 subscription queue overwrites targets (an open performance gap,
-reported with the figures). Latency percentiles of
-target -> ``leg_lengths`` and target -> ``estimated_pose`` are recorded (printed, and attached to
-the test report as properties). Then a 10 kHz burst for 5 s: every node stays up, memory stays
-bounded, and the loop answers a target afterwards.
+A 1 kHz target stream for 60 s (after a short warm-up), the nodes run as shipped: no drops at
+``ik_node`` (every sustained target is answered on ``leg_lengths`` with its stamp, and the node's
+own "commands published" equals its "targets received"), and the resident memory of each node may
+grow by at most 10 MB. Latency percentiles of target -> ``leg_lengths`` and target ->
+``estimated_pose`` are recorded (printed, and attached to the test report as properties), not
+asserted: the four Python nodes and this probe share two cores. Then a 10 kHz burst for 5 s:
+every node stays up, memory stays bounded, and the loop answers a target afterwards.
 
 The probe in this process publishes from its own thread and receives with rclpy's events executor
 and raw (undecoded) messages, reading only the stamp, so that it keeps up with the nodes.
@@ -211,6 +208,8 @@ def test_sustained_1khz_then_10khz_burst(
     if alive_after_sustained != list(NODE_NAMES) or alive_after_burst != list(NODE_NAMES):
         problems.append(f"nodes died: after the sustained run {alive_after_sustained}, after the burst {alive_after_burst}")
     received, published = facts["ik_node targets received"], facts["ik_node commands published"]
+    if len(sent_sustained & answered) != len(sustained):
+        problems.append(f"ik_node answered {len(sent_sustained & answered)} of {len(sustained)} sustained targets")
     if received is None or int(received) == 0:
         problems.append("ik_node reported no targets received on /diagnostics")
     elif int(published) != int(received):

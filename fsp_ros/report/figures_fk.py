@@ -281,7 +281,7 @@ def figure_newton(context: ReportContext) -> Section:
                        f"(largest position and angle offsets)")
     section = Section(title="Figure 18: Newton-Raphson convergence and the non-singular matrix trap")
     section.paragraphs.append(
-        f"Target: the first nominal test pose. Undamped Newton steps x ← x − J⁻¹ r from three starts. "
+        "Target: the first nominal test pose. Undamped Newton steps x ← x − J⁻¹ r from three starts. "
         + (f"The trap start is the closest of {tried} seeded random starts (within ±150 mm, ±69° of "
            f"the target) from which Newton ends non-converged with a full-rank but ill-conditioned "
            f"Jacobian (κ above {TRAP_CONDITION:.0e}); it is {offset_text} away. Of all {tried} starts "
