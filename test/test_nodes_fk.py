@@ -190,3 +190,37 @@ def test_hybrid_answers_while_the_network_is_prepared(platform, tmp_path, monkey
         _check_pose(poses[0], POSES[0], 1e-12)
         status = rig.fresh_status("/fk_node")
         assert "being prepared" in status.message
+
+
+def _count_taken(node) -> list[int]:
+    """Record how many queued messages each of ``node``'s batch takes returns."""
+    taken: list[int] = []
+    original = node.take_waiting
+
+    def counting(subscription, limit=63):
+        messages = original(subscription, limit)
+        taken.append(len(messages))
+        return messages
+
+    node.take_waiting = counting
+    return taken
+
+
+@pytest.mark.parametrize("method", ["hybrid", "newton"])
+def test_queued_feedback_is_solved_together_and_each_correctly(platform, small_model, method: str) -> None:
+    with harness() as rig:
+        fk = FkRig(rig, method=method, model_path=str(small_model))
+        taken = _count_taken(fk.node)
+        bad = _bad_feedback(platform, "nan")
+        bad.header.stamp = stamp(21.0)
+        queue = [_feedback(_lengths(platform, POSES[0]), 20.0), bad,
+                 _feedback(_lengths(platform, POSES[1]), 22.0), _feedback(_lengths(platform, POSES[2]), 23.0)]
+        for message in queue:  # published without spinning: they queue at fk_node (depth 5)
+            fk.feedback.publish(message)
+        time.sleep(0.3)
+        assert rig.spin_until(lambda: len(fk.poses) == 3)
+        assert max(taken) >= 1, "the queued feedback was not taken as a batch"
+        assert [stamp_seconds(p.header.stamp) for p in fk.poses] == [20.0, 22.0, 23.0]
+        for message, pose in zip(fk.poses, POSES):
+            _check_pose(message, pose, 1e-9)
+        assert fk.node.rejections == {"non_finite": 1}

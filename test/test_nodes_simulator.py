@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
@@ -133,3 +135,21 @@ def test_a_load_change_moves_the_platform_under_a_held_command(platform) -> None
         assert rig.spin_until(lambda: any(stamp_seconds(f.header.stamp) == 1.5 for f in sim.feedback))
         after = np.array(next(f for f in sim.feedback if stamp_seconds(f.header.stamp) == 1.5).position)
         assert np.all(after < before - 5e-9)
+
+
+def test_queued_commands_are_superseded_by_the_newest(platform) -> None:
+    rotation = Rotation.from_euler("xyz", POSE[3:]).as_matrix()
+    newest = solve_inverse(platform, POSE[:3], rotation).commanded_lengths
+    older = [solve_inverse(platform, POSE[:3] + [0.0, 0.0, dz], rotation).commanded_lengths for dz in (-0.002, 0.002)]
+    with harness() as rig:
+        sim = SimRig(rig)
+        sim.advance(0.5)
+        before = len(sim.feedback)
+        for seconds, command in zip((10.0, 11.0, 12.0), (*older, newest)):  # queued: nothing spins
+            sim.commands.publish(joint_state_message(stamp(seconds), command))
+        time.sleep(0.3)
+        assert rig.spin_until(lambda: sim.node.commands == 3)
+        rig.spin_until(lambda: False, timeout=0.2)  # feedback for a superseded command would arrive meanwhile
+        answered = [stamp_seconds(f.header.stamp) for f in sim.feedback[before:]]
+        assert answered == [12.0] and sim.node.superseded == 2
+        np.testing.assert_allclose(sim.feedback[-1].position, leg_lengths(platform, POSE[:3], rotation), atol=1e-13)

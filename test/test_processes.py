@@ -89,16 +89,24 @@ def test_command_line_overrides_beat_the_parameters_file(platform, colcon_instal
     np.testing.assert_allclose(lengths[0].position, solve_inverse(platform, TARGET[:3], rotation).lengths, atol=1e-15)
 
 
-def test_executables_run_without_a_sourced_environment(colcon_install) -> None:
+@pytest.mark.parametrize(
+    ("override", "reason"),
+    [
+        ("saturation_policy:=sometimes", "error: saturation_policy must be one of reject, clamp, got 'sometimes'"),
+        ("load.mass:=50", "expecting type 'DOUBLE'"),
+    ],
+    ids=["invalid_value", "integer_for_a_double"],
+)
+def test_executables_run_without_a_sourced_environment(colcon_install, override: str, reason: str) -> None:
     """Only the install's Python path: a bad parameter ends the node with exit code 2 and a reason."""
     site = colcon_install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     environment = {"PATH": os.environ.get("PATH", ""), "PYTHONPATH": str(site), "HOME": os.environ.get("HOME", "/tmp"),
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     result = subprocess.run(
         [str(colcon_install / "lib" / "fsp_ros" / "ik_node"), "--ros-args",
-         "--params-file", str(parameters_file(colcon_install)), "-p", "saturation_policy:=sometimes"],
+         "--params-file", str(parameters_file(colcon_install)), "-p", override],
         env=environment, capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 2, result.stderr
-    assert "error: saturation_policy must be one of reject, clamp, got 'sometimes'" in result.stderr
+    assert reason in result.stderr
     assert "Traceback" not in result.stderr

@@ -30,7 +30,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -281,6 +281,9 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
         # then fails with RCLError. The node stops with its fatal error, below.
         if rclpy.ok():
             raise
+    except InvalidParameterTypeException as error:
+        print(f"error: {error} (a double needs a decimal point in YAML and on -p: 50.0, not 50)", file=sys.stderr)
+        return START_FAILURE
     except (FspError, ParameterException) as error:
         print(f"error: {error}", file=sys.stderr)
         return START_FAILURE
