@@ -14,6 +14,7 @@ from sensor_msgs.msg import JointState
 from fsp_ros.kinematics import leg_lengths
 from fsp_ros.messages import LEG_NAMES, stamp_seconds
 from fsp_ros.model_cache import cache_directory
+from fsp_ros.nodes.base import MAX_BATCH
 from fsp_ros.nodes.fk_node import FkNode
 from ros_harness import harness, overrides, ros_context, small_model, stamp, status_values  # noqa: F401
 
@@ -197,7 +198,7 @@ def _count_taken(node) -> list[int]:
     taken: list[int] = []
     original = node.take_waiting
 
-    def counting(subscription, limit=63):
+    def counting(subscription, limit=MAX_BATCH - 1):
         messages = original(subscription, limit)
         taken.append(len(messages))
         return messages

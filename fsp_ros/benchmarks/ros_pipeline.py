@@ -30,7 +30,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from domain_coordinator import domain_id
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -41,7 +41,7 @@ from fsp_ros.messages import joint_state_message, pose_message, stamp_seconds
 from fsp_ros.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.node_params import shipped_parameters_file
 from fsp_ros.node_processes import NodeProcesses, find_install_prefix, node_environment
-from fsp_ros.nodes.base import spin
+from fsp_ros.nodes.base import run as run_node
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.platform import load_parameters_file, load_platform
 from fsp_ros.rotations import rpy_to_matrix, rpy_to_quaternion
@@ -162,18 +162,10 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
 def serve_echo() -> None:
     """Run an :class:`EchoNode` until interrupted (the 1 kHz stream's peer process).
 
-    It is spun as the nodes are by default (:func:`fsp_ros.nodes.base.spin`), so that the two differ
-    by the node's work alone.
+    It is run as the nodes are (:func:`fsp_ros.nodes.base.run`, the default executor), so that the
+    two differ by the node's work alone.
     """
-    rclpy.init()
-    node = EchoNode()
-    try:
-        spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(EchoNode)
 
 
 def _stream(probe: Probe, seconds: float, rate: float = STREAM_RATE) -> tuple[int, int, float]:

@@ -275,7 +275,8 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     node: Node | None = None
     try:
         node = factory()
-        spin(node, node.get_parameter("executor").value, stop)
+        executor = node.get_parameter("executor").value if node.has_parameter("executor") else EXECUTORS[0]
+        spin(node, executor, stop)
     except RuntimeError:
         # fail() shuts the context down from the network thread; a wait or a publish in flight
         # then fails with RCLError. The node stops with its fatal error, below.

@@ -7,9 +7,9 @@ lengths) it finds the pose the platform settles at under the true load (commande
 the PZT compression there) and publishes ``leg_length_feedback`` (JointState, best effort):
 ``position`` = the geometric leg lengths reached plus optional sensor noise (m), ``effort`` = the
 true axial forces (N), stamp copied from the command. Commands that queued up while it was busy
-are superseded by the newest: the platform goes straight there. When the load changes while the command
-holds, the feedback is published again (stamped with the current time) on a tick, at most at
-``feedback_rate``.
+are superseded by the newest: the platform goes straight there. When the load changes while the
+command holds, the feedback is published again (stamped with the current time) on a tick, at most
+at ``feedback_rate``.
 The profile clock restarts whenever a profile parameter changes.
 """
 
