@@ -396,10 +396,13 @@ def solve_forward(
         iterations=np.zeros(count, dtype=np.int64),
     )
     index = np.flatnonzero(valid)
+    inside = np.all((target >= platform.min_length) & (target <= platform.max_length), axis=1)
     iterations = 0 if method in ("lm", "bp") else max_iterations
     _newton(platform, search, index, tolerance, iterations)
     if method == "hybrid":
-        stuck = index[~(search.best_residual[index] <= tolerance)]
+        # Lengths outside the stroke fail whatever the search finds: they keep Newton's estimate
+        # instead of paying for the damped fallback (up to FALLBACK_ITERATIONS more steps).
+        stuck = index[~(search.best_residual[index] <= tolerance) & inside[index]]
         if stuck.size:
             _levenberg_marquardt(platform, search, stuck, tolerance, FALLBACK_ITERATIONS)
     if method not in ("lm", "bp"):
@@ -407,7 +410,6 @@ def solve_forward(
         _polish(platform, search, index[(residual <= tolerance) & (residual > ROUND_OFF)])
     poses = _wrap_angles(search.best)
     residual = np.where(valid, search.best_residual, np.inf)
-    inside = np.all((target >= platform.min_length) & (target <= platform.max_length), axis=1)
     converged = valid & inside & (residual <= tolerance)
     status = np.full(count, int(FkStatus.MAX_ITERATIONS), dtype=np.int64)
     # The trap is a failure of the iteration; network estimates alone are not classified.

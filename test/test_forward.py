@@ -113,6 +113,14 @@ def test_lengths_outside_the_stroke_fail_with_finite_output(platform):
     assert "outside the stroke" in solution.reason(0)
 
 
+def test_lengths_outside_the_stroke_get_no_damped_fallback(platform):
+    # Positive, so valid input, but no pose reaches them: Newton's estimate is all they cost.
+    solution = solve_forward(platform, np.full(6, 5e-324), method="hybrid", max_iterations=30)
+    assert solution.status[0] == FkStatus.OUTSIDE_STROKE
+    assert solution.iterations[0] <= 30
+    assert np.all(np.isfinite(solution.poses))
+
+
 def test_unreachable_lengths_fail_with_their_true_residual(platform):
     solution = solve_forward(platform, UNREACHABLE)
     assert not solution.converged[0]
