@@ -21,7 +21,7 @@ $(STAMP): requirements.txt
 
 build: $(INSTALL_STAMP)
 
-$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml')
+$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml' -o -name '*.xml')
 	source $(VENV)/bin/activate && colcon --log-base log build --base-paths . --build-base build \
 		--install-base install --event-handlers console_cohesion- summary-
 	touch $@
@@ -29,8 +29,13 @@ $(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros c
 demo: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros demo
 
+# The fault tests run twice: with Fast DDS's defaults, and with the shipped loopback profile for
+# crash recovery (a profile is read once per process, hence the second pytest).
 test: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m pytest test
+	source $(VENV)/bin/activate && source install/setup.bash && \
+		FASTRTPS_DEFAULT_PROFILES_FILE=$(CURDIR)/install/fsp_ros/share/fsp_ros/config/fastdds_loopback_udp.xml \
+		python -m pytest test/test_faults.py
 
 bench: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros bench

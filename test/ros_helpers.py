@@ -35,6 +35,19 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 INSTALL = REPOSITORY / "install"
 EXECUTABLES = INSTALL / "fsp_ros" / "lib" / "fsp_ros"
 NODE_NAMES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
+#: File name of the shipped Fast DDS profile for crash recovery on one host.
+LOOPBACK_PROFILE = "fastdds_loopback_udp.xml"
+
+
+def loopback_profile_active() -> bool:
+    """Whether this process runs with the shipped loopback profile (UDP on 127.0.0.1 only)."""
+    return Path(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "")).name == LOOPBACK_PROFILE
+
+
+def discovery_range() -> str:
+    """LOCALHOST; under the loopback profile SYSTEM_DEFAULT, as the profile keeps discovery on
+    127.0.0.1 itself and LOCALHOST would make rmw_fastrtps add the shared-memory transport back."""
+    return "SYSTEM_DEFAULT" if loopback_profile_active() else "LOCALHOST"
 
 
 @contextlib.contextmanager
@@ -43,7 +56,7 @@ def isolated_domain() -> Iterator[int]:
     previous = {name: os.environ.get(name) for name in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     with domain_id() as domain:
         os.environ["ROS_DOMAIN_ID"] = str(domain)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range()
         try:
             yield domain
         finally:
@@ -117,7 +130,7 @@ def install_environment(domain: int, ros_home: Path, **extra: str) -> dict[str, 
     environment = dict(os.environ)
     environment.update(
         ROS_DOMAIN_ID=str(domain),
-        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_AUTOMATIC_DISCOVERY_RANGE=discovery_range(),
         ROS_HOME=str(ros_home),
         ROS_LOG_DIR=str(ros_home / "log"),
         PYTHONUNBUFFERED="1",

@@ -2,15 +2,16 @@
 
 - ``load_simulator`` killed (SIGKILL) mid-stream and restarted: ``fk_node`` reports STALE within
   2x its input timeout, ``ik_node`` answers every target meanwhile, and estimates resume within
-  :data:`RESTART_LIMIT` of the restarted simulator being up.
+  :data:`SIMULATOR_RECOVERY_LIMIT` of the restarted simulator being up.
 - ``fk_node`` killed and restarted: it loads the model it cached (no retraining) and publishes its
-  first estimate within :data:`RESTART_LIMIT` of the restart.
+  first estimate within :data:`FK_FIRST_ESTIMATE_LIMIT` of the restart.
 
-The issue asks for 1 s and 2 s. A node restarted after SIGKILL takes the DDS participant ID (and
-so the ports) the killed one had, while the other participants still hold the killed one until
-its lease runs out; data from them to the new process then starts flowing only 1.2-4.2 s later
-(measured here; 0.6 s when another participant took the freed ID first, and 0.6 s after a clean
-stop instead of SIGKILL). The node itself is up and publishing 0.5-0.7 s after the spawn.
+``make test`` runs this module twice. With the shipped loopback profile
+(``config/fastdds_loopback_udp.xml`` in every process) the limits are the issue's: 1 s and 2 s.
+With Fast DDS's defaults they are 6 s: a node restarted after SIGKILL is up and publishing 0.5-0.7
+s after the spawn, but its peers keep writing into the killed process's shared-memory segment,
+which the new process has recreated under the same name, until Fast DDS's port watchdog notices;
+data to the new process then starts flowing only 1.2-4.2 s later (measured here).
 - A corrupt or foreign model file: ``fk_node`` says so; a bad cache file is retrained and
   replaced, an explicitly configured bad file stops the node with a one-line reason (exit 2).
 - SIGINT / SIGTERM: every node exits 0 with no traceback, also in the middle of training.
@@ -45,6 +46,7 @@ from ros_helpers import (
     NodeProcess,
     Probe,
     isolated_domain,
+    loopback_profile_active,
     node_arguments,
     node_processes,
     ros_context,
@@ -63,7 +65,8 @@ STARTUP_TIMEOUT = 60.0
 STALE, OK = 3, 0
 
 #: Seconds from a restart after SIGKILL to the loop running again (see the module docstring).
-RESTART_LIMIT = 6.0
+SIMULATOR_RECOVERY_LIMIT = 1.0 if loopback_profile_active() else 6.0
+FK_FIRST_ESTIMATE_LIMIT = 2.0 if loopback_profile_active() else 6.0
 
 
 def assert_clean_exit(node: NodeProcess, code: int) -> None:
@@ -159,8 +162,8 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
         problems.append("fk_node never reported STALE after its feedback stopped (it has no input timeout)")
     elif stale[0] - killed > 2 * FK_STALE_TIMEOUT:
         problems.append(f"STALE later than 2 x {FK_STALE_TIMEOUT} s")
-    if not recovered() or recovery - up > RESTART_LIMIT:
-        problems.append(f"no full recovery within {RESTART_LIMIT} s of the restarted simulator being up")
+    if not recovered() or recovery - up > SIMULATOR_RECOVERY_LIMIT:
+        problems.append(f"no full recovery within {SIMULATOR_RECOVERY_LIMIT} s of the restarted simulator being up")
     assert not problems, f"{problems}; measured: {facts}"
 
 
@@ -216,7 +219,7 @@ def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platfo
     assert "training the" in first_log and "cached as" in first_log, first_log
     assert "loaded from cache" in second_log and "training the" not in second_log, second_log
     assert cache_files(tmp_path / "ros_home") == [cached] and cached.stat().st_mtime_ns == trained_at
-    assert first_estimate <= RESTART_LIMIT, (
+    assert first_estimate <= FK_FIRST_ESTIMATE_LIMIT, (
         f"first estimate {first_estimate:.2f} s after the restart, {first_estimate - visible:.2f} s "
         f"after its first status ({visible:.2f} s)"
     )
