@@ -6,15 +6,17 @@
 - ``fk_node`` killed and restarted: it loads the model it cached (no retraining) and publishes its
   first estimate within :data:`FK_FIRST_ESTIMATE_LIMIT` of the restart.
 
-``make test`` runs this module twice. With the shipped loopback profile
-(``config/fastdds_loopback_udp.xml`` in every process) the limits are the issue's: 1 s and 2 s.
-With Fast DDS's defaults they are 6 s: a node restarted after SIGKILL is up and publishing 0.5-0.7
-s after the spawn, but its peers keep writing into the killed process's shared-memory segment,
-which the new process has recreated under the same name, until Fast DDS's port watchdog notices;
-data to the new process then starts flowing only 1.2-4.2 s later (measured here).
 - A corrupt or foreign model file: ``fk_node`` says so; a bad cache file is retrained and
   replaced, an explicitly configured bad file stops the node with a one-line reason (exit 2).
 - SIGINT / SIGTERM: every node exits 0 with no traceback, also in the middle of training.
+
+``make test`` runs this module twice. With the shipped loopback profile
+(``config/fastdds_loopback_udp.xml`` in every process) the restart limits are the requirements'
+1 s and 2 s. With Fast DDS's defaults they are 6 s: a node restarted after SIGKILL is up and
+publishing 0.5-0.7 s after the spawn, but its peers keep writing into the killed process's
+shared-memory segment, which the new process has recreated under the same name, until Fast DDS's
+port watchdog notices; data to the new process then starts flowing only 1.2-4.2 s later
+(measured here).
 
 Times are measured with ``time.monotonic()`` in this process, from the moment the signal is sent
 or the process is spawned.
