@@ -5,7 +5,6 @@
   :data:`SIMULATOR_RECOVERY_LIMIT` of the restarted simulator being up.
 - ``fk_node`` killed and restarted: it loads the model it cached (no retraining) and publishes its
   first estimate within :data:`FK_FIRST_ESTIMATE_LIMIT` of the restart.
-
 - A corrupt or foreign model file: ``fk_node`` says so; a bad cache file is retrained and
   replaced, an explicitly configured bad file stops the node with a one-line reason (exit 2).
 - SIGINT / SIGTERM: every node exits 0 with no traceback, also in the middle of training.
