@@ -23,9 +23,11 @@ or the process is spawned.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +48,7 @@ from ros_helpers import (
     NODE_NAMES,
     NodeProcess,
     Probe,
+    Received,
     isolated_domain,
     loopback_profile_active,
     node_arguments,
@@ -191,7 +194,12 @@ def cache_files(ros_home: Path) -> list[Path]:
     return sorted((ros_home / "fsp_ros" / "fk_models").glob("*.npz"))
 
 
-def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platform) -> None:
+@contextlib.contextmanager
+def fk_node_answering_feedback(tmp_path: Path, platform: Platform) -> Iterator[tuple[Probe, NodeProcess, Received]]:
+    """fk_node (small training settings) as a process, answering the probe's feedback stream.
+
+    Yields once its network is ready and it has published a few estimates.
+    """
     with isolated_domain() as domain, ros_context(domain) as context:
         probe = Probe(context)
         fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, **TRAINING))
@@ -201,21 +209,26 @@ def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platfo
                 FeedbackStream(probe, platform)
                 wait_until_ready(probe, fk)
                 assert probe.spin_until(lambda: len(estimates) > 5, STARTUP_TIMEOUT), fk.output()
-                first_log = fk.output()
-                (cached,) = cache_files(tmp_path / "ros_home")
-                trained_at = cached.stat().st_mtime_ns
-
-                fk.kill()
-                fk.start()
-                spawned = time.monotonic()
-                # Up = its first status (the killed one's name lingers in the graph for a while).
-                assert probe.spin_until(lambda: bool(probe.levels_since("/fk_node", spawned)), STARTUP_TIMEOUT)
-                visible = probe.levels_since("/fk_node", spawned)[0][0] - spawned
-                assert probe.spin_until(lambda: bool(estimates.after(spawned)), STARTUP_TIMEOUT), fk.output()
-                first_estimate = min(t for t in estimates.times if t > spawned) - spawned
-                wait_until_ready(probe, fk, since=len(first_log))
+                yield probe, fk, estimates
         finally:
             probe.close()
+
+
+def test_fk_node_restarts_with_its_cached_model(tmp_path: Path, platform: Platform) -> None:
+    with fk_node_answering_feedback(tmp_path, platform) as (probe, fk, estimates):
+        first_log = fk.output()
+        (cached,) = cache_files(tmp_path / "ros_home")
+        trained_at = cached.stat().st_mtime_ns
+
+        fk.kill()
+        fk.start()
+        spawned = time.monotonic()
+        # Up = its first status (the killed one's name lingers in the graph for a while).
+        assert probe.spin_until(lambda: bool(probe.levels_since("/fk_node", spawned)), STARTUP_TIMEOUT)
+        visible = probe.levels_since("/fk_node", spawned)[0][0] - spawned
+        assert probe.spin_until(lambda: bool(estimates.after(spawned)), STARTUP_TIMEOUT), fk.output()
+        first_estimate = min(t for t in estimates.times if t > spawned) - spawned
+        wait_until_ready(probe, fk, since=len(first_log))
     second_log = fk.output()[len(first_log):]
     assert "training the" in first_log and "cached as" in first_log, first_log
     assert "loaded from cache" in second_log and "training the" not in second_log, second_log
@@ -239,18 +252,8 @@ def test_fk_node_replaces_a_corrupt_cached_model(
     cache = cached_model_path(platform, workspace, settings)
     cache.parent.mkdir(parents=True)
     cache.write_bytes(b"PK\x03\x04 this is not a model")
-    with isolated_domain() as domain, ros_context(domain) as context:
-        probe = Probe(context)
-        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, **TRAINING))
-        try:
-            with node_processes(fk):
-                estimates = probe.record(PoseStamped, "estimated_pose")
-                FeedbackStream(probe, platform)
-                wait_until_ready(probe, fk)
-                assert probe.spin_until(lambda: len(estimates) > 5, STARTUP_TIMEOUT), fk.output()
-                code = fk.stop(signal.SIGINT)
-        finally:
-            probe.close()
+    with fk_node_answering_feedback(tmp_path, platform) as (_, fk, _):
+        code = fk.stop(signal.SIGINT)
     log = fk.output()
     assert "cached model unusable" in log and "corrupt" in log and "training the" in log, log
     assert_clean_exit(fk, code)

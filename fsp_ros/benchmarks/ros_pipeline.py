@@ -14,13 +14,14 @@ parameters file; fk_node uses the hybrid method with the network cached for the 
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +123,17 @@ class Probe:
         self.node.destroy_node()
 
 
+@contextlib.contextmanager
+def probe_context(domain: int) -> Iterator[Context]:
+    """An initialised rclpy Context on ``domain`` for the probe, shut down on exit."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def _latency_row(name: str, latencies: np.ndarray, sent: int, peer: float | None) -> dict[str, object]:
     p50 = float(np.median(latencies)) if latencies.size else float("nan")
     row: dict[str, object] = {
@@ -142,17 +154,13 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
     medians: dict[str, float] = {}
     for name, factory in (("echo node, one process (peer)", EchoNode), ("ik_node, one process", IkNode)):
         with domain_id() as domain:
-            context = Context()
-            rclpy.init(context=context, domain_id=domain)
-            try:
+            with probe_context(domain) as context:
                 probe = Probe(context, JointState, "leg_lengths")
                 node = factory(context=context)
                 probe.executor.add_node(node)
                 latencies = probe.ping_pong(count)
                 probe.close()
                 node.destroy_node()
-            finally:
-                rclpy.try_shutdown(context=context)
         medians[name] = float(np.median(latencies))
         peer = medians["echo node, one process (peer)"] if "ik_node" in name else None
         rows.append(_latency_row(name + ": target -> leg_lengths", latencies, count, peer))
@@ -230,15 +238,13 @@ def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[
                 )
             else:
                 nodes.start("ik_node", [arg for key, value in overrides.items() for arg in ("-p", f"{key}:={value}")])
-            context = Context()
-            rclpy.init(context=context, domain_id=domain)
             try:
-                probe = Probe(context, JointState, "leg_lengths")
-                sent, answered, lag = _stream(probe, seconds)
-                counters = {} if overrides is None else _ik_counters(probe)
-                probe.close()
+                with probe_context(domain) as context:
+                    probe = Probe(context, JointState, "leg_lengths")
+                    sent, answered, lag = _stream(probe, seconds)
+                    counters = {} if overrides is None else _ik_counters(probe)
+                    probe.close()
             finally:
-                rclpy.try_shutdown(context=context)
                 if overrides is None:
                     echo.send_signal(signal.SIGINT)
                     echo.wait(timeout=30)
@@ -259,9 +265,7 @@ def rate_sweep_rows(prefix: Path, seconds: float, log_directory: Path) -> list[d
     results: dict[float, tuple[int, int, float]] = {}
     with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
         nodes.start("ik_node")
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        try:
+        with probe_context(domain) as context:
             probe = Probe(context, JointState, "leg_lengths")
             for rate in SWEEP_RATES:
                 sent, answered, lag = _stream(probe, seconds, rate)
@@ -269,8 +273,6 @@ def rate_sweep_rows(prefix: Path, seconds: float, log_directory: Path) -> list[d
                 if answered < sent:
                     break
             probe.close()
-        finally:
-            rclpy.try_shutdown(context=context)
     clean = [rate for rate, (sent, answered, _) in results.items() if answered == sent]
     highest = max(clean) if clean else 0.0
     return [{
@@ -285,9 +287,7 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
     """load_simulator publishing at 1 kHz under the sine profile with a command held."""
     with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
         nodes.start("load_simulator", ["-p", "publish_rate:=1000.0", "-p", "profile.kind:=sine"])
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        try:
+        with probe_context(domain) as context:
             probe = Probe(context, JointState, "leg_length_feedback", qos_profile_sensor_data)
             arrivals: list[float] = []
             probe.node.create_subscription(
@@ -306,8 +306,6 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
             elapsed = time.monotonic() - begin
             feedback = len(probe.arrivals)
             probe.close()
-        finally:
-            rclpy.try_shutdown(context=context)
     rate = len(arrivals) / elapsed
     return [{
         "case": "load_simulator at publish_rate 1 kHz, sine, command held",
@@ -321,15 +319,11 @@ def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path
     rows = []
     with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
         nodes.start("ik_node")
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        try:
+        with probe_context(domain) as context:
             probe = Probe(context, JointState, "leg_lengths")
             probe.ping_pong(3, timeout=60.0)
             ik_latencies = probe.ping_pong(count)
             probe.close()
-        finally:
-            rclpy.try_shutdown(context=context)
     peer = float(np.median(ik_latencies))
     rows.append(_latency_row("ik_node process: target -> leg_lengths (peer)", ik_latencies, count, None))
     with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
@@ -337,16 +331,12 @@ def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path
         nodes.start("load_simulator")
         nodes.start("fk_node", ["-p", "method:=hybrid", "-p", f"model_path:={model_path}"])
         nodes.start("saturation_monitor")
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        try:
+        with probe_context(domain) as context:
             probe = Probe(context, PoseStamped, "estimated_pose")
             assert probe.spin_until(lambda: probe.node.count_publishers("estimated_pose") > 0, 120.0), "fk_node not up"
             probe.ping_pong(5, timeout=2.0)
             loop_latencies = probe.ping_pong(count)
             probe.close()
-        finally:
-            rclpy.try_shutdown(context=context)
     rows.append(_latency_row("4 processes: target -> estimated_pose", loop_latencies, count, peer))
     return rows
 
