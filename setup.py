@@ -1,16 +1,13 @@
 """ament_python build of fsp_ros: executables go to lib/fsp_ros so `ros2 run` finds them."""
 
+import runpy
 from glob import glob
 
 from setuptools import find_packages, setup
 
 PACKAGE = "fsp_ros"
-NODES = {
-    "ik_node": "fsp_ros.nodes.ik_node:main",
-    "fk_node": "fsp_ros.nodes.fk_node:main",
-    "load_simulator": "fsp_ros.nodes.load_simulator:main",
-    "saturation_monitor": "fsp_ros.nodes.saturation_monitor:main",
-}
+#: The node executables, from the one list in fsp_ros/nodes/__init__.py (which imports nothing).
+NODES = runpy.run_path(f"{PACKAGE}/nodes/__init__.py")["NODES"]
 
 setup(
     name=PACKAGE,

@@ -1,7 +1,7 @@
-"""``python -m fsp_ros <command>``: see :mod:`fsp_ros.cli`."""
+"""``python -m fsp_ros <command>``: see :mod:`fsp_ros.tools.cli`."""
 
 import sys
 
-from fsp_ros.cli import main
+from fsp_ros.tools.cli import main
 
 sys.exit(main())

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsp_ros.dataset import Workspace, workspaces_from_parameters
-from fsp_ros.platform import Platform, default_config_path, load_parameters_file, load_platform
+from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
+from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file, load_platform
 
 
 @pytest.fixture(scope="session")
@@ -29,7 +29,7 @@ def rng() -> np.random.Generator:
 @pytest.fixture(scope="session")
 def fk_model_file(tmp_path_factory: pytest.TempPathFactory, platform: Platform):
     """A small LM network for the shipped platform (nominal workspace), saved for fk_node's model_path."""
-    from fsp_ros.training import train_lm
+    from fsp_ros.learning.training import train_lm
 
     network, _ = train_lm(platform, Workspace(0.02, np.deg2rad(5.0)), samples=300, hidden=12, epochs=40, seed=1)
     path = tmp_path_factory.mktemp("fk_model") / "fk_small.npz"

@@ -26,10 +26,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
-from fsp_ros.dataset import Workspace
-from fsp_ros.training import train_lm
-from fsp_ros.platform import Platform, load_platform
-from fsp_ros.rotations import rpy_to_quaternion
+from fsp_ros.learning.dataset import Workspace
+from fsp_ros.learning.training import train_lm
+from fsp_ros.core.platform import Platform, load_platform
+from fsp_ros.core.rotations import rpy_to_quaternion
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 

@@ -17,7 +17,7 @@ import sys
 
 import pytest
 
-from fsp_ros.cli.bench import available
+from fsp_ros.tools.cli.bench import available
 
 from ros_helpers import INSTALL, REPOSITORY, isolated_domain
 

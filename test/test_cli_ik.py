@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fsp_ros.kinematics import solve_inverse
-from fsp_ros.platform import Platform
-from fsp_ros.rotations import rpy_to_matrix
+from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import rpy_to_matrix
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.dataset import (
+from fsp_ros.learning.dataset import (
     Workspace,
     make_dataset,
     make_test_sets,
@@ -17,8 +17,8 @@ from fsp_ros.dataset import (
     split_counts,
     workspaces_from_parameters,
 )
-from fsp_ros.errors import ConfigError
-from fsp_ros.platform import default_config_path, load_parameters_file
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.platform import default_config_path, load_parameters_file
 
 
 def test_workspaces_match_the_issue_boxes(workspaces):

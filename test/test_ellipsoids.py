@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsp_ros.ellipsoids import compare_compensation, translational_ellipsoid
-from fsp_ros.errors import PoseError
-from fsp_ros.kinematics import leg_lengths, solve_inverse, statics_jacobian
-from fsp_ros.platform import Platform
-from fsp_ros.rotations import rpy_to_matrix
+from fsp_ros.core.ellipsoids import compare_compensation, translational_ellipsoid
+from fsp_ros.core.errors import PoseError
+from fsp_ros.core.kinematics import leg_lengths, solve_inverse, statics_jacobian
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import rpy_to_matrix
 
 
 def _random_poses(platform: Platform, rng: np.random.Generator, count: int) -> np.ndarray:

@@ -35,14 +35,14 @@ import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 
-from fsp_ros.dataset import Workspace, workspaces_from_parameters
-from fsp_ros.kinematics import leg_lengths
-from fsp_ros.messages import joint_state_message
-from fsp_ros.model_cache import TrainingSettings, cached_model_path
-from fsp_ros.network import FkNetwork
-from fsp_ros.training import train_lm
-from fsp_ros.platform import Platform, load_parameters_file
-from fsp_ros.rotations import rpy_to_matrix
+from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
+from fsp_ros.core.kinematics import leg_lengths
+from fsp_ros.nodes.messages import joint_state_message
+from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path
+from fsp_ros.learning.network import FkNetwork
+from fsp_ros.learning.training import train_lm
+from fsp_ros.core.platform import Platform, load_parameters_file
+from fsp_ros.core.rotations import rpy_to_matrix
 
 from ros_helpers import (
     NODE_NAMES,

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.dataset import home_pose, make_test_sets, pose_lengths, sample_poses
-from fsp_ros.errors import LegLengthError
-from fsp_ros.forward import (
+from fsp_ros.learning.dataset import home_pose, make_test_sets, pose_lengths, sample_poses
+from fsp_ros.core.errors import LegLengthError
+from fsp_ros.core.forward import (
     DEFAULT_TOLERANCE,
     MATRIX_TRAP_EXAMPLE,
     TRAP_CONDITION,

@@ -36,9 +36,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from fsp_ros.kinematics import leg_lengths, solve_inverse
-from fsp_ros.platform import Platform, load_platform
-from fsp_ros.rotations import quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.core.kinematics import leg_lengths, solve_inverse
+from fsp_ros.core.platform import Platform, load_platform
+from fsp_ros.core.rotations import quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
 
 from ros_helpers import isolated_domain, ros_context, spin_until
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.errors import PoseError
-from fsp_ros.kinematics import (
+from fsp_ros.core.errors import PoseError
+from fsp_ros.core.kinematics import (
     check_limits,
     condition_number,
     leg_lengths,
@@ -15,7 +15,7 @@ from fsp_ros.kinematics import (
     solve_inverse,
     statics_jacobian,
 )
-from fsp_ros.platform import Platform, hinges_from_radii
+from fsp_ros.core.platform import Platform, hinges_from_radii
 
 #: Paper (DESIGN §4) mean leg figures under a vertical load at home.
 PAPER_NOMINAL = {"compression": 38.5e-9, "voltage": 77.1}
@@ -121,7 +121,7 @@ def test_symmetric_pose_gives_symmetric_legs() -> None:
 
 
 def _platform_with(base: np.ndarray, top: np.ndarray) -> Platform:
-    from fsp_ros.platform import load_platform
+    from fsp_ros.core.platform import load_platform
 
     return load_platform().replace(base_hinges=base, platform_hinges=top)
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.errors import ConfigError
-from fsp_ros.kinematics import solve_inverse
-from fsp_ros.loads import LoadProfile
-from fsp_ros.platform import default_config_path, load_parameters_file
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.core.loads import LoadProfile
+from fsp_ros.core.platform import default_config_path, load_parameters_file
 
 
 def test_nominal_is_zero_everywhere() -> None:

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from fsp_ros.messages import (
+from fsp_ros.nodes.messages import (
     LEG_NAMES,
     Pose,
     Rejected,

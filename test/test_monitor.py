@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsp_ros.errors import ConfigError
-from fsp_ros.monitor import Input, Level, MonitorSettings, assess, headroom, levels, usage, worst
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.monitor import Input, Level, MonitorSettings, assess, headroom, levels, usage, worst
 
 SETTINGS = MonitorSettings(warn_fraction=0.9, stale_timeout=1.0)
 

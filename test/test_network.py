@@ -13,11 +13,11 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from fsp_ros import training as net_module
-from fsp_ros.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses
-from fsp_ros.errors import ModelFileError
-from fsp_ros.forward import DEFAULT_TOLERANCE, FkStatus, solve_forward
-from fsp_ros.network import FkNetwork, relative_errors
-from fsp_ros.training import (
+from fsp_ros.learning.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses
+from fsp_ros.core.errors import ModelFileError
+from fsp_ros.core.forward import DEFAULT_TOLERANCE, FkStatus, solve_forward
+from fsp_ros.learning.network import FkNetwork, relative_errors
+from fsp_ros.learning.training import (
     grid_search_hidden,
     nguyen_widrow,
     normal_equations,

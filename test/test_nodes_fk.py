@@ -11,9 +11,9 @@ from rclpy.qos import qos_profile_sensor_data
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from fsp_ros.kinematics import leg_lengths
-from fsp_ros.messages import LEG_NAMES, stamp_seconds
-from fsp_ros.model_cache import cache_directory
+from fsp_ros.core.kinematics import leg_lengths
+from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds
+from fsp_ros.learning.model_cache import cache_directory
 from fsp_ros.nodes.base import MAX_BATCH
 from fsp_ros.nodes.fk_node import FkNode
 from ros_harness import harness, overrides, ros_context, small_model, stamp, status_values  # noqa: F401

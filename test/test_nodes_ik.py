@@ -10,8 +10,8 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.kinematics import solve_inverse
-from fsp_ros.messages import LEG_NAMES, stamp_seconds, wrench_message
+from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds, wrench_message
 from fsp_ros.nodes.ik_node import IkNode
 from ros_harness import harness, level, overrides, stamp, status_values, target_message
 

@@ -14,8 +14,8 @@ from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from fsp_ros.kinematics import solve_inverse
-from fsp_ros.messages import stamp_seconds
+from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator

@@ -7,7 +7,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.messages import joint_state_message, leg_array_message
+from fsp_ros.nodes.messages import joint_state_message, leg_array_message
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 from ros_harness import harness, level, overrides, stamp, status_values
 

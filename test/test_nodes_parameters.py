@@ -10,9 +10,9 @@ from rclpy.parameter import Parameter
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from fsp_ros.errors import ConfigError
-from fsp_ros.kinematics import solve_inverse
-from fsp_ros.node_params import Accepted, ParameterSpec, validate_changes
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.nodes.parameters import Accepted, ParameterSpec, validate_changes
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator

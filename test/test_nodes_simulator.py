@@ -12,9 +12,9 @@ from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from fsp_ros.kinematics import leg_lengths, solve_inverse
-from fsp_ros.loads import LoadProfile
-from fsp_ros.messages import LEG_NAMES, joint_state_message, stamp_seconds
+from fsp_ros.core.kinematics import leg_lengths, solve_inverse
+from fsp_ros.core.loads import LoadProfile
+from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, stamp_seconds
 from fsp_ros.nodes.load_simulator import LoadSimulator
 from ros_harness import harness, overrides, sim_time, stamp
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsp_ros.kinematics import leg_lengths, solve_inverse
-from fsp_ros.loads import LoadProfile
-from fsp_ros.plant import feedback_lengths, reach
-from fsp_ros.rotations import rpy_to_matrix
+from fsp_ros.core.kinematics import leg_lengths, solve_inverse
+from fsp_ros.core.loads import LoadProfile
+from fsp_ros.core.plant import feedback_lengths, reach
+from fsp_ros.core.rotations import rpy_to_matrix
 
 POSES = np.array([
     [0.0, 0.0, 0.270, 0.0, 0.0, 0.0],

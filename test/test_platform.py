@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from fsp_ros.errors import ConfigError
-from fsp_ros.platform import (
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.platform import (
     PLATFORM_PARAMETERS,
     Platform,
     default_config_path,

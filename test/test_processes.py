@@ -14,9 +14,9 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.kinematics import solve_inverse
-from fsp_ros.messages import stamp_seconds
-from fsp_ros.node_processes import NODE_EXECUTABLES, NodeProcesses, parameters_file
+from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.nodes.messages import stamp_seconds
+from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, parameters_file
 from ros_harness import (  # noqa: F401 (fixtures)
     Harness,
     colcon_install,

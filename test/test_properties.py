@@ -18,10 +18,10 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from fsp_ros import rotations
-from fsp_ros.errors import ConfigError
-from fsp_ros.forward import FkStatus, solve_forward
-from fsp_ros.kinematics import check_limits, condition_number, leg_lengths, solve_inverse
-from fsp_ros.platform import Platform, hinges_from_radii
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.forward import FkStatus, solve_forward
+from fsp_ros.core.kinematics import check_limits, condition_number, leg_lengths, solve_inverse
+from fsp_ros.core.platform import Platform, hinges_from_radii
 
 #: Reproducible and fast on a busy machine: fixed example stream, no wall-clock deadline, no
 #: example database written into the source tree.

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from fsp_ros.cli import main
-from fsp_ros.platform import Platform, default_config_path
-from fsp_ros.report import figures_fk, generate_report, load_context, paper
+from fsp_ros.tools.cli import main
+from fsp_ros.core.platform import Platform, default_config_path
+from fsp_ros.tools.report import figures_fk, generate_report, load_context, paper
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -19,10 +19,10 @@ import pytest
 import torch
 import yaml
 
-from fsp_ros.dataset import Workspace
-from fsp_ros.errors import ConfigError, ModelFileError
-from fsp_ros.network import FkNetwork
-from fsp_ros.platform import Platform, load_parameters_file
+from fsp_ros.learning.dataset import Workspace
+from fsp_ros.core.errors import ConfigError, ModelFileError
+from fsp_ros.learning.network import FkNetwork
+from fsp_ros.core.platform import Platform, load_parameters_file
 
 from ros_helpers import (
     NODE_NAMES,

@@ -30,7 +30,7 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
-from fsp_ros.platform import Platform
+from fsp_ros.core.platform import Platform
 
 from ros_helpers import (
     NODE_NAMES,

@@ -1,6 +1,6 @@
 """Plumbing shared by the fsp_ros nodes.
 
-- Parameters declared from :class:`~fsp_ros.node_params.ParameterSpec` with descriptors (meaning
+- Parameters declared from :class:`~fsp_ros.nodes.parameters.ParameterSpec` with descriptors (meaning
   and unit, ranges, read-only); run-time changes validated as a whole set by the node's
   ``build_config`` and rejected with a reason (the old values stay).
 - Rejected input messages: counted per category, a throttled warning with the reason.
@@ -38,10 +38,10 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
-from fsp_ros.errors import ConfigError, FspError
-from fsp_ros.messages import Rejected
-from fsp_ros.monitor import Level
-from fsp_ros.node_params import Accepted, ParameterSpec, first_problem, validate_changes
+from fsp_ros.core.errors import ConfigError, FspError
+from fsp_ros.nodes.messages import Rejected
+from fsp_ros.core.monitor import Level
+from fsp_ros.nodes.parameters import Accepted, ParameterSpec, first_problem, validate_changes
 
 Config = TypeVar("Config")
 

@@ -5,7 +5,7 @@ effort) and publishes ``estimated_pose`` (geometry_msgs/PoseStamped in ``frame_i
 from the feedback). ``method``: ``hybrid`` (default; LM network guess refined by Newton steps, a
 damped fallback where Newton stalls), ``newton`` (from the last estimate), ``lm`` or ``bp`` (the
 network alone). With ``model_path`` empty the network is trained at start-up from the configured
-nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.model_cache`). The network is
+nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.learning.model_cache`). The network is
 loaded or trained in the background, so the node answers from its first second: until the network
 is ready, ``hybrid`` starts Newton from the last estimate (or home), ``lm`` and ``bp`` answer
 nothing. A solve that does not converge gives no output; its reason is logged (throttled) and
@@ -25,17 +25,17 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-from fsp_ros.dataset import workspaces_from_parameters
-from fsp_ros.errors import ConfigError, FspError
-from fsp_ros.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
-from fsp_ros.messages import Rejected, parse_joint_state, pose_message
-from fsp_ros.monitor import Level
-from fsp_ros.node_params import ParameterSpec, platform_specs, workspace_specs
+from fsp_ros.learning.dataset import workspaces_from_parameters
+from fsp_ros.core.errors import ConfigError, FspError
+from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
+from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
+from fsp_ros.core.monitor import Level
+from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
 from fsp_ros.nodes.base import FspNode, run
-from fsp_ros.platform import Platform
+from fsp_ros.core.platform import Platform
 
 if TYPE_CHECKING:  # imported in the background thread, off the executor's start-up path
-    from fsp_ros.network import FkNetwork, Progress
+    from fsp_ros.learning.network import FkNetwork, Progress
 
 #: Seconds between two training progress lines in the log.
 PROGRESS_PERIOD = 2.0
@@ -134,7 +134,7 @@ class FkNode(FspNode[FkConfig]):
 
     def prepare_network(self, values: dict[str, Any]) -> None:
         """Load or train the network the configured method needs (in the background thread)."""
-        from fsp_ros.model_cache import TrainingSettings, prepare_model
+        from fsp_ros.learning.model_cache import TrainingSettings, prepare_model
 
         kind = NETWORK_OF_METHOD[values["method"]]
         assert kind is not None

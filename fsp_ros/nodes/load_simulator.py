@@ -25,14 +25,14 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 
-from fsp_ros.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile
-from fsp_ros.messages import Rejected, joint_state_message, parse_joint_state, wrench_message
-from fsp_ros.monitor import Level
-from fsp_ros.node_params import ParameterSpec, platform_specs
+from fsp_ros.core.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile
+from fsp_ros.nodes.messages import Rejected, joint_state_message, parse_joint_state, wrench_message
+from fsp_ros.core.monitor import Level
+from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 from fsp_ros.nodes.base import FspNode, run
-from fsp_ros.plant import PlantState, feedback_lengths, reach
-from fsp_ros.platform import Platform
-from fsp_ros.rotations import rpy_to_matrix
+from fsp_ros.core.plant import PlantState, feedback_lengths, reach
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import rpy_to_matrix
 
 _DEFAULT_PROFILE = LoadProfile()
 _PROFILE_DESCRIPTIONS = {

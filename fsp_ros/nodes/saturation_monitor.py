@@ -4,7 +4,7 @@ Subscribes ``pzt_voltage`` (std_msgs/Float64MultiArray, V per leg) and ``leg_len
 (sensor_msgs/JointState: ``position`` = commanded length in m, ``effort`` = axial force in N).
 Every ``diagnostics_period`` it publishes on ``/diagnostics`` one status per leg (values with
 headroom), a summary over the legs, and its own status (rejected messages). Levels are judged by
-:func:`fsp_ros.monitor.assess`: WARN at ``warn_fraction`` of a range, ERROR beyond a limit,
+:func:`fsp_ros.core.monitor.assess`: WARN at ``warn_fraction`` of a range, ERROR beyond a limit,
 STALE when an input has not arrived within ``stale_timeout``.
 """
 
@@ -19,11 +19,11 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.messages import Rejected, parse_joint_state, parse_leg_array
-from fsp_ros.monitor import Input, Level, MonitorReport, MonitorSettings, assess
-from fsp_ros.node_params import ParameterSpec, platform_specs
+from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
+from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
+from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 from fsp_ros.nodes.base import HARDWARE_ID, FspNode, key_values, run
-from fsp_ros.platform import Platform
+from fsp_ros.core.platform import Platform
 
 SPECS = (
     *platform_specs(),

@@ -1,0 +1,215 @@
+"""Inverse kinematics, statics and piezo compensation, vectorised over batches of poses.
+
+Shapes: ``N`` poses; positions ``(N, 3)`` (m) of the fsp_platform origin in fsp_base, rotations
+``(N, 3, 3)`` (base <- platform). A single pose may be passed without the leading ``N``; the
+results then have no leading ``N`` either.
+
+Sign conventions: axial leg force ``f`` is positive in compression (the leg pushes the platform
+along ``u_i``, from base hinge to platform hinge). External wrenches ``[F; M]`` are those applied
+*to* the platform, in fsp_base axes, moment about the platform origin. The legs balance them:
+``Jᵀ f = -(w_gravity + w_disturbance)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fsp_ros.core.errors import PoseError
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import FloatArray
+
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class InverseSolution:
+    """Everything inverse kinematics and compensation give for a batch of poses (SI units)."""
+
+    lengths: FloatArray  # (N, 6) geometric leg lengths ℓ, m
+    unit_vectors: FloatArray  # (N, 6, 3) u_i, base hinge -> platform hinge
+    jacobian: FloatArray  # (N, 6, 6) statics Jacobian, rows [u_iᵀ, ((R b_i) × u_i)ᵀ]
+    external_wrench: FloatArray  # (N, 6) gravity + disturbance on the platform, N and N·m
+    forces: FloatArray  # (N, 6) axial leg forces, compression positive, N
+    compression: FloatArray  # (N, 6) PZT compression δ = f / k, m
+    voltages: FloatArray  # (N, 6) drive voltage V = δ / (n d33), V
+    commanded_lengths: FloatArray  # (N, 6) L = ℓ + δ with compensation, ℓ without, m
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Per-leg headroom to each limit (positive = inside) in the limit's unit; never clipped."""
+
+    stroke_low: FloatArray  # L - L_min, m
+    stroke_high: FloatArray  # L_max - L, m
+    voltage_low: FloatArray  # V - V_min, V
+    voltage_high: FloatArray  # V_max - V, V
+    force_high: FloatArray  # F_max - f, N
+
+    @property
+    def within_stroke(self) -> BoolArray:
+        """(N, 6) True where the commanded length is inside the stroke."""
+        return (self.stroke_low >= 0.0) & (self.stroke_high >= 0.0)
+
+    @property
+    def within_voltage(self) -> BoolArray:
+        """(N, 6) True where the drive voltage is inside [V_min, V_max]."""
+        return (self.voltage_low >= 0.0) & (self.voltage_high >= 0.0)
+
+    @property
+    def within_force(self) -> BoolArray:
+        """(N, 6) True where the axial force is at most F_max."""
+        return self.force_high >= 0.0
+
+    @property
+    def within_all(self) -> BoolArray:
+        """(..., 6) True where every limit holds (NaN counts as outside)."""
+        return self.within_stroke & self.within_voltage & self.within_force
+
+
+def as_pose_batch(positions: ArrayLike, rotations: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Positions ``(N, 3)`` and rotations ``(N, 3, 3)`` as float64, checked for shape."""
+    p = np.asarray(positions, dtype=np.float64)
+    r = np.asarray(rotations, dtype=np.float64)
+    if p.shape[-1:] != (3,) or r.shape[-2:] != (3, 3) or p.shape[:-1] != r.shape[:-2]:
+        raise PoseError(
+            f"positions must be (..., 3) and rotations (..., 3, 3) with matching batch shape, "
+            f"got {p.shape} and {r.shape}"
+        )
+    return p, r
+
+
+def leg_vectors(platform: Platform, positions: ArrayLike, rotations: ArrayLike) -> FloatArray:
+    """Leg vectors ``l_i = p + R b_i - a_i`` ``(N, 6, 3)``, m."""
+    p, r = as_pose_batch(positions, rotations)
+    rotated = np.matmul(platform.platform_hinges, np.swapaxes(r, -1, -2))
+    return rotated + (p[..., None, :] - platform.base_hinges)
+
+
+def leg_lengths(platform: Platform, positions: ArrayLike, rotations: ArrayLike) -> FloatArray:
+    """Geometric leg lengths ``ℓ_i`` ``(N, 6)``, m."""
+    vectors = leg_vectors(platform, positions, rotations)
+    return np.sqrt(np.einsum("...ij,...ij->...i", vectors, vectors))
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product along the last axis (faster than ``np.cross`` for small batches)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def statics_jacobian(
+    platform: Platform, positions: ArrayLike, rotations: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Statics Jacobian ``(N, 6, 6)`` with the geometric lengths ``(N, 6)`` and units ``(N, 6, 3)``.
+
+    Row i is ``[u_iᵀ, ((R b_i) × u_i)ᵀ]``: ``J @ [v; ω]`` gives the leg-length rates of a platform
+    twist (v of the platform origin, ω in fsp_base), and ``Jᵀ f`` the wrench the legs exert.
+    """
+    p, r = as_pose_batch(positions, rotations)
+    rotated = np.matmul(platform.platform_hinges, np.swapaxes(r, -1, -2))
+    vectors = rotated + (p[..., None, :] - platform.base_hinges)
+    lengths = np.sqrt(np.einsum("...ij,...ij->...i", vectors, vectors))
+    units = vectors / lengths[..., None]
+    jacobian = np.empty(units.shape[:-1] + (6,))
+    jacobian[..., :3] = units
+    jacobian[..., 3:] = _cross(rotated, units)
+    return jacobian, lengths, units
+
+
+def gravity_wrench(platform: Platform, rotations: ArrayLike) -> FloatArray:
+    """Wrench of gravity on the platform ``(N, 6)``: ``[0, 0, -m g]`` at ``p + R c``, about ``p``."""
+    r = np.asarray(rotations, dtype=np.float64)
+    arm = np.matmul(r, platform.com)
+    weight = platform.weight
+    wrench = np.zeros(r.shape[:-2] + (6,))
+    wrench[..., 2] = -weight
+    # (R c) × (0, 0, -W) = W (-(R c)_y, (R c)_x, 0)
+    wrench[..., 3] = -weight * arm[..., 1]
+    wrench[..., 4] = weight * arm[..., 0]
+    return wrench
+
+
+def axial_forces(jacobian: FloatArray, external_wrench: ArrayLike) -> FloatArray:
+    """Axial leg forces ``(N, 6)`` (compression positive, N) solving ``Jᵀ f = -w_external``."""
+    wrench = np.asarray(external_wrench, dtype=np.float64)
+    if jacobian.ndim == 2 and wrench.ndim == 1:
+        return np.linalg.solve(jacobian.T, -wrench)
+    transposed = np.swapaxes(jacobian, -1, -2)
+    rhs = np.broadcast_to(-wrench, jacobian.shape[:-1])[..., None]
+    return np.linalg.solve(transposed, rhs)[..., 0]
+
+
+def solve_inverse(
+    platform: Platform,
+    positions: ArrayLike,
+    rotations: ArrayLike,
+    disturbance: ArrayLike | None = None,
+    compensate: bool = True,
+) -> InverseSolution:
+    """Inverse kinematics with piezo compensation for a batch of poses.
+
+    ``disturbance`` is an extra external wrench ``(6,)`` or ``(N, 6)`` on the platform (fsp_base
+    axes, N and N·m about the platform origin), added to gravity. With ``compensate=False`` the
+    commanded lengths are the geometric ones (what an uncompensated controller would send).
+    Raises :class:`PoseError` for malformed shapes; singular poses give non-finite forces, which
+    :func:`check_limits` reports as outside every limit.
+    """
+    jacobian, lengths, units = statics_jacobian(platform, positions, rotations)
+    wrench = gravity_wrench(platform, rotations)
+    if disturbance is not None:
+        extra = np.asarray(disturbance, dtype=np.float64)
+        if extra.shape[-1:] != (6,):
+            raise PoseError(f"disturbance must be (..., 6) [Fx, Fy, Fz, Mx, My, Mz], got {extra.shape}")
+        wrench = wrench + extra
+    try:
+        forces = axial_forces(jacobian, wrench)
+    except np.linalg.LinAlgError:
+        forces = np.full(lengths.shape, np.nan)
+    compression = forces / platform.stiffness
+    voltages = compression / platform.stroke_per_volt
+    commanded = lengths + compression if compensate else lengths
+    return InverseSolution(
+        lengths=lengths,
+        unit_vectors=units,
+        jacobian=jacobian,
+        external_wrench=wrench,
+        forces=forces,
+        compression=compression,
+        voltages=voltages,
+        commanded_lengths=commanded,
+    )
+
+
+def check_limits(platform: Platform, solution: InverseSolution) -> LimitReport:
+    """Headroom of every leg to the stroke, voltage and force limits (nothing is clipped)."""
+    commanded = solution.commanded_lengths
+    return LimitReport(
+        stroke_low=commanded - platform.min_length,
+        stroke_high=platform.max_length - commanded,
+        voltage_low=solution.voltages - platform.min_voltage,
+        voltage_high=platform.max_voltage - solution.voltages,
+        force_high=platform.max_force - solution.forces,
+    )
+
+
+def manipulability(jacobian: ArrayLike) -> FloatArray:
+    """Yoshikawa manipulability ``sqrt(det(J Jᵀ)) = |det J|`` per pose ``(N,)``."""
+    return np.abs(np.linalg.det(np.asarray(jacobian, dtype=np.float64)))
+
+
+def condition_number(jacobian: ArrayLike) -> FloatArray:
+    """``σ_max / σ_min`` of the Jacobian per pose ``(N,)``; inf where singular.
+
+    The Jacobian mixes m (force rows) and m·rad (moment rows), so κ depends on the unit of
+    length; it is used here to compare poses of one platform, not platforms with each other.
+    """
+    singular_values = np.linalg.svd(np.asarray(jacobian, dtype=np.float64), compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = singular_values[..., 0] / singular_values[..., -1]
+    return np.where(np.isfinite(ratio), ratio, np.inf)

@@ -1,0 +1,173 @@
+"""Conversions between ROS messages and numpy arrays, with validation that never raises.
+
+Every ``parse_*`` function returns either the converted values or a :class:`Rejected` with a
+one-line reason and a short category (used to count rejections in diagnostics). The ``*_message``
+builders take numpy values and return the message objects the nodes publish.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix
+
+#: Joint names of the six legs, in leg order.
+LEG_NAMES = tuple(f"leg_{i}" for i in range(1, 7))
+#: Label of the single dimension of the per-leg Float64MultiArray topics.
+LEG_DIMENSION = "leg"
+#: Accepted deviation of a quaternion's norm from 1 (normalised within it, rejected beyond).
+DEFAULT_QUATERNION_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class Rejected:
+    """Why a message was not used: a category (for counting) and a one-line reason."""
+
+    category: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A validated pose: position (3,) m, unit quaternion (4,) xyzw, rotation (3, 3)."""
+
+    position: FloatArray
+    quaternion: FloatArray
+    rotation: FloatArray
+
+
+def stamp_seconds(stamp: Time) -> float:
+    """A ``builtin_interfaces/Time`` as seconds (float)."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def parse_pose(message: PoseStamped, frame_id: str, quaternion_tolerance: float) -> Pose | Rejected:
+    """Position and rotation of a PoseStamped in ``frame_id``; quaternion normalised within tolerance."""
+    if message.header.frame_id != frame_id:
+        return Rejected("frame_id", f"frame_id is {message.header.frame_id!r}, expected {frame_id!r}")
+    point, orientation = message.pose.position, message.pose.orientation
+    position = (point.x, point.y, point.z)
+    quaternion = (orientation.x, orientation.y, orientation.z, orientation.w)
+    if not all(map(math.isfinite, position)):
+        return Rejected("non_finite", f"position is not finite: {list(position)}")
+    if not all(map(math.isfinite, quaternion)):
+        return Rejected("non_finite", f"orientation is not finite: {list(quaternion)}")
+    norm = math.sqrt(sum(value * value for value in quaternion))
+    if not abs(norm - 1.0) <= quaternion_tolerance:
+        return Rejected(
+            "quaternion",
+            f"quaternion norm is {norm:.6g}, not within {quaternion_tolerance:g} of 1",
+        )
+    unit = np.array(quaternion) / norm
+    return Pose(np.array(position), unit, quaternion_to_matrix(unit))
+
+
+def parse_joint_state(
+    message: JointState, fields: Sequence[str], names: Sequence[str] = LEG_NAMES
+) -> dict[str, FloatArray] | Rejected:
+    """The arrays ``fields`` (e.g. ``("position",)``) of a JointState, reordered to ``names``.
+
+    The message must name every leg exactly once (any order) and nothing else; each requested
+    array must have one finite value per name.
+    """
+    given = list(message.name)
+    if len(set(given)) != len(given):
+        duplicates = sorted({name for name in given if given.count(name) > 1})
+        return Rejected("names", f"duplicate joint names {duplicates}")
+    missing = [name for name in names if name not in given]
+    extra = [name for name in given if name not in names]
+    if missing or extra:
+        parts = ([f"missing {missing}"] if missing else []) + ([f"unexpected {extra}"] if extra else [])
+        return Rejected("names", "joint names: " + ", ".join(parts))
+    order = [given.index(name) for name in names]
+    arrays: dict[str, FloatArray] = {}
+    for field in fields:
+        values = np.asarray(getattr(message, field), dtype=np.float64)
+        if values.shape != (len(given),):
+            return Rejected("size", f"{field} has {values.size} values for {len(given)} names")
+        if not np.all(np.isfinite(values)):
+            return Rejected("non_finite", f"{field} is not finite: {values.tolist()}")
+        arrays[field] = values[order]
+    return arrays
+
+
+def parse_wrench(message: WrenchStamped, frame_id: str) -> FloatArray | Rejected:
+    """``[Fx, Fy, Fz, Mx, My, Mz]`` (N, N·m) of a WrenchStamped in ``frame_id``."""
+    if message.header.frame_id != frame_id:
+        return Rejected("frame_id", f"frame_id is {message.header.frame_id!r}, expected {frame_id!r}")
+    force, torque = message.wrench.force, message.wrench.torque
+    wrench = np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z])
+    if not np.all(np.isfinite(wrench)):
+        return Rejected("non_finite", f"wrench is not finite: {wrench.tolist()}")
+    return wrench
+
+
+def parse_leg_array(message: Float64MultiArray, quantity: str) -> FloatArray | Rejected:
+    """The six finite per-leg values of a Float64MultiArray (layout, if given, must be ``leg`` × 6)."""
+    values = np.asarray(message.data, dtype=np.float64)
+    if values.shape != (6,):
+        return Rejected("size", f"{quantity} has {values.size} values, expected 6 (one per leg)")
+    dims = message.layout.dim
+    if dims and (len(dims) != 1 or dims[0].label != LEG_DIMENSION or dims[0].size != 6):
+        layout = [(dim.label, dim.size) for dim in dims]
+        return Rejected("size", f"{quantity} layout is {layout}, expected [({LEG_DIMENSION!r}, 6)]")
+    if not np.all(np.isfinite(values)):
+        return Rejected("non_finite", f"{quantity} is not finite: {values.tolist()}")
+    return values
+
+
+def joint_state_message(
+    stamp: Time, positions: FloatArray, efforts: FloatArray | None = None
+) -> JointState:
+    """A JointState over the six legs: ``position`` (m) and optionally ``effort`` (N)."""
+    message = JointState()
+    message.header.stamp = stamp
+    message.name = list(LEG_NAMES)
+    message.position = _floats(positions)
+    if efforts is not None:
+        message.effort = _floats(efforts)
+    return message
+
+
+def leg_array_message(values: FloatArray) -> Float64MultiArray:
+    """A Float64MultiArray of six per-leg values with the layout dimension ``leg``."""
+    message = Float64MultiArray()
+    message.layout.dim = [MultiArrayDimension(label=LEG_DIMENSION, size=6, stride=6)]
+    message.data = _floats(values)
+    return message
+
+
+def pose_message(stamp: Time, frame_id: str, position: FloatArray, quaternion: FloatArray) -> PoseStamped:
+    """A PoseStamped from a position (3,) m and a quaternion (4,) xyzw."""
+    message = PoseStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    x, y, z = (float(value) for value in position)
+    message.pose.position.x, message.pose.position.y, message.pose.position.z = x, y, z
+    qx, qy, qz, qw = (float(value) for value in quaternion)
+    orientation = message.pose.orientation
+    orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
+    return message
+
+
+def wrench_message(stamp: Time, frame_id: str, wrench: FloatArray) -> WrenchStamped:
+    """A WrenchStamped from ``[Fx, Fy, Fz, Mx, My, Mz]`` (N, N·m)."""
+    message = WrenchStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    fx, fy, fz, mx, my, mz = (float(value) for value in wrench)
+    message.wrench.force.x, message.wrench.force.y, message.wrench.force.z = fx, fy, fz
+    message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = mx, my, mz
+    return message
+
+
+def _floats(values: FloatArray) -> list[float]:
+    return np.asarray(values, dtype=np.float64).tolist()

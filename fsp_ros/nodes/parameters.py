@@ -1,0 +1,129 @@
+"""Parameter declarations of the nodes and whole-set validation of run-time changes (ROS-free).
+
+Each node declares a list of :class:`ParameterSpec`: the shared platform model (the ``/**`` section
+of the parameters file, defaults from the shipped file), and its own settings. A change at run time
+is judged on the complete new set: the node's ``build`` function (e.g. one that calls
+:meth:`Platform.from_parameters`) must accept the current values with the changes applied, so a new
+geometry must still pass the platform's checks. A rejected change leaves every value as it was.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Generic, TypeVar
+
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.platform import PLATFORM_PARAMETERS, default_config_path, load_parameters_file
+
+ParameterValue = bool | int | float | str | list[float] | list[int] | list[str]
+Config = TypeVar("Config")
+
+#: Descriptions (with units) of the workspace boxes the forward-kinematics network is trained in.
+WORKSPACE_PARAMETERS: dict[str, str] = {
+    f"workspace.{name}.{field}": (
+        f"{name.replace('_', '-')} workspace half-width about home on "
+        + ("x, y and z (m)" if field == "position" else "roll, pitch and yaw (rad)")
+    )
+    for name in ("nominal", "near_boundary", "out_of_range")
+    for field in ("position", "angle")
+}
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One declared parameter: default, meaning with unit, optional range or choices."""
+
+    name: str
+    default: ParameterValue
+    description: str
+    read_only: bool = False
+    bounds: tuple[float, float] | None = None  # inclusive numeric range
+    choices: tuple[str, ...] | None = None  # accepted strings
+
+    def check(self, value: Any) -> str | None:
+        """Why ``value`` is not acceptable for this parameter, or None."""
+        if self.choices is not None and value not in self.choices:
+            return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+        if self.bounds is not None:
+            low, high = self.bounds
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"{self.name} must be a number, got {value!r}"
+            if not (math.isfinite(value) and low <= value <= high):
+                return f"{self.name} must be in [{low:g}, {high:g}], got {value!r}"
+        return None
+
+
+@dataclass(frozen=True)
+class Accepted(Generic[Config]):
+    """A change that passed validation, with the configuration built from the new set."""
+
+    config: Config
+
+
+def shipped_parameters_file() -> Path:
+    """The shipped parameters file: ``<prefix>/share/fsp_ros/config`` next to an installed package
+    (found without a sourced environment), else the source tree's."""
+    package = Path(__file__).resolve().parents[1]  # <prefix>/lib/pythonX.Y/site-packages/fsp_ros when installed
+    if len(package.parents) > 3:
+        installed = package.parents[3] / "share" / "fsp_ros" / "config" / "fsp_params.yaml"
+        if installed.is_file():
+            return installed
+    return default_config_path()
+
+
+def shared_defaults() -> dict[str, Any]:
+    """The ``/**`` values of the shipped parameters file (flat dotted names)."""
+    return load_parameters_file(shipped_parameters_file())
+
+
+def platform_specs(read_only: bool = False) -> list[ParameterSpec]:
+    """Specs of the platform model, defaults from the shipped file."""
+    defaults = shared_defaults()
+    return [
+        ParameterSpec(name, defaults[name], description, read_only=read_only)
+        for name, description in PLATFORM_PARAMETERS.items()
+    ]
+
+
+def workspace_specs(read_only: bool = False) -> list[ParameterSpec]:
+    """Specs of the three workspace boxes, defaults from the shipped file."""
+    defaults = shared_defaults()
+    return [
+        ParameterSpec(name, defaults[name], description, read_only=read_only, bounds=(0.0, math.inf))
+        for name, description in WORKSPACE_PARAMETERS.items()
+    ]
+
+
+def validate_changes(
+    specs: Mapping[str, ParameterSpec],
+    current: Mapping[str, Any],
+    changes: Mapping[str, Any],
+    build: Callable[[dict[str, Any]], Config],
+) -> Accepted[Config] | str:
+    """Judge ``changes`` against the whole new set; the built configuration, or the reason why not."""
+    for name, value in changes.items():
+        spec = specs.get(name)
+        if spec is None:
+            continue
+        if spec.read_only:
+            return f"{name} is read-only (restart the node to change it)"
+        problem = spec.check(value)
+        if problem:
+            return problem
+    merged = {**current, **changes}
+    try:
+        return Accepted(build(merged))
+    except ConfigError as error:
+        return str(error)
+
+
+def first_problem(specs: Sequence[ParameterSpec], values: Mapping[str, Any]) -> str | None:
+    """The first value of ``values`` that its spec rejects (start-up check), or None."""
+    for spec in specs:
+        problem = spec.check(values.get(spec.name))
+        if problem:
+            return problem
+    return None
