@@ -9,7 +9,7 @@ VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 INSTALL_STAMP := install/.built
 
-.PHONY: setup build demo test bench report clean
+.PHONY: setup build lint demo test test-unit bench report clean
 
 setup: $(STAMP)
 
@@ -29,9 +29,16 @@ $(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros c
 demo: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros demo
 
+# The gate before any test: ruff with the rule set in pyproject.toml, mypy strict on the ROS-free
+# rooms (core/, learning/) and with its defaults on the whole package.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy --strict fsp_ros/core fsp_ros/learning
+	$(VENV)/bin/mypy fsp_ros
+
 # The fault tests run twice: with Fast DDS's defaults, and with the shipped loopback profile for
 # crash recovery (a profile is read once per process, hence the second pytest).
-test: build
+test: lint build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m pytest test
 	source $(VENV)/bin/activate && source install/setup.bash && \
 		FASTRTPS_DEFAULT_PROFILES_FILE=$(CURDIR)/install/fsp_ros/share/fsp_ros/config/fastdds_loopback_udp.xml \

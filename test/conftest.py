@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file, load_platform
+from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
 
 
 @pytest.fixture(scope="session")

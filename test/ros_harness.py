@@ -26,10 +26,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
-from fsp_ros.learning.dataset import Workspace
-from fsp_ros.learning.training import train_lm
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import rpy_to_quaternion
+from fsp_ros.learning.dataset import Workspace
+from fsp_ros.learning.training import train_lm
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
@@ -54,7 +54,7 @@ def ros_context() -> Iterator[tuple[Context, int]]:
 def stamp(seconds: float) -> Time:
     """A ``builtin_interfaces/Time`` of ``seconds``."""
     whole = int(np.floor(seconds))
-    return Time(sec=whole, nanosec=int(round((seconds - whole) * 1e9)))
+    return Time(sec=whole, nanosec=round((seconds - whole) * 1e9))
 
 
 def target_message(pose: np.ndarray, seconds: float, frame_id: str = "fsp_base") -> PoseStamped:

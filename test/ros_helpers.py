@@ -112,7 +112,10 @@ def node_arguments(node: str, workdir: Path, **parameters: object) -> list[str]:
     if parameters:
         overlay = workdir / f"{node}_overrides.yaml"
         lines = [f"/**/{node}:", "  ros__parameters:"]
-        lines += [f"    {name}: {json.dumps(str(value) if isinstance(value, Path) else value)}" for name, value in parameters.items()]
+        lines += [
+            f"    {name}: {json.dumps(str(value) if isinstance(value, Path) else value)}"
+            for name, value in parameters.items()
+        ]
         overlay.write_text("\n".join(lines) + "\n")
         result += ["--params-file", str(overlay)]
     return result
@@ -351,7 +354,7 @@ class Received:
         """Messages (or, if not kept, arrival times) that arrived after ``moment``."""
         if len(self.messages) != len(self.times):
             return [time_ for time_ in self.times if time_ > moment]
-        return [message for time_, message in zip(self.times, self.messages) if time_ > moment]
+        return [message for time_, message in zip(self.times, self.messages, strict=False) if time_ > moment]
 
 
 class Probe:

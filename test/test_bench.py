@@ -16,10 +16,9 @@ import subprocess
 import sys
 
 import pytest
+from ros_helpers import INSTALL, REPOSITORY, isolated_domain
 
 from fsp_ros.tools.cli.bench import available
-
-from ros_helpers import INSTALL, REPOSITORY, isolated_domain
 
 #: Generous cap: the quick run is meant to take under a minute; this only stops a hang.
 HARD_TIMEOUT = 600.0

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.tools.cli import main
 from fsp_ros.core.platform import load_platform
+from fsp_ros.tools.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 POSE = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])

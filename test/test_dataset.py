@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.platform import default_config_path, load_parameters_file
 from fsp_ros.learning.dataset import (
     Workspace,
     make_dataset,
@@ -17,8 +19,6 @@ from fsp_ros.learning.dataset import (
     split_counts,
     workspaces_from_parameters,
 )
-from fsp_ros.core.errors import ConfigError
-from fsp_ros.core.platform import default_config_path, load_parameters_file
 
 
 def test_workspaces_match_the_issue_boxes(workspaces):
@@ -69,7 +69,7 @@ def test_sampling_is_deterministic_in_the_seed(platform, workspaces):
 def test_pose_lengths_match_scipy_rotations(platform, workspaces):
     poses = sample_poses(platform, workspaces["out_of_range"], 25, np.random.default_rng(1))
     lengths = pose_lengths(platform, poses)
-    for pose, row in zip(poses, lengths):
+    for pose, row in zip(poses, lengths, strict=False):
         rotation = Rotation.from_euler("xyz", pose[3:]).as_matrix()  # extrinsic X-Y-Z
         legs = pose[:3] + platform.platform_hinges @ rotation.T - platform.base_hinges
         assert np.allclose(row, np.linalg.norm(legs, axis=1), rtol=0, atol=1e-15)

@@ -9,8 +9,7 @@ import subprocess
 import sys
 
 import pytest
-
-from ros_harness import REPO, colcon_install, small_model  # noqa: F401 (fixtures)
+from ros_harness import REPO, colcon_install, small_model
 
 
 def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[str]:

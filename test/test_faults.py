@@ -33,17 +33,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from sensor_msgs.msg import JointState
-
-from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
-from fsp_ros.core.kinematics import leg_lengths
-from fsp_ros.nodes.messages import joint_state_message
-from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path
-from fsp_ros.learning.network import FkNetwork
-from fsp_ros.learning.training import train_lm
-from fsp_ros.core.platform import Platform, load_parameters_file
-from fsp_ros.core.rotations import rpy_to_matrix
-
 from ros_helpers import (
     NODE_NAMES,
     NodeProcess,
@@ -57,6 +46,16 @@ from ros_helpers import (
     shipped_parameters_file,
     target_pose,
 )
+from sensor_msgs.msg import JointState
+
+from fsp_ros.core.kinematics import leg_lengths
+from fsp_ros.core.platform import Platform, load_parameters_file
+from fsp_ros.core.rotations import rpy_to_matrix
+from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
+from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path
+from fsp_ros.learning.network import FkNetwork
+from fsp_ros.learning.training import train_lm
+from fsp_ros.nodes.messages import joint_state_message
 
 #: fk_node's input timeout in these tests (s) and its diagnostics period (s).
 FK_STALE_TIMEOUT = 0.5
@@ -321,7 +320,7 @@ def test_every_node_exits_cleanly_on_a_signal(tmp_path: Path, fk_model_file: Pat
                 codes = [node.wait(timeout=20.0) for node in nodes]
         finally:
             probe.close()
-    for node, code in zip(nodes, codes):
+    for node, code in zip(nodes, codes, strict=False):
         assert_clean_exit(node, code)
 
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.learning.dataset import home_pose, make_test_sets, pose_lengths, sample_poses
 from fsp_ros.core.errors import LegLengthError
 from fsp_ros.core.forward import (
     DEFAULT_TOLERANCE,
@@ -17,6 +18,7 @@ from fsp_ros.core.forward import (
     pose_jacobian,
     solve_forward,
 )
+from fsp_ros.learning.dataset import home_pose, make_test_sets, pose_lengths, sample_poses
 
 #: Leg lengths inside the stroke that no pose reaches (scipy least_squares from 30 random starts
 #: stays above 6e-2 m residual).
@@ -53,9 +55,12 @@ def test_newton_from_home_recovers_test_set_poses(platform, workspaces, name):
     assert np.all(solution.converged)
     assert np.all(solution.status == FkStatus.CONVERGED)
     assert np.max(np.abs(solution.positions - test_set.poses[:, :3])) <= 1e-9
-    angles = [orientation_error(a, b) for a, b in zip(solution.poses[:, 3:], test_set.poses[:, 3:])]
+    angles = [orientation_error(a, b) for a, b in zip(solution.poses[:, 3:], test_set.poses[:, 3:], strict=False)]
     assert max(angles) <= 1e-9
-    recomputed = np.array([np.max(np.abs(independent_lengths(platform, p) - l)) for p, l in zip(solution.poses, test_set.lengths)])
+    recomputed = np.array([
+        np.max(np.abs(independent_lengths(platform, pose) - lengths))
+        for pose, lengths in zip(solution.poses, test_set.lengths, strict=True)
+    ])
     assert np.all(recomputed <= DEFAULT_TOLERANCE + 1e-15)
     assert np.allclose(solution.residual, recomputed, rtol=0, atol=1e-15)
     assert np.all((solution.iterations >= 1) & (solution.iterations <= 10))
@@ -154,9 +159,9 @@ def test_newton_trace_converges_quadratically_near_home(platform):
     trace = newton_trace(platform, independent_lengths(platform, pose))
     residuals = [r for r, _ in trace]
     assert residuals[-1] <= DEFAULT_TOLERANCE
-    assert all(b < a for a, b in zip(residuals, residuals[1:]))
+    assert all(b < a for a, b in itertools.pairwise(residuals))
     # Quadratic: r_{k+1} / r_k^2 stays bounded while r_k is well above round-off.
-    ratios = [b / a**2 for a, b in zip(residuals, residuals[1:]) if a > 1e-7]
+    ratios = [b / a**2 for a, b in itertools.pairwise(residuals) if a > 1e-7]
     assert len(ratios) >= 2 and max(ratios) < 100.0
 
 
@@ -182,7 +187,8 @@ def test_bad_tolerance_or_iteration_cap_raise(platform):
 
 def test_iteration_cap_zero_returns_the_start_unchanged(platform):
     start = home_pose(platform) + 1e-3
-    solution = solve_forward(platform, independent_lengths(platform, POSE_NEAR_HOME), method="newton", initial=start, max_iterations=0)
+    lengths = independent_lengths(platform, POSE_NEAR_HOME)
+    solution = solve_forward(platform, lengths, method="newton", initial=start, max_iterations=0)
     assert np.array_equal(solution.poses[0], start)
     assert solution.status[0] == FkStatus.MAX_ITERATIONS and solution.iterations[0] == 0
     assert "not converged after 0 iterations" in solution.reason(0)

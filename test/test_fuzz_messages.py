@@ -33,14 +33,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import isolated_domain, ros_context, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
-
-from ros_helpers import isolated_domain, ros_context, spin_until
 
 #: Messages per subscribed topic.
 MESSAGES_PER_TOPIC = 10_000
@@ -164,9 +163,9 @@ class Generator:
         message.header.frame_id = "" if self.rng.random() < 0.8 else str(self.rng.choice(BAD_FRAMES))
         message.name = self.names()
         order = [LEGS.index(name) if name in LEGS else 0 for name in message.name]
-        message.position = self.values(lengths[order] if len(order) else np.zeros(0))
+        message.position = self.values(lengths[order] if order else np.zeros(0))
         if efforts is not None:
-            message.effort = self.values(efforts[order] if len(order) else np.zeros(0))
+            message.effort = self.values(efforts[order] if order else np.zeros(0))
         if self.rng.random() < 0.3:
             message.velocity = [self.nasty() for _ in range(int(self.rng.integers(0, 8)))]
         return message
@@ -286,10 +285,7 @@ class Rig:
             original(message)
             rejected = sum(node.rejections.values()) - rejected_before
             used_after = used()
-            if isinstance(used_after, int):
-                outputs = used_after - used_before
-            else:
-                outputs = int(used_after is not used_before)
+            outputs = used_after - used_before if isinstance(used_after, int) else int(used_after is not used_before)
             delivery.received += 1
             delivery.rejected += rejected
             delivery.used += outputs
@@ -404,7 +400,7 @@ def check_ik_outputs(rig: Rig, platform: Platform, clamp: bool) -> int:
     compensation = rig.outputs["pzt_compensation"]
     assert len(commands) == len(voltages) == len(compensation) == rig.node.published
     saturated = 0
-    for command, voltage, delta in zip(commands, voltages, compensation):
+    for command, voltage, delta in zip(commands, voltages, compensation, strict=False):
         lengths, forces = np.array(command.position), np.array(command.effort)
         volts, compression = np.array(voltage.data), np.array(delta.data)
         assert sorted(command.name) == LEGS and command.name == LEGS
@@ -432,7 +428,7 @@ def test_ik_node_survives_fuzzed_targets_and_wrenches(shipped: Platform) -> None
         fuzz = Generator(shipped, seed=1)
         half = MESSAGES_PER_TOPIC // 2
         index = 0
-        for phase, policy in enumerate(("reject", "clamp")):
+        for _phase, policy in enumerate(("reject", "clamp")):
             if policy == "clamp":
                 result = node.set_parameters([Parameter("saturation_policy", value="clamp")])[0]
                 assert result.successful, result.reason
@@ -472,7 +468,7 @@ def check_wrench_outputs(messages: list[WrenchStamped]) -> None:
 
 
 def in_leg_order(message: JointState, field_name: str = "position") -> np.ndarray:
-    values = dict(zip(message.name, getattr(message, field_name)))
+    values = dict(zip(message.name, getattr(message, field_name), strict=False))
     return np.array([values[name] for name in LEGS])
 
 
@@ -505,7 +501,9 @@ def test_fk_node_survives_fuzzed_feedback(shipped: Platform, fk_model_file) -> N
     ) as rig:
         node = rig.node
         sent: dict[int, JointState] = {}
-        delivery = rig.watch("leg_length_feedback", lambda m: malformed_joint_state(m, ("position",)), lambda: node.published)
+        delivery = rig.watch(
+            "leg_length_feedback", lambda m: malformed_joint_state(m, ("position",)), lambda: node.published
+        )
         rig.wait_matched()
         fuzz = Generator(shipped, seed=3, finite_share=0.05)
 

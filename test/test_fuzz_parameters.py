@@ -25,7 +25,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-
 from ros_helpers import isolated_domain, ros_context, spin_until
 
 #: Random invalid values drawn per parameter (on top of the fixed cases).
@@ -68,8 +67,8 @@ SEMANTIC: dict[str, Callable[[np.random.Generator, Any], list[Any]]] = {
     "pzt.layers": lambda rng, v: [0, -int(rng.integers(1, 10**9))],
     "pzt.max_voltage": lambda rng, v: [0.0, -float(rng.exponential(100.0))],
     "pzt.min_voltage": lambda rng, v: [150.0, 150.0 + float(rng.exponential(100.0))],
-    "geometry.base_hinges": lambda rng, v: hinge_breakers(rng, v),
-    "geometry.platform_hinges": lambda rng, v: hinge_breakers(rng, v),
+    "geometry.base_hinges": lambda rng, v: hinge_breakers(rng, v),  # noqa: PLW0108 (defined below)
+    "geometry.platform_hinges": lambda rng, v: hinge_breakers(rng, v),  # noqa: PLW0108 (defined below)
     "load.com": lambda rng, v: [[0.0, 0.0], [0.0] * 4, [math.nan, 0.0, 0.0]],
     "profile.direction": lambda rng, v: [[0.0, 0.0, 0.0], [1e-12, 0.0, 0.0], [0.0, 1.0], [math.inf, 0.0, 0.0]],
     "profile.application_point": lambda rng, v: [[0.0] * 2, [0.0] * 4, [0.0, math.nan, 0.0]],
@@ -142,12 +141,12 @@ def node_factories(fk_model_file) -> dict[str, Callable[..., Node]]:
     from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
     return {
-        "ik_node": lambda **kw: IkNode(**kw),
+        "ik_node": IkNode,
         "fk_node": lambda **kw: FkNode(
             parameter_overrides=[Parameter("model_path", value=str(fk_model_file))], **kw
         ),
-        "load_simulator": lambda **kw: LoadSimulator(**kw),
-        "saturation_monitor": lambda **kw: SaturationMonitor(**kw),
+        "load_simulator": LoadSimulator,
+        "saturation_monitor": SaturationMonitor,
     }
 
 
@@ -208,7 +207,7 @@ def test_invalid_values_over_the_parameter_service_are_refused(node_name: str, f
         executor.add_node(caller)
         try:
             client = AsyncParameterClient(caller, node.get_name())
-            assert spin_until(executor, lambda: client.services_are_ready(), 30.0), "parameter services not up"
+            assert spin_until(executor, client.services_are_ready, 30.0), "parameter services not up"
             before, config = snapshot(node), node.config
             names = [str(n) for n in rng.choice(sorted(declared(node)), size=SERVICE_SAMPLE, replace=False)]
             for name in names:

@@ -31,7 +31,7 @@ def test_sine_matches_the_closed_form_at_scalar_times() -> None:
     profile = LoadProfile(kind="sine", sine_amplitude=150.0, sine_frequency=1.0)
     times = np.array([0.0, 0.125, 0.25, 0.6, 1.75, 3.3])
     magnitudes = profile.magnitude(times)
-    for t, value in zip(times, magnitudes):
+    for t, value in zip(times, magnitudes, strict=False):
         assert value == pytest.approx(150.0 * math.sin(2.0 * math.pi * t), abs=1e-12)
     # default direction -z: the peak adds 150 N to the weight
     assert profile.force(0.25)[2] == pytest.approx(-150.0)

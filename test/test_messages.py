@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from ros_harness import stamp
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -23,7 +24,6 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
-from ros_harness import stamp
 
 
 def _pose(position=(0.01, -0.02, 0.27), quaternion=(0.0, 0.0, 0.0, 1.0), frame="fsp_base") -> PoseStamped:

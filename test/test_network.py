@@ -13,9 +13,9 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from fsp_ros import training as net_module
-from fsp_ros.learning.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses
 from fsp_ros.core.errors import ModelFileError
 from fsp_ros.core.forward import DEFAULT_TOLERANCE, FkStatus, solve_forward
+from fsp_ros.learning.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses
 from fsp_ros.learning.network import FkNetwork, relative_errors
 from fsp_ros.learning.training import (
     grid_search_hidden,
@@ -114,7 +114,8 @@ def test_lm_network_meets_the_nominal_accuracy_targets(trained, test_sets, works
 def test_training_keeps_the_best_validation_epoch(platform, workspaces, trained):
     network, history = trained
     data = make_dataset(platform, workspaces["nominal"], 2000, 0)
-    normalised = lambda poses: 2 * (poses - network.output_min) / (network.output_max - network.output_min) - 1
+    def normalised(poses):
+        return 2 * (poses - network.output_min) / (network.output_max - network.output_min) - 1
     validation = np.mean((normalised(network.predict(data.validation.lengths)) - normalised(data.validation.poses)) ** 2)
     assert validation == pytest.approx(min(history.validation_mse), rel=1e-9)
     assert history.best_epoch == int(np.argmin(history.validation_mse))

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
+from ros_harness import harness, overrides, ros_context, small_model, stamp, status_values
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.kinematics import leg_lengths
-from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds
 from fsp_ros.learning.model_cache import cache_directory
 from fsp_ros.nodes.base import MAX_BATCH
 from fsp_ros.nodes.fk_node import FkNode
-from ros_harness import harness, overrides, ros_context, small_model, stamp, status_values  # noqa: F401
+from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds
 
 POSES = np.array([
     [0.012, -0.008, 0.281, 0.03, -0.05, 0.07],
@@ -222,6 +222,6 @@ def test_queued_feedback_is_solved_together_and_each_correctly(platform, small_m
         assert rig.spin_until(lambda: len(fk.poses) == 3)
         assert max(taken) >= 1, "the queued feedback was not taken as a batch"
         assert [stamp_seconds(p.header.stamp) for p in fk.poses] == [20.0, 22.0, 23.0]
-        for message, pose in zip(fk.poses, POSES):
+        for message, pose in zip(fk.poses, POSES, strict=False):
             _check_pose(message, pose, 1e-9)
         assert fk.node.rejections == {"non_finite": 1}

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import qos_profile_sensor_data
+from ros_harness import harness, level, overrides, stamp, status_values, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds, wrench_message
 from fsp_ros.nodes.ik_node import IkNode
-from ros_harness import harness, level, overrides, stamp, status_values, target_message
+from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds, wrench_message
 
 POSES = np.array([
     [0.0, 0.0, 0.270, 0.0, 0.0, 0.0],
@@ -125,7 +125,7 @@ def test_queued_targets_are_answered_together_and_each_correctly(platform) -> No
         assert rig.spin_until(lambda: len(ik.lengths) == len(good) and len(ik.voltages) == len(good))
         assert ik.node.largest_batch > 1
         assert [stamp_seconds(m.header.stamp) for m in ik.lengths] == [10.0 + i for i in good]
-        for message, voltages, i in zip(ik.lengths, ik.voltages, good):
+        for message, voltages, i in zip(ik.lengths, ik.voltages, good, strict=False):
             expected = _expected(platform, cases[i])
             np.testing.assert_allclose(message.position, expected.commanded_lengths, rtol=0, atol=1e-15)
             np.testing.assert_allclose(voltages.data, expected.voltages, rtol=1e-12)

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import qos_profile_sensor_data
+from ros_harness import harness, overrides, sim_time, small_model, stamp, target_message
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator
-from ros_harness import harness, overrides, sim_time, small_model, stamp, target_message  # noqa: F401
+from fsp_ros.nodes.messages import stamp_seconds
 
 TARGETS = np.array([
     [0.0, 0.0, 0.270, 0.0, 0.0, 0.0],
@@ -34,7 +34,9 @@ class Loop:
     def __init__(self, rig, profile: str, compensate: bool, model_path: str) -> None:
         self.rig = rig
         self.ik = rig.add(IkNode(context=rig.context, parameter_overrides=sim_time() + overrides(compensate=compensate)))
-        self.sim = rig.add(LoadSimulator(context=rig.context, parameter_overrides=sim_time() + overrides(profile__kind=profile)))
+        self.sim = rig.add(
+            LoadSimulator(context=rig.context, parameter_overrides=sim_time() + overrides(profile__kind=profile))
+        )
         self.fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(method="hybrid", model_path=model_path)))
         assert rig.spin_until(lambda: self.fk.started), "fk_node's network did not load"
         self.clock = rig.publisher(Clock, "/clock")

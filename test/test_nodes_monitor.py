@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from ros_harness import harness, level, overrides, stamp, status_values
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
-from ros_harness import harness, level, overrides, stamp, status_values
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 NAME = "/saturation_monitor"

@@ -7,17 +7,17 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import DescribeParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
+from ros_harness import harness, overrides, small_model, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.nodes.parameters import Accepted, ParameterSpec, validate_changes
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator
+from fsp_ros.nodes.parameters import Accepted, ParameterSpec, validate_changes
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
-from ros_harness import harness, overrides, small_model, target_message  # noqa: F401 (fixture)
 
 NODES = [IkNode, LoadSimulator, SaturationMonitor, FkNode]
 

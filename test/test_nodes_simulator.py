@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import qos_profile_sensor_data
+from ros_harness import harness, overrides, sim_time, stamp
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.loads import LoadProfile
-from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, stamp_seconds
 from fsp_ros.nodes.load_simulator import LoadSimulator
-from ros_harness import harness, overrides, sim_time, stamp
+from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, stamp_seconds
 
 POSE = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 
@@ -145,7 +145,7 @@ def test_queued_commands_are_superseded_by_the_newest(platform) -> None:
         sim = SimRig(rig)
         sim.advance(0.5)
         before = len(sim.feedback)
-        for seconds, command in zip((10.0, 11.0, 12.0), (*older, newest)):  # queued: nothing spins
+        for seconds, command in zip((10.0, 11.0, 12.0), (*older, newest), strict=False):  # queued: nothing spins
             sim.commands.publish(joint_state_message(stamp(seconds), command))
         time.sleep(0.3)
         assert rig.spin_until(lambda: sim.node.commands == 3)

@@ -8,8 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from ros_harness import colcon_install  # noqa: F401  (the session fixture that builds)
+from ros_harness import colcon_install
 
 EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
 

@@ -90,7 +90,7 @@ def test_invalid_values_name_the_field_and_value(
 ) -> None:
     with pytest.raises(ConfigError, match=message) as raised:
         Platform.from_parameters(_parameters(platform, **{name: value}))
-    assert name.split(".")[-1] in str(raised.value) or "leg" in str(raised.value)
+    assert name.rsplit(".", maxsplit=1)[-1] in str(raised.value) or "leg" in str(raised.value)
 
 
 def test_coincident_hinges_are_rejected(platform: Platform) -> None:

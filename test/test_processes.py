@@ -10,6 +10,13 @@ import sys
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from ros_harness import (
+    Harness,
+    colcon_install,
+    ros_context,
+    small_model,
+    target_message,
+)
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -17,13 +24,6 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, parameters_file
-from ros_harness import (  # noqa: F401 (fixtures)
-    Harness,
-    colcon_install,
-    ros_context,
-    small_model,
-    target_message,
-)
 
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 START = 120.0  # s; four Python processes starting on a loaded 2-core machine
@@ -64,7 +64,7 @@ def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, small
         pids = {name: process.pid for name, process in nodes.processes.items()}
         nodes.processes["ik_node"].send_signal(signal.SIGTERM)
         assert nodes.processes["ik_node"].wait(timeout=30) == 0
-    assert nodes.exit_codes == {name: 0 for name in pids}, {n: nodes.log_tail(n) for n in pids}
+    assert nodes.exit_codes == dict.fromkeys(pids, 0), {n: nodes.log_tail(n) for n in pids}
     for pid in pids.values():
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)

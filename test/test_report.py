@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from fsp_ros.tools.cli import main
 from fsp_ros.core.platform import Platform, default_config_path
+from fsp_ros.tools.cli import main
 from fsp_ros.tools.report import figures_fk, generate_report, load_context, paper
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -18,12 +18,6 @@ import numpy as np
 import pytest
 import torch
 import yaml
-
-from fsp_ros.learning.dataset import Workspace
-from fsp_ros.core.errors import ConfigError, ModelFileError
-from fsp_ros.learning.network import FkNetwork
-from fsp_ros.core.platform import Platform, load_parameters_file
-
 from ros_helpers import (
     NODE_NAMES,
     REPOSITORY,
@@ -34,6 +28,11 @@ from ros_helpers import (
     port_classes,
     socket_summary,
 )
+
+from fsp_ros.core.errors import ConfigError, ModelFileError
+from fsp_ros.core.platform import Platform, load_parameters_file
+from fsp_ros.learning.dataset import Workspace
+from fsp_ros.learning.network import FkNetwork
 
 
 class TouchMarker:
@@ -289,7 +288,6 @@ def test_a_node_given_a_tagged_parameters_file_runs_nothing(tmp_path: Path) -> N
 def wait_for_nodes(names: tuple[str, ...], domain: int, timeout: float) -> set[str]:
     """Names of the nodes seen on ``domain`` within ``timeout`` s (an rclpy graph query)."""
     import rclpy
-
     from ros_helpers import ros_context
 
     with ros_context(domain) as context:

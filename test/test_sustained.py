@@ -28,10 +28,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import JointState
-
-from fsp_ros.core.platform import Platform
-
 from ros_helpers import (
     NODE_NAMES,
     NodeProcess,
@@ -42,6 +38,9 @@ from ros_helpers import (
     ros_context,
     target_pose,
 )
+from sensor_msgs.msg import JointState
+
+from fsp_ros.core.platform import Platform
 
 RATE = 1000.0  # Hz
 DURATION = 60.0  # s
@@ -72,7 +71,7 @@ class Arrivals:
         self.stamps.append(stamp_of_raw(data))
 
     def latencies_ms(self, sent: set[int]) -> np.ndarray:
-        return np.array([(a - s) * 1e-6 for s, a in zip(self.stamps, self.arrived) if s in sent])
+        return np.array([(a - s) * 1e-6 for s, a in zip(self.stamps, self.arrived, strict=False) if s in sent])
 
 
 class Streamer:

@@ -30,11 +30,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fsp_ros.learning.dataset import home_pose
 from fsp_ros.core.errors import LegLengthError
 from fsp_ros.core.kinematics import BoolArray, condition_number
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.learning.dataset import home_pose
 
 if TYPE_CHECKING:
     from fsp_ros.learning.network import FkNetwork

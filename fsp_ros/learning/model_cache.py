@@ -16,10 +16,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fsp_ros.learning.dataset import Workspace
 from fsp_ros.core.errors import ConfigError, ModelFileError
-from fsp_ros.learning.network import FkNetwork, Progress, TrainingHistory
 from fsp_ros.core.platform import Platform
+from fsp_ros.learning.dataset import Workspace
+from fsp_ros.learning.network import FkNetwork, Progress, TrainingHistory
 
 
 @dataclass(frozen=True)

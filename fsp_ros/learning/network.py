@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fsp_ros.learning.dataset import Workspace
 from fsp_ros.core.errors import ConfigError, ModelFileError
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
+from fsp_ros.learning.dataset import Workspace
 
 #: Identifies the ``.npz`` layout written by :meth:`FkNetwork.save`.
 MODEL_FORMAT = "fsp_ros.fk_network"

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from fsp_ros.learning.dataset import Dataset, PoseSet, Workspace, make_dataset
 from fsp_ros.core.errors import ConfigError
-from fsp_ros.learning.network import FkNetwork, Progress, TrainingHistory, pose_errors
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray
+from fsp_ros.learning.dataset import Dataset, PoseSet, Workspace, make_dataset
+from fsp_ros.learning.network import FkNetwork, Progress, TrainingHistory, pose_errors
 
 #: MATLAB ``trainlm`` defaults.
 LM_MU = 1e-3
@@ -339,7 +339,7 @@ def _stop_reason(
 
 def _gradient(theta: torch.Tensor, hidden: int, inputs: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, float]:
     """Gradient of the MSE with respect to θ (back-propagation) and the MSE."""
-    w1, b1, w2, b2 = _unpack(theta, hidden)
+    _w1, _b1, w2, _b2 = _unpack(theta, hidden)
     activation, outputs = _forward(theta, hidden, inputs)
     errors = outputs - targets
     scale = 2.0 / errors.numel()

@@ -31,16 +31,16 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError, FspError
-from fsp_ros.nodes.messages import Rejected
 from fsp_ros.core.monitor import Level
+from fsp_ros.nodes.messages import Rejected
 from fsp_ros.nodes.parameters import Accepted, ParameterSpec, first_problem, validate_changes
 
 Config = TypeVar("Config")
@@ -244,10 +244,7 @@ def spin(node: Node, executor: str = "events", stop: threading.Event | None = No
     in a node process here, not even on SIGINT.
     """
     spinner: Executor
-    if executor == "events":
-        spinner = EventsExecutor(context=node.context)
-    else:
-        spinner = SingleThreadedExecutor(context=node.context)
+    spinner = EventsExecutor(context=node.context) if executor == "events" else SingleThreadedExecutor(context=node.context)
     spinner.add_node(node)
     try:
         while node.context.ok() and not (stop is not None and stop.is_set()):

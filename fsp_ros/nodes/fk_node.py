@@ -25,14 +25,14 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.core.errors import ConfigError, FspError
 from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
-from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.core.monitor import Level
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
-from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.core.platform import Platform
+from fsp_ros.learning.dataset import workspaces_from_parameters
+from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
+from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
 
 if TYPE_CHECKING:  # imported in the background thread, off the executor's start-up path
     from fsp_ros.learning.network import FkNetwork, Progress
@@ -60,7 +60,9 @@ SPECS = (
     ParameterSpec("training.samples", 2000, "poses sampled for start-up training", read_only=True, bounds=(10, 10**7)),
     ParameterSpec("training.hidden", 30, "hidden units of the network", read_only=True, bounds=(1, 1000)),
     ParameterSpec("training.epochs", 1000, "largest number of training epochs", read_only=True, bounds=(1, 10**6)),
-    ParameterSpec("training.seed", 0, "seed of the training data and initial weights", read_only=True, bounds=(0, 2**31 - 1)),
+    ParameterSpec(
+        "training.seed", 0, "seed of the training data and initial weights", read_only=True, bounds=(0, 2**31 - 1)
+    ),
     ParameterSpec(
         "tolerance", DEFAULT_TOLERANCE,
         "largest leg-length residual of a converged iterative solve (m)", bounds=(1e-15, 1e-3),

@@ -23,6 +23,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import InverseSolution, LimitReport, check_limits, condition_number, solve_inverse
+from fsp_ros.core.monitor import Level
+from fsp_ros.core.platform import Platform
+from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
     Pose,
@@ -32,10 +35,7 @@ from fsp_ros.nodes.messages import (
     parse_pose,
     parse_wrench,
 )
-from fsp_ros.core.monitor import Level
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
-from fsp_ros.nodes.base import FspNode, run
-from fsp_ros.core.platform import Platform
 
 SATURATION_POLICIES = ("reject", "clamp")
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.

@@ -26,13 +26,13 @@ from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile
-from fsp_ros.nodes.messages import Rejected, joint_state_message, parse_joint_state, wrench_message
 from fsp_ros.core.monitor import Level
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
-from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.core.plant import PlantState, feedback_lengths, reach
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import rpy_to_matrix
+from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.messages import Rejected, joint_state_message, parse_joint_state, wrench_message
+from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
 _DEFAULT_PROFILE = LoadProfile()
 _PROFILE_DESCRIPTIONS = {

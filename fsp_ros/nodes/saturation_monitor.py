@@ -19,11 +19,11 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
-from fsp_ros.nodes.base import HARDWARE_ID, FspNode, key_values, run
 from fsp_ros.core.platform import Platform
+from fsp_ros.nodes.base import HARDWARE_ID, FspNode, key_values, run
+from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
+from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
 SPECS = (
     *platform_specs(),

@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from fsp_ros.core.platform import Platform  # noqa: E402
-from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix, rpy_to_matrix  # noqa: E402
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix, rpy_to_matrix
 
 LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 #: The paper's mean-over-legs figures (voltage V, force N, compensation nm) per load case.
@@ -65,7 +65,9 @@ class Recording:
 def rotation_angle(first: FloatArray, second: FloatArray) -> float:
     """Angle (rad) of the rotation between two rotation matrices, accurate for tiny angles."""
     relative = first.T @ second
-    skew = 0.5 * np.array([relative[2, 1] - relative[1, 2], relative[0, 2] - relative[2, 0], relative[1, 0] - relative[0, 1]])
+    skew = 0.5 * np.array(
+        [relative[2, 1] - relative[1, 2], relative[0, 2] - relative[2, 0], relative[1, 0] - relative[0, 1]]
+    )
     return float(np.arctan2(np.linalg.norm(skew), 0.5 * (np.trace(relative) - 1.0)))
 
 

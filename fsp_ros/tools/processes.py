@@ -9,6 +9,7 @@ log file per node. Processes are stopped by their PID: SIGINT, then SIGTERM, the
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -111,10 +112,8 @@ class NodeProcesses:
                 process.send_signal(escalation)
             deadline = time.monotonic() + STOP_GRACE
             for process in running:
-                try:
+                with contextlib.suppress(subprocess.TimeoutExpired):
                     process.wait(timeout=max(deadline - time.monotonic(), 0.1))
-                except subprocess.TimeoutExpired:
-                    pass
         self.exit_codes = {name: process.wait() for name, process in self.processes.items()}
         return self.exit_codes
 

@@ -16,13 +16,13 @@ import numpy as np
 import torch
 from scipy.optimize import least_squares
 
-from fsp_ros.tools.benchmarks import median_seconds
-from fsp_ros.learning.dataset import PoseSet, Workspace, home_pose, sample_pose_set, workspaces_from_parameters
 from fsp_ros.core.forward import DEFAULT_TOLERANCE, residual_and_jacobian, solve_forward
-from fsp_ros.learning.network import FkNetwork, pose_errors
-from fsp_ros.learning.training import train_bp, train_lm
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 from fsp_ros.core.rotations import FloatArray
+from fsp_ros.learning.dataset import PoseSet, Workspace, home_pose, sample_pose_set, workspaces_from_parameters
+from fsp_ros.learning.network import FkNetwork, pose_errors
+from fsp_ros.learning.training import train_bp, train_lm
+from fsp_ros.tools.benchmarks import median_seconds
 
 TITLE = "Forward kinematics: accuracy, convergence and throughput (one core), LM vs BP training"
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsp_ros.tools.benchmarks import median_seconds
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
+from fsp_ros.tools.benchmarks import median_seconds
 
 TITLE = "Inverse kinematics + piezo compensation (one core)"
 
@@ -25,8 +25,7 @@ def baseline_forces(platform: Platform, positions: FloatArray, rotations: FloatA
     weight = np.array([0.0, 0.0, -platform.mass * platform.gravity])
     arms = np.einsum("nij,j->ni", rotations, platform.com)
     wrench = np.concatenate([np.tile(weight, (count, 1)), np.cross(arms, weight)], axis=1)
-    forces = np.einsum("nij,nj->ni", np.linalg.inv(np.transpose(jacobian, (0, 2, 1))), -wrench)
-    return forces
+    return np.einsum("nij,nj->ni", np.linalg.inv(np.transpose(jacobian, (0, 2, 1))), -wrench)
 
 
 def run(quick: bool) -> list[dict[str, object]]:

@@ -7,7 +7,8 @@ as a process of its own for the 1 kHz stream, and ik_node's latency as a process
 loop. For the stream, ik_node's own counters (from its /diagnostics status) tell drops at the
 node from drops on the way back to the probe; a sweep raises the rate until ik_node drops a
 target (the highest sustained rate; the sender thread's lag tells when Python cannot send faster).
-load_simulator's 1 kHz row compares the load_wrench rate the probe sees with the rate asked for. The processes are the installed executables (``make build``) with the shipped
+load_simulator's 1 kHz row compares the load_wrench rate the probe sees with the rate asked for.
+The processes are the installed executables (``make build``) with the shipped
 parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
 (trained first if absent; a small one in quick mode).
 """
@@ -36,16 +37,16 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.nodes.messages import joint_state_message, pose_message, stamp_seconds
-from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
-from fsp_ros.nodes.parameters import shipped_parameters_file
-from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
-from fsp_ros.nodes.base import run as run_node
-from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.core.platform import load_parameters_file, load_platform
 from fsp_ros.core.rotations import rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.learning.dataset import workspaces_from_parameters
+from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
+from fsp_ros.nodes.base import run as run_node
+from fsp_ros.nodes.ik_node import IkNode
+from fsp_ros.nodes.messages import joint_state_message, pose_message, stamp_seconds
+from fsp_ros.nodes.parameters import shipped_parameters_file
+from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
 
 TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz streams, closed loop across processes"
 
@@ -153,14 +154,13 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
     rows = []
     medians: dict[str, float] = {}
     for name, factory in (("echo node, one process (peer)", EchoNode), ("ik_node, one process", IkNode)):
-        with domain_id() as domain:
-            with probe_context(domain) as context:
-                probe = Probe(context, JointState, "leg_lengths")
-                node = factory(context=context)
-                probe.executor.add_node(node)
-                latencies = probe.ping_pong(count)
-                probe.close()
-                node.destroy_node()
+        with domain_id() as domain, probe_context(domain) as context:
+            probe = Probe(context, JointState, "leg_lengths")
+            node = factory(context=context)
+            probe.executor.add_node(node)
+            latencies = probe.ping_pong(count)
+            probe.close()
+            node.destroy_node()
         medians[name] = float(np.median(latencies))
         peer = medians["echo node, one process (peer)"] if "ik_node" in name else None
         rows.append(_latency_row(name + ": target -> leg_lengths", latencies, count, peer))
@@ -278,7 +278,9 @@ def rate_sweep_rows(prefix: Path, seconds: float, log_directory: Path) -> list[d
     return [{
         "case": "ik_node process: target rate sweep",
         "highest sustained rate (Hz)": highest,
-        "drops per rate tried": ", ".join(f"{rate:.0f} Hz: {sent - answered}" for rate, (sent, answered, _) in results.items()),
+        "drops per rate tried": ", ".join(
+            f"{rate:.0f} Hz: {sent - answered}" for rate, (sent, answered, _) in results.items()
+        ),
         "sender max lag (ms)": max(lag for _, _, lag in results.values()) * 1e3,
     }]
 

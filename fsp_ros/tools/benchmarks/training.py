@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 from fsp_ros.learning.dataset import make_dataset, workspaces_from_parameters
 from fsp_ros.learning.network import TrainingHistory
 from fsp_ros.learning.training import train_bp, train_lm
-from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 
 TITLE = "FK network training (one core): LM vs BP to the paper's validation MSE 0.001307 (normalised units)"
 

@@ -33,7 +33,7 @@ def available() -> list[str]:
 def run(args: argparse.Namespace) -> int:
     if any(os.environ.get(name) != "1" for name in SINGLE_THREAD_ENV):
         # Thread pools are sized when numpy and torch load: restart with them pinned to one core.
-        env = dict(os.environ, **{name: "1" for name in SINGLE_THREAD_ENV})
+        env = dict(os.environ, **dict.fromkeys(SINGLE_THREAD_ENV, "1"))
         os.execve(sys.executable, [sys.executable, "-m", "fsp_ros", *sys.argv[1:]], env)
     names = args.only or available()
     unknown = sorted(set(names) - set(available()))
@@ -61,9 +61,9 @@ def format_table(rows: list[dict[str, object]]) -> str:
         columns.extend(key for key in row if key not in columns)
     cells = [[_cell(row.get(column, "")) for column in columns] for row in rows]
     widths = [max(len(column), *(len(line[i]) for line in cells)) for i, column in enumerate(columns)]
-    lines = ["  ".join(column.ljust(width) for column, width in zip(columns, widths))]
+    lines = ["  ".join(column.ljust(width) for column, width in zip(columns, widths, strict=False))]
     lines.append("  ".join("-" * width for width in widths))
-    lines.extend("  ".join(cell.rjust(width) for cell, width in zip(line, widths)) for line in cells)
+    lines.extend("  ".join(cell.rjust(width) for cell, width in zip(line, widths, strict=False)) for line in cells)
     return "\n".join(lines)
 
 

@@ -29,12 +29,12 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.tools.demo_report import PAPER, Recording, format_block, plot, rotation_angle
 from fsp_ros.core.errors import FspError
-from fsp_ros.nodes.messages import pose_message, stamp_seconds
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, find_install_prefix, parameters_file
 from fsp_ros.core.platform import load_platform
 from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.nodes.messages import pose_message, stamp_seconds
+from fsp_ros.tools.demo_report import PAPER, Recording, format_block, plot, rotation_angle
+from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, find_install_prefix, parameters_file
 
 #: Targets per second while a pose is held.
 TARGET_RATE = 50.0
@@ -70,7 +70,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compensation", action="store_true",
                         help="command the geometric leg lengths (ik_node compensate:=false) to see the error")
     parser.add_argument("--out", default="demo_out", help="directory for the plot, summary and node logs")
-    parser.add_argument("--install", help="install prefix of fsp_ros (default: from AMENT_PREFIX_PATH, else install/fsp_ros)")
+    parser.add_argument(
+        "--install", help="install prefix of fsp_ros (default: from AMENT_PREFIX_PATH, else install/fsp_ros)"
+    )
     parser.add_argument("--fk-model", help="trained network file for fk_node (default: trained at start-up, cached)")
 
 
@@ -113,7 +115,7 @@ def finish(recording: Recording, platform: Any, out: Path, codes: dict[str, int]
     stem = "closed_loop" if recording.compensate else "closed_loop_no_compensation"
     image = out / f"{stem}.png"
     plot(recording, platform, str(image))
-    times, positions, angles, phases = recording.errors()
+    _times, positions, angles, phases = recording.errors()
     summary: dict[str, Any] = {"compensation": recording.compensate, "plot": str(image), "exit_codes": codes}
     for phase in ("nominal", "step"):
         chosen = np.array([p == phase for p in phases], dtype=bool)
@@ -259,7 +261,7 @@ class Driver:
             raise FspError(f"load_simulator refused profile {kind}: {result}")
 
     def run_script(self, platform: Any) -> None:
-        for phase, label, pose, hold, checkpoints in SCRIPT:
+        for phase, label, pose, _hold, checkpoints in SCRIPT:
             if phase != self.phase:
                 self.recording.events.append((self.elapsed(), f"profile {phase}"))
                 self.set_profile(phase)

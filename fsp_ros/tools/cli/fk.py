@@ -12,8 +12,8 @@ import numpy as np
 
 from fsp_ros.core.errors import FspError, LegLengthError
 from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
-from fsp_ros.learning.network import FkNetwork
 from fsp_ros.core.platform import load_platform
+from fsp_ros.learning.network import FkNetwork
 
 #: Largest leg residual (m) accepted from a network estimate alone (methods lm and bp).
 NETWORK_TOLERANCE = 1e-4
@@ -121,7 +121,7 @@ def format_report(report: dict[str, Any]) -> str:
         f"rpy (rad)         roll {roll:+.12f}  pitch {pitch:+.12f}  yaw {yaw:+.12f}",
         "quaternion xyzw   " + "  ".join(f"{q:+.12f}" for q in report["quaternion_xyzw"]),
         f"status            {report['status']}: {report['reason']}",
-        f"residual          {'inf' if residual is None else f'{residual:.3e}'} m "
+        (f"residual          {'inf' if residual is None else f'{residual:.3e}'} m "
         f"(tolerance {report['tolerance']:.1e} m), condition number "
-        f"{'inf' if kappa is None else f'{kappa:.4g}'}, method {report['method']}",
+        f"{'inf' if kappa is None else f'{kappa:.4g}'}, method {report['method']}"),
     ])

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from fsp_ros.tools.api import ik_report
 from fsp_ros.core.platform import load_platform
+from fsp_ros.tools.api import ik_report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,8 +40,8 @@ def format_report(report: dict) -> str:
     """A human-readable table of :func:`fsp_ros.tools.api.ik_report`."""
     legs = report["legs"]
     lines = [
-        "leg  length ℓ (m)   force (N)  δ (nm)  voltage (V)  command L (m)  "
-        "stroke room (mm)  V room (V)  F room (N)",
+        ("leg  length ℓ (m)   force (N)  δ (nm)  voltage (V)  command L (m)  "
+        "stroke room (mm)  V room (V)  F room (N)"),
     ]
     for leg in legs:
         lines.append(

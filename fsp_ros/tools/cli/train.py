@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fsp_ros.learning.dataset import Workspace, make_test_sets, workspaces_from_parameters
 from fsp_ros.core.errors import ConfigError, ModelFileError
+from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
+from fsp_ros.learning.dataset import Workspace, make_test_sets, workspaces_from_parameters
 from fsp_ros.learning.network import FkNetwork, TrainingHistory, pose_errors
 from fsp_ros.learning.training import EPOCHS, train_bp, train_lm
-from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,8 +64,8 @@ def summary(
     """Final lines: why training stopped, the best epoch's MSEs, test-set errors in mm and degrees."""
     lines = [
         f"stopped after {history.epochs} epochs: {history.stop_reason} ({history.wall_time:.2f} s)",
-        f"best validation epoch {history.best_epoch}: train {history.train_mse[history.best_epoch]:.3e}, "
-        f"validation {history.best_validation_mse:.3e}, test {history.best_test_mse:.3e} (normalised units)",
+        (f"best validation epoch {history.best_epoch}: train {history.train_mse[history.best_epoch]:.3e}, "
+        f"validation {history.best_validation_mse:.3e}, test {history.best_test_mse:.3e} (normalised units)"),
     ]
     for name, test_set in make_test_sets(platform, workspaces).items():
         errors = pose_errors(network.predict(test_set.lengths), test_set.poses)
