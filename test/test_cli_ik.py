@@ -50,13 +50,13 @@ def test_table_output_lists_six_legs() -> None:
 def test_saturated_pose_is_reported_with_exit_1() -> None:
     result = run_cli("ik", "--pose", "0", "0", "0.27", "0", "0", "0", "--load-force", "0", "0", "-2000")
     assert result.returncode == 1
-    assert "VIOLATED" in result.stdout and "169.65" in result.stdout
+    assert "REFUSED: saturated: leg 1" in result.stdout and "169.65" in result.stdout
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--pose", "0", "0", "0.5", "0", "0", "0"], "unreachable: leg"),
+        (["--pose", "0", "0", "0.5", "0", "0", "0"], "outside the stroke"),
         (["--pose", "0", "0", "nan", "0", "0", "0"], "must be finite"),
         (["--pose", "0", "0", "0.27", "0", "0", "0", "--load-force", "0", "inf", "0"], "load force"),
         (["--pose", "0", "0"], "expected 6 arguments"),

@@ -18,7 +18,7 @@ from fsp_ros.core.forward import (
     pose_jacobian,
     solve_forward,
 )
-from fsp_ros.learning.dataset import home_pose, make_test_sets, pose_lengths, sample_poses
+from fsp_ros.learning.dataset import make_test_sets, pose_lengths, sample_poses
 
 #: Leg lengths inside the stroke that no pose reaches (scipy least_squares from 30 random starts
 #: stays above 6e-2 m residual).
@@ -96,7 +96,7 @@ def test_single_set_of_lengths_and_wrapped_angles(platform):
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -0.29, 0.0])
 def test_invalid_lengths_are_flagged_with_finite_output(platform, bad):
-    good = pose_lengths(platform, home_pose(platform)[None])[0]
+    good = pose_lengths(platform, platform.home_pose[None])[0]
     lengths = np.vstack([good, good])
     lengths[1, 3] = bad
     solution = solve_forward(platform, lengths)
@@ -108,7 +108,7 @@ def test_invalid_lengths_are_flagged_with_finite_output(platform, bad):
 
 
 def test_lengths_outside_the_stroke_fail_with_finite_output(platform):
-    far = home_pose(platform) + np.array([0.0, 0.0, 0.12, 0.0, 0.0, 0.0])  # legs beyond max_length
+    far = platform.home_pose + np.array([0.0, 0.0, 0.12, 0.0, 0.0, 0.0])  # legs beyond max_length
     lengths = independent_lengths(platform, far)
     assert np.all(lengths > platform.max_length)
     solution = solve_forward(platform, lengths)
@@ -147,7 +147,7 @@ def test_matrix_trap_example_traps_newton_and_hybrid_escapes(platform):
     assert singular_values[-1] > 0 and singular_values[0] / singular_values[-1] > TRAP_CONDITION
     assert "trap" in newton.reason(0)
     trace = newton_trace(platform, lengths)
-    assert trace[0][0] == pytest.approx(np.max(np.abs(independent_lengths(platform, home_pose(platform)) - lengths)))
+    assert trace[0][0] == pytest.approx(np.max(np.abs(independent_lengths(platform, platform.home_pose) - lengths)))
     assert min(r for r, _ in trace) > 1e-3 and max(k for _, k in trace) > TRAP_CONDITION
     hybrid = solve_forward(platform, lengths)
     assert hybrid.converged[0]
@@ -155,7 +155,7 @@ def test_matrix_trap_example_traps_newton_and_hybrid_escapes(platform):
 
 
 def test_newton_trace_converges_quadratically_near_home(platform):
-    pose = home_pose(platform) + np.array([0.01, -0.01, 0.005, 0.03, 0.02, -0.04])
+    pose = platform.home_pose + np.array([0.01, -0.01, 0.005, 0.03, 0.02, -0.04])
     trace = newton_trace(platform, independent_lengths(platform, pose))
     residuals = [r for r, _ in trace]
     assert residuals[-1] <= DEFAULT_TOLERANCE
@@ -186,7 +186,7 @@ def test_bad_tolerance_or_iteration_cap_raise(platform):
 
 
 def test_iteration_cap_zero_returns_the_start_unchanged(platform):
-    start = home_pose(platform) + 1e-3
+    start = platform.home_pose + 1e-3
     lengths = independent_lengths(platform, POSE_NEAR_HOME)
     solution = solve_forward(platform, lengths, method="newton", initial=start, max_iterations=0)
     assert np.array_equal(solution.poses[0], start)

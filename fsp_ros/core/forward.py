@@ -25,19 +25,23 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fsp_ros.core.errors import LegLengthError
-from fsp_ros.core.kinematics import BoolArray, condition_number
+from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, RANK_DEFICIENT_CONDITION, BoolArray, condition_number
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix, rpy_to_quaternion
-from fsp_ros.learning.dataset import home_pose
 
-if TYPE_CHECKING:
-    from fsp_ros.learning.network import FkNetwork
+
+class PoseEstimator(Protocol):
+    """What forward kinematics needs of a trained network: a pose guess per set of leg lengths."""
+
+    def predict(self, lengths: FloatArray) -> FloatArray:
+        """Poses ``(N, 6)`` [x, y, z, roll, pitch, yaw] (m, rad) for leg lengths ``(N, 6)`` (m)."""
+        ...
 
 IntArray = NDArray[np.int64]
 
@@ -50,10 +54,10 @@ DEFAULT_MAX_ITERATIONS = 30
 ROUND_OFF = 1e-16
 #: Iterations of the damped (LM in pose space) fallback of the hybrid solver.
 FALLBACK_ITERATIONS = 200
-#: A non-converged solve whose Jacobian condition number exceeds this is a matrix trap.
-TRAP_CONDITION = 1e3
-#: Condition numbers above this count as numerically singular (no longer "non-singular").
-SINGULAR_CONDITION = 1e12
+#: A non-converged solve whose Jacobian condition number exceeds the singularity rule is a matrix
+#: trap; beyond float64's rank limit it is numerically singular (no longer "non-singular").
+TRAP_CONDITION = MAX_CONDITION_NUMBER
+SINGULAR_CONDITION = RANK_DEFICIENT_CONDITION
 #: A pose of the shipped geometry (m, rad) whose leg lengths trap Newton started from home: the
 #: second iterate has condition number ~5e3 (full rank), the iteration then diverges. The hybrid's
 #: damped fallback solves it. Far outside the workspaces (|angles| ~ 40-56 deg).
@@ -217,13 +221,13 @@ def _as_pose_batch(poses: ArrayLike) -> FloatArray:
 def _safe_solve(matrix: FloatArray, rhs: FloatArray) -> FloatArray:
     """``matrix⁻¹ rhs`` per pose ``(N, 6)``; least squares where a matrix is exactly singular."""
     try:
-        return np.linalg.solve(matrix, rhs[..., None])[..., 0]
+        return np.asarray(np.linalg.solve(matrix, rhs[..., None])[..., 0], dtype=np.float64)
     except np.linalg.LinAlgError:
-        return np.einsum("nij,nj->ni", np.linalg.pinv(matrix), rhs)
+        return np.asarray(np.einsum("nij,nj->ni", np.linalg.pinv(matrix), rhs), dtype=np.float64)
 
 
 def _max_abs(residual: FloatArray) -> FloatArray:
-    return np.max(np.abs(residual), axis=-1)
+    return np.asarray(np.max(np.abs(residual), axis=-1), dtype=np.float64)
 
 
 def _wrap_angles(poses: FloatArray) -> FloatArray:
@@ -346,7 +350,7 @@ def _check_lengths(platform: Platform, lengths: ArrayLike) -> FloatArray:
 
 def _initial_poses(platform: Platform, initial: ArrayLike | None, count: int) -> FloatArray:
     if initial is None:
-        return np.tile(home_pose(platform), (count, 1))
+        return np.tile(platform.home_pose, (count, 1))
     array = np.asarray(initial, dtype=np.float64)
     if array.shape == (6,):
         return np.tile(array, (count, 1))
@@ -359,7 +363,7 @@ def solve_forward(
     platform: Platform,
     lengths: ArrayLike,
     method: str = "hybrid",
-    network: FkNetwork | None = None,
+    network: PoseEstimator | None = None,
     initial: ArrayLike | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
@@ -385,7 +389,7 @@ def solve_forward(
     if network is not None and method != "newton":
         guess = network.predict(np.where(valid[:, None], target, 1.0))
         start = np.where(valid[:, None] & np.isfinite(guess), guess, start)
-    start = np.where(np.isfinite(start), start, home_pose(platform))
+    start = np.where(np.isfinite(start), start, platform.home_pose)
     search = _Search(
         target=np.where(valid[:, None], target, 1.0),
         best=start.copy(),

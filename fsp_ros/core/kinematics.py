@@ -23,6 +23,13 @@ from fsp_ros.core.rotations import FloatArray
 
 BoolArray = NDArray[np.bool_]
 
+#: The singularity rule: a pose whose statics Jacobian has a larger condition number is too close
+#: to a singularity to command (dimensionless, with the Jacobian in m). Forward kinematics calls a
+#: non-converging start beyond it a "matrix trap".
+MAX_CONDITION_NUMBER = 1000.0
+#: Beyond this condition number float64 cannot tell the Jacobian from a rank-deficient one.
+RANK_DEFICIENT_CONDITION = 1e12
+
 
 @dataclass(frozen=True)
 class InverseSolution:
@@ -85,13 +92,13 @@ def leg_vectors(platform: Platform, positions: ArrayLike, rotations: ArrayLike) 
     """Leg vectors ``l_i = p + R b_i - a_i`` ``(N, 6, 3)``, m."""
     p, r = as_pose_batch(positions, rotations)
     rotated = np.matmul(platform.platform_hinges, np.swapaxes(r, -1, -2))
-    return rotated + (p[..., None, :] - platform.base_hinges)
+    return np.asarray(rotated + (p[..., None, :] - platform.base_hinges), dtype=np.float64)
 
 
 def leg_lengths(platform: Platform, positions: ArrayLike, rotations: ArrayLike) -> FloatArray:
     """Geometric leg lengths ``ℓ_i`` ``(N, 6)``, m."""
     vectors = leg_vectors(platform, positions, rotations)
-    return np.sqrt(np.einsum("...ij,...ij->...i", vectors, vectors))
+    return np.asarray(np.sqrt(np.einsum("...ij,...ij->...i", vectors, vectors)), dtype=np.float64)
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -136,13 +143,19 @@ def gravity_wrench(platform: Platform, rotations: ArrayLike) -> FloatArray:
 
 
 def axial_forces(jacobian: FloatArray, external_wrench: ArrayLike) -> FloatArray:
-    """Axial leg forces ``(N, 6)`` (compression positive, N) solving ``Jᵀ f = -w_external``."""
-    wrench = np.asarray(external_wrench, dtype=np.float64)
-    if jacobian.ndim == 2 and wrench.ndim == 1:
-        return np.linalg.solve(jacobian.T, -wrench)
+    """Axial leg forces ``(N, 6)`` (compression positive, N) solving ``Jᵀ f = -w_external``.
+
+    An exactly singular pose gets NaN forces; the other poses of its batch are still solved.
+    """
+    wrench = np.broadcast_to(np.asarray(external_wrench, dtype=np.float64), jacobian.shape[:-1])
     transposed = np.swapaxes(jacobian, -1, -2)
-    rhs = np.broadcast_to(-wrench, jacobian.shape[:-1])[..., None]
-    return np.linalg.solve(transposed, rhs)[..., 0]
+    try:
+        forces = np.asarray(np.linalg.solve(transposed, -wrench[..., None])[..., 0], dtype=np.float64)
+    except np.linalg.LinAlgError:
+        if jacobian.ndim == 2:
+            return np.full(wrench.shape, np.nan)
+        return np.stack([axial_forces(one, load) for one, load in zip(jacobian, wrench, strict=True)])
+    return forces
 
 
 def solve_inverse(
@@ -167,10 +180,7 @@ def solve_inverse(
         if extra.shape[-1:] != (6,):
             raise PoseError(f"disturbance must be (..., 6) [Fx, Fy, Fz, Mx, My, Mz], got {extra.shape}")
         wrench = wrench + extra
-    try:
-        forces = axial_forces(jacobian, wrench)
-    except np.linalg.LinAlgError:
-        forces = np.full(lengths.shape, np.nan)
+    forces = axial_forces(jacobian, wrench)
     compression = forces / platform.stiffness
     voltages = compression / platform.stroke_per_volt
     commanded = lengths + compression if compensate else lengths
@@ -200,7 +210,7 @@ def check_limits(platform: Platform, solution: InverseSolution) -> LimitReport:
 
 def manipulability(jacobian: ArrayLike) -> FloatArray:
     """Yoshikawa manipulability ``sqrt(det(J Jᵀ)) = |det J|`` per pose ``(N,)``."""
-    return np.abs(np.linalg.det(np.asarray(jacobian, dtype=np.float64)))
+    return np.asarray(np.abs(np.linalg.det(np.asarray(jacobian, dtype=np.float64))), dtype=np.float64)
 
 
 def condition_number(jacobian: ArrayLike) -> FloatArray:

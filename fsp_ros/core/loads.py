@@ -102,7 +102,7 @@ class LoadProfile:
     def force(self, times: ArrayLike) -> FloatArray:
         """Disturbance force ``(..., 3)`` in fsp_base (N) at profile times ``(...)`` (s)."""
         axis = np.array([0.0, 0.0, -1.0]) if self.kind == "mass_change" else np.asarray(self.direction)
-        return self.magnitude(times)[..., None] * axis
+        return np.asarray(self.magnitude(times)[..., None] * axis, dtype=np.float64)
 
     def magnitude(self, times: ArrayLike) -> FloatArray:
         """Signed force magnitude along ``direction`` ``(...)`` (N); for ``mass_change`` the added weight."""

@@ -107,6 +107,11 @@ class Platform:
         return np.array([0.0, 0.0, self.home_height])
 
     @property
+    def home_pose(self) -> FloatArray:
+        """The home pose ``[0, 0, home_height, 0, 0, 0]`` (m, rad)."""
+        return np.array([0.0, 0.0, self.home_height, 0.0, 0.0, 0.0])
+
+    @property
     def digest(self) -> str:
         """SHA-256 of the geometry and stroke (what a trained FK model depends on)."""
         return self._digest
@@ -316,10 +321,10 @@ def _validate(platform: Platform) -> None:
             )
     legs = platform.home_position + platform.platform_hinges - platform.base_hinges
     lengths = np.linalg.norm(legs, axis=1)
-    for i, length in enumerate(lengths):
+    for leg, length in enumerate(lengths):
         if not platform.min_length <= length <= platform.max_length:
             raise ConfigError(
-                f"leg {i + 1} is {length:.6g} m long at home, outside the stroke "
+                f"leg {leg + 1} is {length:.6g} m long at home, outside the stroke "
                 f"[{platform.min_length!r}, {platform.max_length!r}] (leg.min_length, leg.max_length)"
             )
     units = legs / lengths[:, None]

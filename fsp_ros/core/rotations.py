@@ -69,7 +69,7 @@ def matrix_to_quaternion(matrix: ArrayLike) -> FloatArray:
     choice = np.argmax(np.diagonal(rows, axis1=-2, axis2=-1), axis=-1)
     q = np.take_along_axis(rows, choice[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., 3:4] < 0.0, -q, q)
+    return np.asarray(np.where(q[..., 3:4] < 0.0, -q, q), dtype=np.float64)
 
 
 def rpy_to_quaternion(rpy: ArrayLike) -> FloatArray:
@@ -91,7 +91,7 @@ def rpy_to_quaternion(rpy: ArrayLike) -> FloatArray:
         ],
         axis=-1,
     )
-    return np.where(q[..., 3:4] < 0.0, -q, q)
+    return np.asarray(np.where(q[..., 3:4] < 0.0, -q, q), dtype=np.float64)
 
 
 def rpy_to_matrix(rpy: ArrayLike) -> FloatArray:

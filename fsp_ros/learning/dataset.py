@@ -54,12 +54,12 @@ class Workspace:
     @staticmethod
     def centre(platform: Platform) -> FloatArray:
         """The home pose ``[0, 0, home_height, 0, 0, 0]`` (m, rad)."""
-        return home_pose(platform)
+        return platform.home_pose
 
     def contains(self, platform: Platform, poses: FloatArray) -> np.ndarray:
         """``(N,)`` True where a pose lies inside the box (edges included)."""
         offset = np.abs(np.asarray(poses, dtype=np.float64) - self.centre(platform))
-        return np.all(offset <= self.half_widths, axis=-1)
+        return np.asarray(np.all(offset <= self.half_widths, axis=-1), dtype=np.bool_)
 
 
 @dataclass(frozen=True)
@@ -81,11 +81,6 @@ class Dataset:
     train: PoseSet
     validation: PoseSet
     test: PoseSet
-
-
-def home_pose(platform: Platform) -> FloatArray:
-    """``[0, 0, home_height, 0, 0, 0]`` (m, rad)."""
-    return np.array([0.0, 0.0, platform.home_height, 0.0, 0.0, 0.0])
 
 
 def workspaces_from_parameters(parameters: Mapping[str, Any]) -> dict[str, Workspace]:

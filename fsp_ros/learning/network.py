@@ -92,7 +92,7 @@ class FkNetwork:
         }
         try:
             with open(temporary, "wb") as handle:
-                np.savez(handle, **arrays)
+                np.savez(handle, **arrays)  # type: ignore[arg-type]  # the stub reads **kwds as allow_pickle
             os.replace(temporary, target)
         except OSError as error:
             temporary.unlink(missing_ok=True)

@@ -22,7 +22,8 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.core.kinematics import InverseSolution, LimitReport, check_limits, condition_number, solve_inverse
+from fsp_ros.core.command import SATURATION_POLICIES, CommandPolicy, Refusal, judge
+from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, solve_inverse
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.nodes.base import FspNode, run
@@ -37,7 +38,6 @@ from fsp_ros.nodes.messages import (
 )
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
-SATURATION_POLICIES = ("reject", "clamp")
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
 
@@ -61,7 +61,7 @@ SPECS = (
         bounds=(1e-3, 3600.0),
     ),
     ParameterSpec(
-        "max_condition_number", 1000.0,
+        "max_condition_number", MAX_CONDITION_NUMBER,
         "targets whose statics Jacobian condition number exceeds this are too close to a "
         "singularity and rejected (dimensionless, m-based)",
         bounds=(1.0, math.inf),
@@ -87,10 +87,8 @@ class IkConfig:
 
     platform: Platform
     frame_id: str
-    compensate: bool
-    clamp: bool
+    policy: CommandPolicy
     wrench_timeout: float  # s
-    max_condition: float
     quaternion_tolerance: float
 
 
@@ -119,10 +117,12 @@ class IkNode(FspNode[IkConfig]):
         return IkConfig(
             platform=Platform.from_parameters(values),
             frame_id=values["frame_id"],
-            compensate=values["compensate"],
-            clamp=values["saturation_policy"] == "clamp",
+            policy=CommandPolicy(
+                compensate=values["compensate"],
+                saturation_policy=values["saturation_policy"],
+                max_condition=values["max_condition_number"],
+            ),
             wrench_timeout=values["wrench_timeout"],
-            max_condition=values["max_condition_number"],
             quaternion_tolerance=values["quaternion_tolerance"],
         )
 
@@ -168,76 +168,24 @@ class IkNode(FspNode[IkConfig]):
             self.answer(accepted)
 
     def answer(self, accepted: list[tuple[PoseStamped, Pose]]) -> None:
-        """Inverse kinematics of valid targets in one batch; publish or reject each."""
+        """Inverse kinematics of valid targets in one batch; publish or refuse each as judged."""
         config = self.config
         positions = np.array([pose.position for _, pose in accepted])
         rotations = np.array([pose.rotation for _, pose in accepted])
         solution = solve_inverse(
-            config.platform, positions, rotations, self.current_disturbance(), compensate=config.compensate
+            config.platform, positions, rotations, self.current_disturbance(), compensate=config.policy.compensate
         )
-        if len(accepted) > 1 and not np.all(np.isfinite(solution.forces)):
-            for pair in accepted:  # an exactly singular pose fails the batched solve for all
-                self.answer([pair])
-            return
-        conditions = condition_number(solution.jacobian)
-        limits = check_limits(config.platform, solution)
-        for index, (message, _) in enumerate(accepted):
-            self.command(message, index, solution, float(conditions[index]), limits)
-
-    def command(
-        self, message: PoseStamped, index: int, solution: InverseSolution, kappa: float, limits: LimitReport
-    ) -> None:
-        """Judge pose ``index`` of a batch solution and publish its command, or reject it."""
-        config = self.config
-        platform = config.platform
-        forces = solution.forces[index]
-        if not kappa <= config.max_condition:
-            self.reject("target_pose", Rejected(
-                "singular",
-                f"pose too close to a singularity: condition number {kappa:.4g} > {config.max_condition:g}",
-            ))
-            return
-        if not np.all(np.isfinite(forces)):
-            self.reject("target_pose", Rejected(
-                "load",
-                "the leg forces are not finite under the external wrench (gravity plus load_wrench) "
-                f"[{' '.join(f'{v:.3g}' for v in solution.external_wrench[index])}]: the load is out of range",
-            ))
-            return
-        stroke_room = np.minimum(limits.stroke_low[index], limits.stroke_high[index])
-        commanded = solution.commanded_lengths[index]
-        if np.any(stroke_room < 0.0):
-            leg = int(np.argmin(stroke_room))
-            self.reject("target_pose", Rejected(
-                "stroke",
-                f"leg {leg + 1} would need {commanded[leg]:.6f} m, outside the stroke "
-                f"[{platform.min_length}, {platform.max_length}] m",
-            ))
-            return
-        voltages = solution.voltages[index] if config.compensate else np.zeros(6)
-        compression = solution.compression[index] if config.compensate else np.zeros(6)
-        saturated = ~limits.within_force[index]
-        if config.compensate:
-            saturated |= ~limits.within_voltage[index]
-        if np.any(saturated):
-            leg = int(np.flatnonzero(saturated)[0])
-            reason = (
-                f"leg {leg + 1} needs {solution.voltages[index, leg]:.2f} V / {forces[leg]:.2f} N, "
-                f"limits [{platform.min_voltage}, {platform.max_voltage}] V / {platform.max_force:.2f} N"
-            )
-            if not config.clamp:
-                self.reject("target_pose", Rejected("saturation", f"saturated: {reason}"))
-                return
-            voltages = np.clip(voltages, platform.min_voltage, platform.max_voltage)
-            if config.compensate:
-                compression = voltages * platform.stroke_per_volt
-                commanded = solution.lengths[index] + compression
-            self.clamped += 1
-            self.warn_throttled("saturation/clamp", f"clamped command published: {reason}", error=True)
-        self.leg_publisher.publish(joint_state_message(message.header.stamp, commanded, forces))
-        self.voltage_publisher.publish(leg_array_message(voltages))
-        self.compensation_publisher.publish(leg_array_message(compression))
-        self.published += 1
+        for (message, _), verdict in zip(accepted, judge(config.platform, solution, config.policy), strict=True):
+            if isinstance(verdict, Refusal):
+                self.reject("target_pose", Rejected(verdict.category, verdict.reason))
+                continue
+            if verdict.clamped:
+                self.clamped += 1
+                self.warn_throttled("saturation/clamp", f"clamped command published: {verdict.clamped}", error=True)
+            self.leg_publisher.publish(joint_state_message(message.header.stamp, verdict.lengths, verdict.forces))
+            self.voltage_publisher.publish(leg_array_message(verdict.voltages))
+            self.compensation_publisher.publish(leg_array_message(verdict.compression))
+            self.published += 1
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         values: dict[str, Any] = {
@@ -245,8 +193,8 @@ class IkNode(FspNode[IkConfig]):
             "commands published": self.published,
             "commands clamped (total)": self.clamped,
             "largest batch (targets queued together)": self.largest_batch,
-            "compensation": "on" if self.config.compensate else "off",
-            "saturation_policy": "clamp" if self.config.clamp else "reject",
+            "compensation": "on" if self.config.policy.compensate else "off",
+            "saturation_policy": self.config.policy.saturation_policy,
         }
         age = self.wrench_age()
         if age is None:

@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fsp_ros.core.command import Command, CommandPolicy, judge
 from fsp_ros.core.errors import PoseError
-from fsp_ros.core.kinematics import check_limits, condition_number, manipulability, solve_inverse
+from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, check_limits, condition_number, manipulability, solve_inverse
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import rpy_to_matrix
 
-#: Poses whose statics Jacobian has a larger condition number count as singular.
-SINGULAR_CONDITION = 1e8
+#: Outcomes of :func:`ik_report`: sent as computed, sent with clamped voltages, refused as saturated.
+OUTCOMES = ("command", "clamped", "refused")
 
 
 def pose_from_vector(pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -26,48 +28,52 @@ def pose_from_vector(pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     return vector[:3], rpy_to_matrix(vector[3:])
 
 
-def ik_report(platform: Platform, pose: ArrayLike, load_force: ArrayLike) -> dict[str, Any]:
-    """Per-leg inverse kinematics, compensation and limit headroom for one pose.
+def policy_from_parameters(values: Mapping[str, Any]) -> CommandPolicy:
+    """ik_node's command policy from its flat parameters (defaults where a key is missing)."""
+    return CommandPolicy(
+        compensate=bool(values.get("compensate", True)),
+        saturation_policy=str(values.get("saturation_policy", "reject")),
+        max_condition=float(values.get("max_condition_number", MAX_CONDITION_NUMBER)),
+    )
 
-    ``load_force`` (3,) N is applied at the platform origin on top of gravity. Raises
-    :class:`PoseError` when the pose cannot be reached (outside the leg stroke, or singular).
-    Voltage and force saturation are reported in ``violations``, not raised.
+
+def ik_report(platform: Platform, pose: ArrayLike, load_force: ArrayLike, policy: CommandPolicy) -> dict[str, Any]:
+    """Per-leg inverse kinematics, compensation, limit headroom and ik_node's verdict for one pose.
+
+    ``load_force`` (3,) N is applied at the platform origin on top of gravity. A pose ik_node
+    would refuse as singular, outside the stroke or under an impossible load raises
+    :class:`PoseError` with ik_node's reason; a saturated one is ``refused`` (reject policy) or
+    ``clamped`` (clamp policy), with the reason in ``reason``.
     """
     position, rotation = pose_from_vector(pose)
     force = np.asarray(load_force, dtype=np.float64)
     if force.shape != (3,) or not np.all(np.isfinite(force)):
         raise PoseError(f"load force must be 3 finite numbers FX FY FZ (N), got {force.tolist()}")
-    solution = solve_inverse(platform, position, rotation, disturbance=np.r_[force, 0.0, 0.0, 0.0])
-    kappa = float(condition_number(solution.jacobian))
-    if not kappa < SINGULAR_CONDITION or not np.all(np.isfinite(solution.forces)):
-        raise PoseError(f"pose is singular (condition number {kappa:.3g}); no leg forces exist")
+    solution = solve_inverse(
+        platform, position[None], rotation[None], np.r_[force, 0.0, 0.0, 0.0], compensate=policy.compensate
+    )
+    (verdict,) = judge(platform, solution, policy)
+    if not isinstance(verdict, Command) and verdict.category != "saturation":
+        raise PoseError(verdict.reason)
     limits = check_limits(platform, solution)
-    stroke_room = np.minimum(limits.stroke_low, limits.stroke_high)
-    if np.any(stroke_room < 0):
-        leg = int(np.argmin(stroke_room))
-        raise PoseError(
-            f"pose is unreachable: leg {leg + 1} needs {solution.commanded_lengths[leg]:.6f} m, "
-            f"stroke is [{platform.min_length}, {platform.max_length}] m"
-        )
-    violations = [
-        f"leg {i + 1} voltage {solution.voltages[i]:.2f} V outside "
-        f"[{platform.min_voltage}, {platform.max_voltage}] V"
-        for i in np.flatnonzero(~limits.within_voltage)
-    ] + [
-        f"leg {i + 1} force {solution.forces[i]:.2f} N above F_max {platform.max_force:.2f} N"
-        for i in np.flatnonzero(~limits.within_force)
-    ]
+    if isinstance(verdict, Command):
+        commanded, compensation, voltages = verdict.lengths, verdict.compression, verdict.voltages
+        outcome, reason = ("clamped", verdict.clamped) if verdict.clamped else ("command", "")
+    else:
+        commanded, compensation, voltages = solution.commanded_lengths[0], solution.compression[0], solution.voltages[0]
+        outcome, reason = "refused", verdict.reason
+    stroke_room = np.minimum(limits.stroke_low[0], limits.stroke_high[0])
     legs = [
         {
             "leg": i + 1,
-            "length": float(solution.lengths[i]),
-            "force": float(solution.forces[i]),
-            "compensation": float(solution.compression[i]),
-            "voltage": float(solution.voltages[i]),
-            "commanded_length": float(solution.commanded_lengths[i]),
+            "length": float(solution.lengths[0, i]),
+            "force": float(solution.forces[0, i]),
+            "compensation": float(compensation[i]),
+            "voltage": float(voltages[i]),
+            "commanded_length": float(commanded[i]),
             "stroke_headroom": float(stroke_room[i]),
-            "voltage_headroom": float(min(limits.voltage_low[i], limits.voltage_high[i])),
-            "force_headroom": float(limits.force_high[i]),
+            "voltage_headroom": float(min(limits.voltage_low[0, i], limits.voltage_high[0, i])),
+            "force_headroom": float(limits.force_high[0, i]),
         }
         for i in range(6)
     ]
@@ -75,9 +81,10 @@ def ik_report(platform: Platform, pose: ArrayLike, load_force: ArrayLike) -> dic
         "pose": np.asarray(pose, dtype=float).tolist(),
         "load_force": force.tolist(),
         "legs": legs,
-        "manipulability": float(manipulability(solution.jacobian)),
-        "condition_number": kappa,
-        "reachable": True,
-        "within_limits": not violations,
-        "violations": violations,
+        "manipulability": float(manipulability(solution.jacobian)[0]),
+        "condition_number": float(condition_number(solution.jacobian)[0]),
+        "saturation_policy": policy.saturation_policy,
+        "outcome": outcome,
+        "reason": reason,
+        "within_limits": outcome == "command",
     }

@@ -148,18 +148,18 @@ def plot(recording: Recording, platform: Platform, path: str) -> None:
             axes[3].plot(t, volts[:, leg], color=colours[leg], linewidth=1)
     axes[3].axhline(platform.max_voltage, color="black", linestyle="--", linewidth=1)
     axes[3].set_ylabel("drive voltage (V)")
-    times, positions, angles, _ = recording.errors()
-    if times.size:
+    error_times, positions, angles, _ = recording.errors()
+    if error_times.size:
         floor = 1e-6  # nm; exact zeros would vanish on the log axis
-        axes[4].semilogy(times, np.maximum(positions * 1e9, floor), ".", markersize=3, label="position (nm)")
-        axes[4].semilogy(times, np.maximum(angles * 1e9, floor), ".", markersize=3, label="orientation (nrad)")
+        axes[4].semilogy(error_times, np.maximum(positions * 1e9, floor), ".", markersize=3, label="position (nm)")
+        axes[4].semilogy(error_times, np.maximum(angles * 1e9, floor), ".", markersize=3, label="orientation (nrad)")
         axes[4].legend(fontsize=8, loc="center left")
     axes[4].set_ylabel("FK estimate − target\n(1e-6 stands for exact)")
     axes[4].set_xlabel("time since the script started (s)")
-    for t, text in recording.events:
+    for moment, text in recording.events:
         for axis in axes:
-            axis.axvline(t, color="grey", linestyle=":", linewidth=1)
-        axes[0].annotate(text, (t, 0.05), xycoords=("data", "axes fraction"), fontsize=8, rotation=90,
+            axis.axvline(moment, color="grey", linestyle=":", linewidth=1)
+        axes[0].annotate(text, (moment, 0.05), xycoords=("data", "axes fraction"), fontsize=8, rotation=90,
                          va="bottom", ha="right")
     for axis in axes:
         axis.grid(True, alpha=0.3)

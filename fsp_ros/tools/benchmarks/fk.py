@@ -19,7 +19,7 @@ from scipy.optimize import least_squares
 from fsp_ros.core.forward import DEFAULT_TOLERANCE, residual_and_jacobian, solve_forward
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 from fsp_ros.core.rotations import FloatArray
-from fsp_ros.learning.dataset import PoseSet, Workspace, home_pose, sample_pose_set, workspaces_from_parameters
+from fsp_ros.learning.dataset import PoseSet, Workspace, sample_pose_set, workspaces_from_parameters
 from fsp_ros.learning.network import FkNetwork, pose_errors
 from fsp_ros.learning.training import train_bp, train_lm
 from fsp_ros.tools.benchmarks import median_seconds
@@ -37,7 +37,7 @@ def scipy_solve(platform: Platform, lengths: FloatArray) -> tuple[FloatArray, bo
         return residual_and_jacobian(platform, pose[None])[1][0]
 
     result = least_squares(
-        residual, home_pose(platform), jac=jacobian, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15
+        residual, platform.home_pose, jac=jacobian, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15
     )
     return result.x, bool(np.max(np.abs(result.fun)) <= DEFAULT_TOLERANCE)
 

@@ -8,8 +8,13 @@ import math
 
 import numpy as np
 
-from fsp_ros.core.platform import load_platform
-from fsp_ros.tools.api import ik_report
+from fsp_ros.core.command import SATURATION_POLICIES
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
+from fsp_ros.tools.api import ik_report, policy_from_parameters
+
+#: The parameters file section ik_node reads its own settings from.
+IK_SECTION = "/**/ik_node"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,13 +27,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="extra force on the platform in fsp_base axes, on top of gravity (N); "
         "200 N more payload is 0 0 -200",
     )
-    parser.add_argument("--config", help="parameters YAML (default: the shipped config)")
+    parser.add_argument(
+        "--config", help="parameters YAML (default: the shipped config); its /**/ik_node section gives the "
+        "policy (compensate, saturation_policy, max_condition_number) that ik_node would apply"
+    )
+    parser.add_argument(
+        "--saturation-policy", choices=SATURATION_POLICIES,
+        help="override the file's saturation_policy: reject (refuse a saturated pose) or clamp",
+    )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
 def run(args: argparse.Namespace) -> int:
-    platform = load_platform(args.config)
-    report = ik_report(platform, np.array(args.pose), np.array(args.load_force))
+    path = args.config or default_config_path()
+    platform = load_platform(path)
+    try:
+        node_values = load_parameters_file(path, IK_SECTION)
+    except ConfigError:  # the file was read above: it has no ik_node section, ik_node's defaults apply
+        node_values = {}
+    if args.saturation_policy:
+        node_values["saturation_policy"] = args.saturation_policy
+    report = ik_report(platform, np.array(args.pose), np.array(args.load_force), policy_from_parameters(node_values))
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=False))
     else:
@@ -54,6 +73,7 @@ def format_report(report: dict) -> str:
     lines.append(
         f"manipulability {report['manipulability']:.6g}   condition number "
         f"{kappa if math.isfinite(kappa) else 'inf'!s:.6}   limits: "
-        + ("all within" if report["within_limits"] else "VIOLATED: " + "; ".join(report["violations"]))
+        + {"command": "all within", "clamped": "CLAMPED: ", "refused": "REFUSED: "}[report["outcome"]]
+        + report["reason"]
     )
     return "\n".join(lines)

@@ -9,7 +9,6 @@ from fsp_ros.learning.dataset import (
     WORKSPACE_NAMES,
     Dataset,
     PoseSet,
-    home_pose,
     make_dataset,
     make_test_sets,
     pose_lengths,
@@ -247,7 +246,7 @@ def figure_newton(context: ReportContext) -> Section:
     trap, converged_share, trap_share = _trap_start(context, lengths, target)
     tried = context.settings.trap_candidates
     cases = [("start at the LM network estimate", network.predict(lengths)[0], COLOURS["compensated"]),
-             ("start at home", home_pose(platform), COLOURS["ideal"])]
+             ("start at home", platform.home_pose, COLOURS["ideal"])]
     if trap is not None:
         cases.append(("perturbed start: non-singular matrix trap", trap, COLOURS["uncompensated"]))
     figure = new_figure(11.5, 4.6)
@@ -315,7 +314,7 @@ def _heatmap(context: ReportContext, method: str, network: FkNetwork | None, num
     extent = context.workspaces["nominal"].position
     axis = np.linspace(-extent, extent, context.settings.heatmap_grid)
     grid_x, grid_y = np.meshgrid(axis, axis)
-    poses = np.tile(home_pose(platform), (grid_x.size, 1))
+    poses = np.tile(platform.home_pose, (grid_x.size, 1))
     poses[:, 0], poses[:, 1] = grid_x.ravel(), grid_y.ravel()
     lengths = pose_lengths(platform, poses)
     if method in ("lm", "bp"):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsp_ros.learning.dataset import home_pose
 from fsp_ros.core.ellipsoids import COMPENSATION_CASES, LoadedState, compare_compensation
 from fsp_ros.core.kinematics import (
     check_limits,
@@ -106,7 +105,7 @@ def tables_platform(context: ReportContext) -> Section:
 
 def example_pose(context: ReportContext) -> FloatArray:
     """The Table 3 pose ``(6,)``: home height, x and y of :data:`EXAMPLE_OFFSET`, no rotation."""
-    pose = home_pose(context.platform)
+    pose = context.platform.home_pose
     pose[:2] = EXAMPLE_OFFSET
     return pose
 
@@ -248,7 +247,7 @@ def figure_manipulability_map(context: ReportContext) -> Section:
 def edge_pose(context: ReportContext) -> FloatArray:
     """The 'typical edge pose' of Fig 14: the nominal box corner at home height (+x, +y, +angles)."""
     nominal = context.workspaces["nominal"]
-    pose = home_pose(context.platform)
+    pose = context.platform.home_pose
     pose[:2] = nominal.position
     pose[3:] = nominal.angle
     return pose
@@ -355,7 +354,7 @@ def figure_ellipsoids(context: ReportContext) -> Section:
     )
     rows: list[tuple[str, ...]] = []
     for label, pose, number, file_name in (
-        ("centre", home_pose(context.platform), 13, "fig13_ellipsoid_centre.png"),
+        ("centre", context.platform.home_pose, 13, "fig13_ellipsoid_centre.png"),
         ("edge", edge_pose(context), 14, "fig14_ellipsoid_edge.png"),
     ):
         states = compare_compensation(context.platform, pose[None, :])
@@ -412,7 +411,7 @@ def figures_disturbance(context: ReportContext) -> Section:
     """Figs 15-17: mean voltage, axial force and compensation over 0-3 s under three loads."""
     platform = context.platform
     times = np.arange(0.0, DISTURBANCE_DURATION + 1e-12, context.settings.time_step)
-    pose = home_pose(platform)
+    pose = platform.home_pose
     count = len(times)
     positions = np.broadcast_to(pose[:3], (count, 3))
     rotations = np.broadcast_to(rpy_to_matrix(pose[3:]), (count, 3, 3))
