@@ -96,6 +96,7 @@
     leg:
       min_length: 0.200
       max_length: 0.380
+      max_velocity: 0.01        # m/s, fastest commanded leg-length rate (motion planning)
     load:
       mass: 50.0
       gravity: 9.8

@@ -29,6 +29,7 @@ PLATFORM_PARAMETERS: dict[str, str] = {
     "geometry.home_height": "height of the fsp_platform origin above fsp_base at home (m)",
     "leg.min_length": "shortest commanded leg length the stroke allows (m)",
     "leg.max_length": "longest commanded leg length the stroke allows (m)",
+    "leg.max_velocity": "fastest rate of change of a commanded leg length (m/s)",
     "load.mass": "mass of moving platform plus payload (kg)",
     "load.gravity": "gravitational acceleration, acting along -z of fsp_base (m/s^2)",
     "load.com": "centre of mass of platform plus payload in fsp_platform [x, y, z] (m)",
@@ -66,6 +67,7 @@ class Platform:
     layers: int
     max_voltage: float  # V
     min_voltage: float  # V
+    max_leg_velocity: float = 0.01  # m/s, fastest commanded leg-length rate
     _digest: str = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -131,6 +133,7 @@ class Platform:
             home_height=_real("geometry.home_height", values["geometry.home_height"]),
             min_length=_real("leg.min_length", values["leg.min_length"]),
             max_length=_real("leg.max_length", values["leg.max_length"]),
+            max_leg_velocity=_real("leg.max_velocity", values["leg.max_velocity"]),
             mass=_real("load.mass", values["load.mass"]),
             gravity=_real("load.gravity", values["load.gravity"]),
             com=_vector("load.com", values["load.com"], 3),
@@ -151,6 +154,7 @@ class Platform:
             "geometry.home_height": self.home_height,
             "leg.min_length": self.min_length,
             "leg.max_length": self.max_length,
+            "leg.max_velocity": self.max_leg_velocity,
             "load.mass": self.mass,
             "load.gravity": self.gravity,
             "load.com": self.com.tolist(),
@@ -173,7 +177,7 @@ class Platform:
 _FIELD_NAMES = (
     "base_hinges", "platform_hinges", "home_height", "min_length", "max_length", "mass",
     "gravity", "com", "elastic_modulus", "area", "thickness", "d33", "layers", "max_voltage",
-    "min_voltage",
+    "min_voltage", "max_leg_velocity",
 )
 
 
@@ -291,6 +295,7 @@ def _validate(platform: Platform) -> None:
         "pzt.thickness": platform.thickness,
         "pzt.d33": platform.d33,
         "pzt.layers": platform.layers,
+        "leg.max_velocity": platform.max_leg_velocity,
     }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0):

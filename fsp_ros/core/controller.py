@@ -1,0 +1,313 @@
+"""The leg-length controller: setpoint along a checked trajectory, model compensation, feedback
+correction and load estimation, one tick at a time (ROS-free; ik_node runs it on a timer).
+
+Per tick at time ``t`` (s, the node clock) for the setpoint ``(p_s, R_s)`` of the pivot frame:
+
+- geometric lengths ``ℓ_s`` and forces ``f`` under the load in use (``load_source``: the
+  ``load_wrench`` topic, the estimate below, or nominal gravity), model compression ``δ_m = f / k``;
+- the command ``L = ℓ_s + δ_m + c`` and voltage ``V = (δ_m + c) / (n d33)``, judged by
+  :func:`~fsp_ros.core.command.judge` with the per-leg correction ``c``.
+
+Each command is kept in a :class:`CommandHistory`, so that feedback stamped ``t_f`` is compared
+with what was in force then. For measured lengths ``ℓ_m`` at ``t_f``:
+
+- correction (``integral``): ``c ← c(t_f) + α (ℓ_s(t_f) - ℓ_m)`` with ``α = min(gain · Δt_f, 1)``,
+  ``Δt_f`` the interval between feedback samples (the discrete integrator ``c += g Δt e`` rings
+  beyond ``g Δt = 1`` and diverges beyond 2: the step is tied to the interval it really sees).
+  Starting from the correction in force at ``t_f`` (not the latest) keeps the feedback's latency
+  out of the loop, and starting from the correction a clamped command really applied keeps it from
+  winding up. ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
+  there: the correction is held), and without feedback for ``feedback_timeout`` it is frozen;
+- load estimate: ``f̂ = k (L(t_f) - ℓ_m)``, external wrench ``ŵ = -Jᵀ f̂`` (gravity included,
+  fsp_base axes, about the platform origin), low-passed with ``estimate_time_constant``; its mass
+  ``-ŵ_z / g`` and the horizontal centre-of-mass offset from the moments.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
+from fsp_ros.core.motion import MotionLimits, PathRefusal, Trajectory, check_path, origin_poses, plan
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import FloatArray
+
+#: Choices of ``feedback_correction``.
+CORRECTIONS = ("integral", "off")
+#: Choices of ``load_source``.
+LOAD_SOURCES = ("topic", "estimated", "nominal")
+#: Commands the history keeps (at 1 kHz: 4 s of a move, far longer than any feedback latency).
+HISTORY_LENGTH = 4096
+
+
+class MotionState(enum.Enum):
+    """What the setpoint does."""
+
+    IDLE = "idle"  # no target yet: nothing commanded
+    MOVING = "moving"
+    HOLDING = "holding"
+    REFUSED = "refused"  # holding (or still moving) after the last target was refused
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Validated settings of the controller (SI units)."""
+
+    policy: CommandPolicy
+    limits: MotionLimits
+    pivot: FloatArray  # (3,) m, in fsp_platform
+    control_rate: float  # Hz
+    correction: str  # one of CORRECTIONS
+    gain: float  # 1/s
+    correction_limit: float  # m
+    feedback_timeout: float  # s
+    load_source: str  # one of LOAD_SOURCES
+    wrench_timeout: float  # s
+    estimate_time_constant: float  # s
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "pivot", np.asarray(self.pivot, dtype=np.float64).reshape(3))
+        if self.correction not in CORRECTIONS:
+            raise ConfigError(f"feedback_correction must be one of {CORRECTIONS}, got {self.correction!r}")
+        if self.load_source not in LOAD_SOURCES:
+            raise ConfigError(f"load_source must be one of {LOAD_SOURCES}, got {self.load_source!r}")
+        if not np.all(np.isfinite(self.pivot)):
+            raise ConfigError(f"motion.pivot must be finite, got {self.pivot.tolist()}")
+        for name in ("control_rate", "gain", "correction_limit", "feedback_timeout", "wrench_timeout"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.estimate_time_constant) and self.estimate_time_constant >= 0.0):
+            raise ConfigError(f"estimate_time_constant must be >= 0 s, got {self.estimate_time_constant!r}")
+
+
+@dataclass
+class CommandHistory:
+    """The commands of the last ticks, to look up the one in force at a feedback stamp."""
+
+    capacity: int = HISTORY_LENGTH
+    times: FloatArray = field(init=False)
+    geometric: FloatArray = field(init=False)
+    commanded: FloatArray = field(init=False)
+    corrections: FloatArray = field(init=False)
+    jacobians: FloatArray = field(init=False)
+    count: int = 0
+
+    def __post_init__(self) -> None:
+        self.times = np.full(self.capacity, -np.inf)
+        self.geometric = np.zeros((self.capacity, 6))
+        self.commanded = np.zeros((self.capacity, 6))
+        self.corrections = np.zeros((self.capacity, 6))
+        self.jacobians = np.zeros((self.capacity, 6, 6))
+
+    def append(self, time: float, geometric: FloatArray, commanded: FloatArray, correction: FloatArray,
+               jacobian: FloatArray) -> None:
+        """Record the command sent at ``time`` (s; not earlier than the last one)."""
+        index = self.count % self.capacity
+        self.times[index] = time
+        self.geometric[index] = geometric
+        self.commanded[index] = commanded
+        self.corrections[index] = correction
+        self.jacobians[index] = jacobian
+        self.count += 1
+
+    def in_force(self, time: float) -> int | None:
+        """Slot of the newest command sent at or before ``time``; None if older than the history."""
+        if self.count == 0:
+            return None
+        newest = (self.count - 1) % self.capacity
+        if time >= self.times[newest]:
+            return newest
+        kept = min(self.count, self.capacity)
+        order = (np.arange(self.count - kept, self.count)) % self.capacity
+        position = int(np.searchsorted(self.times[order], time, side="right")) - 1
+        return None if position < 0 else int(order[position])
+
+
+@dataclass(frozen=True)
+class LoadEstimate:
+    """The external wrench the measured compression implies, and the payload it means."""
+
+    wrench: FloatArray  # (6,) gravity included, fsp_base axes, about the platform origin, N / N·m
+    mass: float  # kg, -ŵ_z / g
+    com_offset: FloatArray  # (2,) horizontal CoM offset from the platform origin, fsp_base x, y, m
+
+
+def estimate_load(platform: Platform, jacobian: FloatArray, commanded: FloatArray, measured: FloatArray) -> LoadEstimate:
+    """Load from the measured compression ``f̂ = k (L - ℓ_m)``: ``ŵ = -Jᵀ f̂``, mass and CoM offset."""
+    forces = platform.stiffness * (np.asarray(commanded, dtype=np.float64) - np.asarray(measured, dtype=np.float64))
+    wrench = np.asarray(-(jacobian.T @ forces), dtype=np.float64)
+    return load_of_wrench(platform, wrench)
+
+
+def load_of_wrench(platform: Platform, wrench: FloatArray) -> LoadEstimate:
+    """Mass and horizontal CoM offset of a wrench taken as weight: ``M = (R c) × (0, 0, -m g)``."""
+    weight = -float(wrench[2])
+    mass = weight / platform.gravity
+    if weight == 0.0:
+        return LoadEstimate(wrench, mass, np.full(2, np.nan))
+    return LoadEstimate(wrench, mass, np.array([wrench[4] / weight, -wrench[3] / weight]))
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """What one tick gives: the setpoint, and the command or why the last one is held."""
+
+    position: FloatArray  # (3,) setpoint of the pivot point, m
+    rotation: FloatArray  # (3, 3)
+    verdict: Command | Refusal
+
+
+class Controller:
+    """Setpoint, correction and load estimate of the platform; the command of each tick."""
+
+    def __init__(self, platform: Platform, settings: ControllerSettings) -> None:
+        self.platform = platform
+        self.settings = settings
+        self.state = MotionState.IDLE
+        self.trajectory: Trajectory | None = None
+        self.move_start = 0.0  # s
+        self.hold_position = platform.home_position + settings.pivot  # the pivot at home
+        self.hold_rotation = np.eye(3)
+        self.correction = np.zeros(6)
+        self.history = CommandHistory()
+        self.command: Command | None = None  # the command in force
+        self.disturbance = np.zeros(6)  # latest load_wrench (topic), N / N·m
+        self.disturbance_time: float | None = None
+        self.estimate: LoadEstimate | None = None
+        self.feedback_time: float | None = None  # node clock of the latest feedback, s
+        self.feedback_stamp: float | None = None  # its stamp, s
+        self.last_error = np.full(6, np.nan)  # ℓ_s(t_f) - ℓ_m of the latest feedback, m
+        self.moves = 0
+        self.refused = 0
+        self.last_refusal = ""
+        self.tick_refusals = 0
+        self.feedback_unmatched = 0
+
+    # -- inputs -----------------------------------------------------------------------------------
+    def configure(self, platform: Platform, settings: ControllerSettings) -> None:
+        """New parameters: they apply from the next tick (the move in progress goes on)."""
+        self.platform, self.settings = platform, settings
+
+    def set_disturbance(self, wrench: ArrayLike, now: float) -> None:
+        """The latest ``load_wrench`` (the disturbance on top of gravity)."""
+        self.disturbance = np.asarray(wrench, dtype=np.float64)
+        self.disturbance_time = now
+
+    def wrench_age(self, now: float) -> float | None:
+        """Seconds since the last load_wrench, None if none arrived."""
+        return None if self.disturbance_time is None else now - self.disturbance_time
+
+    def load_in_use(self, rotation: FloatArray, now: float) -> FloatArray:
+        """The disturbance (on top of the model's gravity) the statics use now."""
+        source = self.settings.load_source
+        if source == "topic":
+            age = self.wrench_age(now)
+            return self.disturbance if age is not None and age <= self.settings.wrench_timeout else np.zeros(6)
+        if source == "estimated" and self.estimate is not None:
+            return np.asarray(self.estimate.wrench - gravity_wrench(self.platform, rotation), dtype=np.float64)
+        return np.zeros(6)
+
+    def setpoint(self, now: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Pivot position, rotation, linear and angular velocity of the setpoint at ``now``."""
+        if self.trajectory is None:
+            return self.hold_position, self.hold_rotation, np.zeros(3), np.zeros(3)
+        samples = self.trajectory.sample(now - self.move_start)
+        return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
+
+    def request(self, position: ArrayLike, rotation: ArrayLike, now: float) -> PathRefusal | None:
+        """Start a move of the pivot frame to a target, from the setpoint and its velocity now.
+
+        The whole path is checked first (under the load and correction in use); a refused path
+        changes nothing: the current move, if any, goes on.
+        """
+        p, r, v, w = self.setpoint(now)
+        trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
+        refusal = check_path(
+            self.platform, trajectory, self.settings.pivot, self.settings.policy, self.load_in_use(r, now),
+            self.correction if self.settings.correction == "integral" else None, 1.0 / self.settings.control_rate,
+        )
+        if refusal is not None:
+            self.refused += 1
+            self.last_refusal = refusal.reason
+            if self.state is not MotionState.MOVING:
+                self.state = MotionState.REFUSED
+            return refusal
+        self.trajectory, self.move_start = trajectory, now
+        self.hold_position, self.hold_rotation = trajectory.target_position, trajectory.target_rotation
+        self.state = MotionState.MOVING
+        self.moves += 1
+        return None
+
+    def on_feedback(self, measured: ArrayLike, stamp: float, now: float) -> bool:
+        """Measured geometric lengths (m) sampled at ``stamp`` (s); False if no command matches it."""
+        slot = self.history.in_force(stamp)
+        if slot is None:
+            self.feedback_unmatched += 1
+            return False
+        lengths = np.asarray(measured, dtype=np.float64)
+        settings = self.settings
+        interval = settings.feedback_timeout if self.feedback_stamp is None else stamp - self.feedback_stamp
+        if interval <= 0.0 and self.feedback_stamp is not None:
+            self.feedback_unmatched += 1  # out of order or repeated
+            return False
+        self.feedback_stamp, self.feedback_time = stamp, now
+        error = self.history.geometric[slot] - lengths
+        self.last_error = error
+        if settings.correction == "integral":
+            step = min(settings.gain * min(interval, settings.feedback_timeout), 1.0)
+            # from the correction really applied then (a clamped command applied less): no windup
+            updated = self.history.corrections[slot] + step * error
+            self.correction = np.clip(updated, -settings.correction_limit, settings.correction_limit)
+        raw = estimate_load(self.platform, self.history.jacobians[slot], self.history.commanded[slot], lengths)
+        if self.estimate is None or settings.estimate_time_constant == 0.0:
+            wrench = raw.wrench
+        else:
+            weight = 1.0 - math.exp(-interval / settings.estimate_time_constant)
+            wrench = self.estimate.wrench + weight * (raw.wrench - self.estimate.wrench)
+        self.estimate = load_of_wrench(self.platform, np.asarray(wrench, dtype=np.float64))
+        return True
+
+    def feedback_age(self, now: float) -> float | None:
+        """Seconds since the latest feedback arrived (node clock), None if none did."""
+        return None if self.feedback_time is None else now - self.feedback_time
+
+    def correction_frozen(self, now: float) -> bool:
+        """True while the correction is on but feedback is missing or older than the timeout."""
+        age = self.feedback_age(now)
+        return self.settings.correction == "integral" and (age is None or age > self.settings.feedback_timeout)
+
+    def at_limit(self) -> FloatArray:
+        """Per leg: the correction sits at ``correction_limit`` (held there)."""
+        return np.asarray(np.abs(self.correction) >= self.settings.correction_limit, dtype=np.bool_)
+
+    # -- the tick ---------------------------------------------------------------------------------
+    def tick(self, now: float) -> TickResult | None:
+        """The command at ``now``; None while idle (no target yet)."""
+        if self.state is MotionState.IDLE:
+            return None
+        if self.trajectory is not None and now - self.move_start >= self.trajectory.duration:
+            self.trajectory = None
+            if self.state is MotionState.MOVING:
+                self.state = MotionState.HOLDING
+        position, rotation, _, _ = self.setpoint(now)
+        settings = self.settings
+        origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
+        solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
+                                 compensate=settings.policy.compensate)
+        correction = self.correction if settings.correction == "integral" else None
+        verdict = judge(self.platform, solution, settings.policy, correction)[0]
+        if isinstance(verdict, Refusal):
+            self.tick_refusals += 1
+            return TickResult(position, rotation, verdict)
+        self.command = verdict
+        applied = verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate else np.zeros(6)
+        self.history.append(now, verdict.geometric_lengths, verdict.lengths, applied, solution.jacobian.reshape(-1, 6, 6)[0])
+        return TickResult(position, rotation, verdict)

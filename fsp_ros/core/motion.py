@@ -1,0 +1,386 @@
+"""Limited trajectories of the pivot frame: straight line + shortest rotation, one time-scaled profile.
+
+A move goes from the current setpoint ``(p0, R0)`` to a target ``(p1, R1)`` of the *pivot frame*
+(the frame at ``pivot`` in fsp_platform, axes of fsp_platform): position along the straight line
+``p0 + s Δp`` and orientation along the shortest rotation ``exp(s θ) R0`` (``θ`` the rotation vector
+of ``R1 R0ᵀ``, fsp_base axes). One path parameter ``s(t)`` drives all six axes so they arrive
+together; its profile is time-optimal with constant-acceleration pieces under the caps the limits
+give it (linear and angular velocity and acceleration, and the fastest leg, whose rate is
+``s' · dℓ/ds``).
+
+A move that starts while the setpoint moves keeps the velocity continuous: the part of the
+current velocity along the new path is the profile's initial speed; the rest decays as a blend
+``v⊥ h(t)``, ``h(t) = t (1 - t/τ)²`` (``h(0) = 0``, ``h'(0) = 1``, zero after ``τ``), with ``τ``
+long enough for the acceleration limits. Limits are shared between the profile and the blend, and
+:func:`check_path` verifies the result on samples before anything moves.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.kinematics import leg_lengths, solve_inverse
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import FloatArray
+
+#: Path samples used to find the fastest leg's ``max |dℓ/ds|`` when planning.
+PLANNING_SAMPLES = 201
+#: Fraction of each limit the planner aims for (the rest absorbs sampling and rounding).
+PLANNING_MARGIN = 0.99
+#: Largest number of path samples :func:`check_path` takes.
+MAX_CHECK_SAMPLES = 20000
+#: Share of the acceleration limits the profile gets while a blend decays (the blend gets the rest).
+PROFILE_ACCELERATION_SHARE = 0.5
+#: Fractions of the speed caps tried, fastest first, for a profile that runs with a blend.
+BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
+#: Samples :func:`peak_usage` takes along a trajectory.
+USAGE_SAMPLES = 2001
+
+
+def skew(vectors: FloatArray) -> FloatArray:
+    """Cross-product matrices ``(..., 3, 3)`` of vectors ``(..., 3)``."""
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    zero = np.zeros_like(x)
+    return np.stack([
+        np.stack([zero, -z, y], axis=-1), np.stack([z, zero, -x], axis=-1), np.stack([-y, x, zero], axis=-1)
+    ], axis=-2)
+
+
+def rotation_exp(rotation_vectors: ArrayLike) -> FloatArray:
+    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (axis × angle, rad), Rodrigues."""
+    v = np.asarray(rotation_vectors, dtype=np.float64)
+    angle = np.linalg.norm(v, axis=-1)[..., None, None]
+    k = skew(v)
+    small = angle < 1e-8
+    safe = np.where(small, 1.0, angle)
+    a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    return np.asarray(np.eye(3) + a * k + b * (k @ k), dtype=np.float64)
+
+
+def rotation_log(matrix: ArrayLike) -> FloatArray:
+    """Rotation vector ``(3,)`` (rad) of a rotation matrix: the shortest rotation, angle in [0, π]."""
+    m = np.asarray(matrix, dtype=np.float64)
+    cosine = np.clip((np.trace(m) - 1.0) / 2.0, -1.0, 1.0)
+    angle = math.acos(cosine)
+    axis_sin = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / 2.0
+    if angle < 1e-6:
+        return np.asarray(axis_sin, dtype=np.float64)  # sin(angle) ≈ angle
+    if angle < math.pi - 1e-6:
+        return np.asarray(axis_sin * (angle / math.sin(angle)), dtype=np.float64)
+    # near π: the axis from the symmetric part, sign from the (tiny) antisymmetric part
+    symmetric = (m + np.eye(3)) / 2.0
+    column = int(np.argmax(np.diag(symmetric)))
+    axis = symmetric[:, column] / math.sqrt(max(symmetric[column, column], 1e-300))
+    if float(axis @ axis_sin) < 0.0:
+        axis = -axis
+    return np.asarray(axis * angle, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Limits of a move of the pivot frame (m/s, m/s², rad/s, rad/s²); each leg's is the platform's."""
+
+    max_linear_velocity: float = 0.005
+    max_linear_acceleration: float = 0.05
+    max_angular_velocity: float = 0.05
+    max_angular_acceleration: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
+                     "max_angular_acceleration"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A 1-D motion of constant-acceleration pieces from ``s = 0`` at speed ``initial_speed``."""
+
+    initial_speed: float  # 1/s
+    durations: FloatArray  # (K,) s
+    accelerations: FloatArray  # (K,) 1/s²
+
+    @property
+    def duration(self) -> float:
+        """Total time (s)."""
+        return float(np.sum(self.durations))
+
+    def evaluate(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Position ``s``, speed ``s'`` and acceleration ``s''`` at ``times`` (s; held after the end)."""
+        t = np.clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
+        starts = np.concatenate([[0.0], np.cumsum(self.durations)])
+        speeds = [self.initial_speed]
+        positions = [0.0]
+        for duration, acceleration in zip(self.durations, self.accelerations, strict=True):
+            positions.append(positions[-1] + speeds[-1] * duration + 0.5 * acceleration * duration**2)
+            speeds.append(speeds[-1] + acceleration * duration)
+        piece = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, max(len(self.durations) - 1, 0))
+        if len(self.durations) == 0:
+            zeros = np.zeros_like(t)
+            return zeros, zeros + self.initial_speed, zeros
+        tau = t - starts[piece]
+        a = self.accelerations[piece]
+        v0 = np.asarray(speeds)[piece]
+        s = np.asarray(positions)[piece] + v0 * tau + 0.5 * a * tau**2
+        speed = v0 + a * tau
+        acceleration = np.where(t < self.duration, a, 0.0)
+        return s, speed, acceleration
+
+
+def time_optimal_profile(distance: float, initial_speed: float, max_speed: float, max_acceleration: float) -> Profile:
+    """Fastest profile from 0 at ``initial_speed`` to ``distance`` at rest, ``|s'| ≤ max_speed``,
+    ``|s''| ≤ max_acceleration`` (any sign of distance and speed; an initial speed above the cap
+    is first brought down to it)."""
+    pieces: list[tuple[float, float]] = []
+    u, remaining, sign = initial_speed, distance, 1.0
+    for _ in range(4):  # at most: slow to the cap, stop an overshoot, then the main piece
+        if remaining < 0.0 or (remaining == 0.0 and u < 0.0):
+            u, remaining, sign = -u, -remaining, -sign
+        if u > max_speed:
+            time = (u - max_speed) / max_acceleration
+            pieces.append((time, -sign * max_acceleration))
+            remaining -= (u + max_speed) / 2.0 * time
+            u = max_speed
+            continue
+        if u < 0.0:  # moving away: stop first
+            time = -u / max_acceleration
+            pieces.append((time, sign * max_acceleration))
+            remaining -= u * time / 2.0
+            u = 0.0
+            continue
+        stopping = u * u / (2.0 * max_acceleration)
+        if stopping > remaining:  # cannot stop in time: stop, then come back
+            time = u / max_acceleration
+            pieces.append((time, -sign * max_acceleration))
+            remaining -= stopping
+            u = 0.0
+            continue
+        peak = math.sqrt(max_acceleration * remaining + u * u / 2.0)
+        if peak <= max_speed:
+            pieces += [((peak - u) / max_acceleration, sign * max_acceleration),
+                       (peak / max_acceleration, -sign * max_acceleration)]
+        else:
+            accelerating = (max_speed - u) / max_acceleration
+            decelerating = max_speed / max_acceleration
+            covered = (max_speed * max_speed - u * u) / (2.0 * max_acceleration) + max_speed * decelerating / 2.0
+            pieces += [(accelerating, sign * max_acceleration), ((remaining - covered) / max_speed, 0.0),
+                       (decelerating, -sign * max_acceleration)]
+        break
+    kept = [(time, acceleration) for time, acceleration in pieces if time > 0.0]
+    return Profile(
+        initial_speed=initial_speed,
+        durations=np.array([time for time, _ in kept], dtype=np.float64),
+        accelerations=np.array([acceleration for _, acceleration in kept], dtype=np.float64),
+    )
+
+
+@dataclass(frozen=True)
+class Samples:
+    """The pivot frame along a trajectory at ``times`` (SI units, fsp_base axes)."""
+
+    times: FloatArray  # (N,) s since the move started
+    positions: FloatArray  # (N, 3) pivot point, m
+    rotations: FloatArray  # (N, 3, 3)
+    linear_velocities: FloatArray  # (N, 3) of the pivot point, m/s
+    angular_velocities: FloatArray  # (N, 3) rad/s
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A move of the pivot frame: straight line and shortest rotation under ``profile``, plus a blend."""
+
+    start_position: FloatArray  # (3,) m
+    start_rotation: FloatArray  # (3, 3)
+    displacement: FloatArray  # (3,) Δp, m
+    rotation_vector: FloatArray  # (3,) θ, rad (fsp_base axes)
+    profile: Profile  # s from 0 to 1
+    blend_linear: FloatArray  # (3,) v⊥ of the pivot point, m/s
+    blend_angular: FloatArray  # (3,) ω⊥, rad/s
+    blend_time: float  # τ, s
+
+    @property
+    def duration(self) -> float:
+        """Time until the setpoint rests at the target (s)."""
+        return max(self.profile.duration, self.blend_time)
+
+    @property
+    def target_position(self) -> FloatArray:
+        return np.asarray(self.start_position + self.displacement, dtype=np.float64)
+
+    @property
+    def target_rotation(self) -> FloatArray:
+        return np.asarray(rotation_exp(self.rotation_vector) @ self.start_rotation, dtype=np.float64)
+
+    def sample(self, times: ArrayLike) -> Samples:
+        """The pivot frame at ``times`` (s since the start; held at the target after the end)."""
+        t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        s, speed, _ = self.profile.evaluate(t)
+        if self.blend_time > 0.0:
+            inside = np.clip(t, 0.0, self.blend_time) / self.blend_time
+            h = np.where(t < self.blend_time, t * (1.0 - inside) ** 2, 0.0)
+            h_rate = np.where(t < self.blend_time, (1.0 - inside) * (1.0 - 3.0 * inside), 0.0)
+        else:
+            h = h_rate = np.zeros_like(t)
+        path_rotation = rotation_exp(s[:, None] * self.rotation_vector) @ self.start_rotation
+        blend_rotation = rotation_exp(h[:, None] * self.blend_angular)
+        positions = self.start_position + s[:, None] * self.displacement + h[:, None] * self.blend_linear
+        turned = np.einsum("nij,j->ni", blend_rotation, self.rotation_vector)
+        angular = h_rate[:, None] * self.blend_angular + turned * speed[:, None]
+        linear = speed[:, None] * self.displacement + h_rate[:, None] * self.blend_linear
+        return Samples(
+            times=t,
+            positions=np.asarray(positions, dtype=np.float64),
+            rotations=np.asarray(blend_rotation @ path_rotation, dtype=np.float64),
+            linear_velocities=np.asarray(linear, dtype=np.float64),
+            angular_velocities=np.asarray(angular, dtype=np.float64),
+        )
+
+
+def origin_poses(positions: FloatArray, rotations: FloatArray, pivot: FloatArray) -> FloatArray:
+    """Platform-origin positions ``(N, 3)`` of pivot-frame poses: ``p = p_pivot - R pivot`` (m)."""
+    return np.asarray(positions - rotations @ pivot, dtype=np.float64)
+
+
+def plan(
+    platform: Platform,
+    limits: MotionLimits,
+    pivot: ArrayLike,
+    start_position: ArrayLike,
+    start_rotation: ArrayLike,
+    target_position: ArrayLike,
+    target_rotation: ArrayLike,
+    linear_velocity: ArrayLike = (0.0, 0.0, 0.0),
+    angular_velocity: ArrayLike = (0.0, 0.0, 0.0),
+) -> Trajectory:
+    """The move of the pivot frame from a setpoint moving at the given velocity to a target at rest."""
+    p0 = np.asarray(start_position, dtype=np.float64)
+    r0 = np.asarray(start_rotation, dtype=np.float64)
+    arm = np.asarray(pivot, dtype=np.float64)
+    displacement = np.asarray(target_position, dtype=np.float64) - p0
+    theta = rotation_log(np.asarray(target_rotation, dtype=np.float64) @ r0.T)
+    v0 = np.asarray(linear_velocity, dtype=np.float64)
+    w0 = np.asarray(angular_velocity, dtype=np.float64)
+    # the part of the velocity along the path, in the metric that weighs each axis by its limit
+    weights_linear, weights_angular = 1.0 / limits.max_linear_velocity**2, 1.0 / limits.max_angular_velocity**2
+    norm = weights_linear * float(displacement @ displacement) + weights_angular * float(theta @ theta)
+    along = 0.0 if norm == 0.0 else (weights_linear * float(displacement @ v0) + weights_angular * float(theta @ w0)) / norm
+    blend_linear, blend_angular = v0 - along * displacement, w0 - along * theta
+    blending = bool(np.any(blend_linear) or np.any(blend_angular))
+    acceleration_share = PROFILE_ACCELERATION_SHARE if blending else 1.0
+    # the blend's |h''| peaks at 4/τ: τ gives it the rest of each acceleration limit
+    blend_time = 4.0 * max(
+        float(np.linalg.norm(blend_linear)) / (limits.max_linear_acceleration * (1.0 - acceleration_share) or 1.0),
+        float(np.linalg.norm(blend_angular)) / (limits.max_angular_acceleration * (1.0 - acceleration_share) or 1.0),
+    ) if blending else 0.0
+    # the leg rate along the path is s' dℓ/ds; dℓ/ds from the path's leg lengths
+    grid = np.linspace(0.0, 1.0, PLANNING_SAMPLES)
+    rotations = rotation_exp(grid[:, None] * theta) @ r0
+    positions = p0 + grid[:, None] * displacement
+    lengths = leg_lengths(platform, origin_poses(positions, rotations, arm), rotations)
+    slope = float(np.max(np.abs(np.gradient(lengths, grid, axis=0)))) / PLANNING_MARGIN
+    caps_speed = [math.inf]
+    caps_acceleration = [math.inf]
+    linear, angular = float(np.linalg.norm(displacement)), float(np.linalg.norm(theta))
+    if linear > 0.0:
+        caps_speed.append(limits.max_linear_velocity / linear)
+        caps_acceleration.append(limits.max_linear_acceleration / linear)
+    if angular > 0.0:
+        caps_speed.append(limits.max_angular_velocity / angular)
+        caps_acceleration.append(limits.max_angular_acceleration / angular)
+    if slope > 0.0:
+        caps_speed.append(platform.max_leg_velocity / slope)
+
+    def build(speed_room: float) -> Trajectory:
+        if len(caps_acceleration) == 1:  # no displacement: only the blend moves
+            profile = Profile(0.0, np.zeros(0), np.zeros(0))
+        else:
+            profile = time_optimal_profile(
+                1.0, along, PLANNING_MARGIN * speed_room * min(caps_speed),
+                PLANNING_MARGIN * acceleration_share * min(caps_acceleration),
+            )
+        return Trajectory(p0, r0, displacement, theta, profile, blend_linear, blend_angular, blend_time)
+
+    if not blending:
+        return build(1.0)
+    # while the blend decays, profile and blend add up: the fastest cruise at which their sum keeps
+    # every limit (checked on samples)
+    for speed_room in BLEND_SPEED_ROOMS:
+        trajectory = build(speed_room)
+        if peak_usage(platform, limits, arm, trajectory) <= 1.0:
+            break
+    return trajectory
+
+
+def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, trajectory: Trajectory) -> float:
+    """Largest fraction of a limit a trajectory uses: pivot speed and acceleration, leg rate (on samples)."""
+    times = np.linspace(0.0, trajectory.duration, USAGE_SAMPLES)
+    samples = trajectory.sample(times)
+    step = np.diff(times)[:, None]
+    linear_acceleration = np.linalg.norm(np.diff(samples.linear_velocities, axis=0) / step, axis=1)
+    angular_acceleration = np.linalg.norm(np.diff(samples.angular_velocities, axis=0) / step, axis=1)
+    lengths = leg_lengths(platform, origin_poses(samples.positions, samples.rotations, pivot), samples.rotations)
+    leg_rates = np.abs(np.diff(lengths, axis=0)) / step
+    return float(max(
+        np.max(np.linalg.norm(samples.linear_velocities, axis=1)) / limits.max_linear_velocity,
+        np.max(np.linalg.norm(samples.angular_velocities, axis=1)) / limits.max_angular_velocity,
+        np.max(linear_acceleration) / limits.max_linear_acceleration,
+        np.max(angular_acceleration) / limits.max_angular_acceleration,
+        np.max(leg_rates) / platform.max_leg_velocity,
+    ))
+
+
+@dataclass(frozen=True)
+class PathRefusal:
+    """Why a move is refused: the first failing sample (time along the move, leg, limit)."""
+
+    time: float  # s along the move
+    category: str  # a judge refusal category, or "leg_velocity"
+    leg: int | None  # 0-based
+    reason: str
+
+
+def check_path(
+    platform: Platform,
+    trajectory: Trajectory,
+    pivot: ArrayLike,
+    policy: CommandPolicy,
+    disturbance: ArrayLike | None,
+    correction: ArrayLike | None,
+    sample_interval: float,
+) -> PathRefusal | None:
+    """Judge every sample of the move (end points included) as a command, and each leg's rate.
+
+    Samples every ``sample_interval`` s (the control period: exactly the ticks' spacing); the
+    leg rate between two samples must stay within ``platform.max_leg_velocity``.
+    """
+    duration = trajectory.duration
+    count = int(min(MAX_CHECK_SAMPLES, max(2, math.ceil(duration / sample_interval) + 1)))
+    times = np.linspace(0.0, duration, count)
+    samples = trajectory.sample(times)
+    origins = origin_poses(samples.positions, samples.rotations, np.asarray(pivot, dtype=np.float64))
+    solution = solve_inverse(platform, origins, samples.rotations, disturbance, compensate=policy.compensate)
+    verdicts = judge(platform, solution, policy, correction)
+    for time, verdict in zip(times, verdicts, strict=True):
+        if isinstance(verdict, Refusal):
+            return PathRefusal(float(time), verdict.category, verdict.leg,
+                               f"at t = {time:.3f} s of {duration:.3f} s along the move: {verdict.reason}")
+    if count > 1:
+        commanded = np.array([verdict.lengths for verdict in verdicts if isinstance(verdict, Command)])
+        rates = np.abs(np.diff(commanded, axis=0)) / np.diff(times)[:, None]
+        over = rates > platform.max_leg_velocity
+        if np.any(over):
+            index, leg = (int(i) for i in np.argwhere(over)[0])
+            return PathRefusal(
+                float(times[index]), "leg_velocity", leg,
+                f"at t = {times[index]:.3f} s of {duration:.3f} s along the move: leg {leg + 1} would move at "
+                f"{rates[index, leg]:.4g} m/s, limit leg.max_velocity {platform.max_leg_velocity:g} m/s",
+            )
+    return None
