@@ -14,12 +14,28 @@
 /**/ik_node:
   ros__parameters:
     frame_id: fsp_base
-    compensate: true            # command ℓ + δ and drive the PZT stacks
+    control_rate: 1000.0        # Hz, the control loop
+    hold_rate: 10.0             # Hz, an unchanged command is published again at this rate
+    command_deadband: 1.0e-11   # m, a tick publishes when a commanded length changed by more
+    motion:
+      max_linear_velocity: 0.005       # m/s of the pivot point
+      max_linear_acceleration: 0.05    # m/s^2
+      max_angular_velocity: 0.05       # rad/s
+      max_angular_acceleration: 0.5    # rad/s^2
+      pivot: [0.0, 0.0, 0.0]           # m in fsp_platform: targets and setpoints are poses of this point
+    feedback_correction: integral      # integral | off
+    correction:
+      gain: 50.0                # 1/s (the step per feedback sample is min(gain * interval, 1))
+      limit: 2.0e-7             # m, largest correction of a leg; held there with status ERROR
+    feedback_timeout: 0.1       # s without leg_length_feedback -> correction frozen, WARN
+    load_source: topic          # topic (load_wrench) | estimated (from the feedback) | nominal
+    estimate_time_constant: 0.05  # s, low-pass of the load estimate
+    compensate: true            # command ℓ + δ + c and drive the PZT stacks
     saturation_policy: reject   # reject | clamp (clamped commands are published with status ERROR)
     wrench_timeout: 0.5         # s; an older load_wrench is stale -> nominal load, WARN
     max_condition_number: 1000.0
     quaternion_tolerance: 0.001 # |‖q‖ - 1| normalised within this, rejected beyond
-    target_depth: 1000          # target_pose history (reliable): 1 s of a 1 kHz stream may wait
+    target_depth: 1000          # target_pose history (reliable); the newest queued target wins
     diagnostics_period: 1.0     # s
     warn_throttle: 1.0          # s
     executor: events

@@ -1,13 +1,17 @@
-"""``ik_node``: target pose -> commanded leg lengths with PZT compensation, drive voltages, forces.
+"""``ik_node``: the platform's controller, a fixed-rate loop from target poses to leg commands.
 
-Subscribes ``target_pose`` (geometry_msgs/PoseStamped, reliable) and ``load_wrench``
-(geometry_msgs/WrenchStamped, best effort: the disturbance on top of gravity, in fsp_base axes
-about the platform origin). Publishes ``leg_lengths`` (sensor_msgs/JointState, ``position`` = the
-commanded length ℓ + δ in m, ``effort`` = the axial force in N, stamp copied from the target),
-``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m, per leg).
-A target that is malformed, outside the leg stroke or too close to a singularity gives no output;
-one whose voltage or force would exceed a limit is dropped, or clamped and reported as ERROR when
-``saturation_policy`` is ``clamp``.
+Subscribes ``target_pose`` (geometry_msgs/PoseStamped, reliable: a pose of the pivot frame, the
+frame at ``motion.pivot`` in fsp_platform), ``load_wrench`` (geometry_msgs/WrenchStamped, best
+effort: the disturbance on top of gravity, fsp_base axes about the platform origin) and
+``leg_length_feedback`` (sensor_msgs/JointState, best effort: measured geometric lengths, stamped
+with their sampling time). A target starts a move from the current setpoint and velocity along a
+limited trajectory whose whole path is checked first (:mod:`fsp_ros.core.motion`); a refused path
+moves nothing and is counted with its reason. Every tick at ``control_rate`` runs
+:class:`fsp_ros.core.controller.Controller` and publishes ``leg_lengths`` (JointState, ``position``
+= commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
+``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
+``setpoint_pose`` (PoseStamped) when the command changed by more than ``command_deadband``, and at
+``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped) is the load the feedback implies.
 """
 
 from __future__ import annotations
@@ -19,40 +23,49 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.core.command import SATURATION_POLICIES, CommandPolicy, Refusal, judge
-from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, solve_inverse
+from fsp_ros.core.command import SATURATION_POLICIES, Command, CommandPolicy, Refusal
+from fsp_ros.core.controller import CORRECTIONS, LOAD_SOURCES, Controller, ControllerSettings, MotionState
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER
 from fsp_ros.core.monitor import Level
+from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import matrix_to_quaternion
 from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
-    Pose,
     Rejected,
     joint_state_message,
     leg_array_message,
+    parse_joint_state,
     parse_pose,
     parse_wrench,
+    pose_message,
+    stamp_seconds,
+    wrench_message,
 )
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
+_DEFAULT_LIMITS = MotionLimits()
 
 SPECS = (
     *platform_specs(),
     ParameterSpec("frame_id", "fsp_base", "frame target poses and load wrenches must be given in"),
     ParameterSpec(
         "compensate", True,
-        "add the PZT compression δ to the commanded lengths and drive the stacks; false commands "
-        "the geometric lengths with the stacks undriven (0 V)",
+        "add the PZT compression δ (and the feedback correction) to the commanded lengths and drive "
+        "the stacks; false commands the geometric lengths with the stacks undriven (0 V)",
     ),
     ParameterSpec(
         "saturation_policy", "reject",
-        "what to do with a command whose voltage or force exceeds a limit: reject (publish nothing) "
-        "or clamp (voltage clamped to [V_min, V_max], published, status ERROR)",
+        "what to do with a command whose voltage or force exceeds a limit: reject (a path is refused, "
+        "a tick holds the last command) or clamp (voltage clamped to [V_min, V_max], status ERROR)",
         choices=SATURATION_POLICIES,
     ),
     ParameterSpec(
@@ -62,14 +75,12 @@ SPECS = (
     ),
     ParameterSpec(
         "max_condition_number", MAX_CONDITION_NUMBER,
-        "targets whose statics Jacobian condition number exceeds this are too close to a "
-        "singularity and rejected (dimensionless, m-based)",
+        "poses whose statics Jacobian condition number exceeds this are too close to a singularity: "
+        "a path through one is refused (dimensionless, m-based)",
         bounds=(1.0, math.inf),
     ),
     ParameterSpec(
-        "target_depth", 1000,
-        "history depth of the reliable target_pose subscription: targets that can wait while the "
-        "node is busy (they are then answered as one batch) before the oldest is dropped",
+        "target_depth", 1000, "history depth of the reliable target_pose subscription",
         read_only=True, bounds=(1, 100000),
     ),
     ParameterSpec(
@@ -77,6 +88,54 @@ SPECS = (
         "largest deviation of a target quaternion's norm from 1 that is normalised; beyond it the "
         "target is rejected",
         bounds=(0.0, 0.5),
+    ),
+    ParameterSpec("control_rate", 1000.0, "rate of the control loop (Hz)", read_only=True, bounds=(1.0, 10000.0)),
+    ParameterSpec(
+        "hold_rate", 10.0, "rate at which an unchanged command is published again, for late joiners (Hz)",
+        bounds=(0.1, 10000.0),
+    ),
+    ParameterSpec(
+        "command_deadband", 1e-11,
+        "a tick publishes when a commanded length changed by more than this since the last published command (m)",
+        bounds=(0.0, 1e-3),
+    ),
+    ParameterSpec("motion.max_linear_velocity", _DEFAULT_LIMITS.max_linear_velocity,
+                  "fastest speed of the pivot point along a move (m/s)", bounds=(1e-9, 10.0)),
+    ParameterSpec("motion.max_linear_acceleration", _DEFAULT_LIMITS.max_linear_acceleration,
+                  "largest acceleration of the pivot point (m/s^2)", bounds=(1e-9, 1000.0)),
+    ParameterSpec("motion.max_angular_velocity", _DEFAULT_LIMITS.max_angular_velocity,
+                  "fastest turn of the platform (rad/s)", bounds=(1e-9, 100.0)),
+    ParameterSpec("motion.max_angular_acceleration", _DEFAULT_LIMITS.max_angular_acceleration,
+                  "largest angular acceleration of the platform (rad/s^2)", bounds=(1e-9, 10000.0)),
+    ParameterSpec(
+        "motion.pivot", [0.0, 0.0, 0.0],
+        "the point in fsp_platform [x, y, z] (m) whose pose targets and setpoints give: rotations turn about it",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "feedback_correction", "integral",
+        "integral: an integrator per leg drives the measured length to the setpoint's; off: the model alone",
+        choices=CORRECTIONS,
+    ),
+    ParameterSpec("correction.gain", 50.0, "integral gain of the correction (1/s)", bounds=(1e-6, 1e6)),
+    ParameterSpec(
+        "correction.limit", 2e-7,
+        "largest correction of a leg (m): there it is held and the status is ERROR", bounds=(1e-12, 1e-3),
+    ),
+    ParameterSpec(
+        "feedback_timeout", 0.1,
+        "age of the latest leg_length_feedback after which the correction is frozen, status WARN (s)",
+        bounds=(1e-4, 3600.0),
+    ),
+    ParameterSpec(
+        "load_source", "topic",
+        "load the statics use: topic (load_wrench, as from a force sensor), estimated (from the "
+        "feedback) or nominal (gravity of load.mass only)",
+        choices=LOAD_SOURCES,
+    ),
+    ParameterSpec(
+        "estimate_time_constant", 0.05, "low-pass time constant of the load estimate (s); 0 takes each sample",
+        bounds=(0.0, 3600.0),
     ),
 )
 
@@ -87,128 +146,209 @@ class IkConfig:
 
     platform: Platform
     frame_id: str
-    policy: CommandPolicy
-    wrench_timeout: float  # s
+    controller: ControllerSettings
     quaternion_tolerance: float
+    hold_rate: float  # Hz
+    command_deadband: float  # m
 
 
 class IkNode(FspNode[IkConfig]):
-    """Inverse kinematics and compensation for each target pose."""
+    """The controller: targets start checked moves, every tick commands the setpoint."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("ik_node", SPECS, **kwargs)
-        self.wrench = np.zeros(6)
-        self.wrench_received: float | None = None  # node clock, s
+        self.controller = Controller(self.config.platform, self.config.controller)
         self.targets = 0
         self.published = 0
         self.clamped = 0
-        self._reported_clamped = 0
-        self.largest_batch = 0
+        self.ticks = 0
+        self.feedbacks = 0
+        self.last_published: Command | None = None
+        self.last_publish_time = -math.inf
+        self.held_refusal = ""  # why the last tick held the previous command
         outputs = QoSProfile(depth=OUTPUT_DEPTH)
         self.leg_publisher = self.create_publisher(JointState, "leg_lengths", outputs)
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
         self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", outputs)
+        self.setpoint_publisher = self.create_publisher(PoseStamped, "setpoint_pose", outputs)
+        self.estimate_publisher = self.create_publisher(WrenchStamped, "estimated_wrench", 10)
         self.target_subscription = self.create_subscription(
             PoseStamped, "target_pose", self.on_target, QoSProfile(depth=self.get_parameter("target_depth").value)
         )
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
+        self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
+        self.timer: Timer = self.create_timer(1.0 / self.config.controller.control_rate, self.on_tick)
 
     def build_config(self, values: dict[str, Any]) -> IkConfig:
+        platform = Platform.from_parameters(values)
         return IkConfig(
-            platform=Platform.from_parameters(values),
+            platform=platform,
             frame_id=values["frame_id"],
-            policy=CommandPolicy(
-                compensate=values["compensate"],
-                saturation_policy=values["saturation_policy"],
-                max_condition=values["max_condition_number"],
+            controller=ControllerSettings(
+                policy=CommandPolicy(
+                    compensate=values["compensate"],
+                    saturation_policy=values["saturation_policy"],
+                    max_condition=values["max_condition_number"],
+                ),
+                limits=MotionLimits(
+                    max_linear_velocity=values["motion.max_linear_velocity"],
+                    max_linear_acceleration=values["motion.max_linear_acceleration"],
+                    max_angular_velocity=values["motion.max_angular_velocity"],
+                    max_angular_acceleration=values["motion.max_angular_acceleration"],
+                ),
+                pivot=np.asarray(_pivot(values["motion.pivot"]), dtype=np.float64),
+                control_rate=values["control_rate"],
+                correction=values["feedback_correction"],
+                gain=values["correction.gain"],
+                correction_limit=values["correction.limit"],
+                feedback_timeout=values["feedback_timeout"],
+                load_source=values["load_source"],
+                wrench_timeout=values["wrench_timeout"],
+                estimate_time_constant=values["estimate_time_constant"],
             ),
-            wrench_timeout=values["wrench_timeout"],
             quaternion_tolerance=values["quaternion_tolerance"],
+            hold_rate=values["hold_rate"],
+            command_deadband=values["command_deadband"],
         )
 
+    def apply_config(self, config: IkConfig) -> None:
+        super().apply_config(config)
+        if hasattr(self, "controller"):
+            self.controller.configure(config.platform, config.controller)
+
+    # -- inputs -----------------------------------------------------------------------------------
     def on_wrench(self, message: WrenchStamped) -> None:
         wrench = parse_wrench(message, self.config.frame_id)
         if isinstance(wrench, Rejected):
             self.reject("load_wrench", wrench)
             return
-        self.wrench = wrench
-        self.wrench_received = self.seconds_now()
+        self.controller.set_disturbance(wrench, self.seconds_now())
 
-    def wrench_age(self) -> float | None:
-        """Seconds since the last valid load_wrench (node clock), None if there was none."""
-        return None if self.wrench_received is None else self.seconds_now() - self.wrench_received
-
-    def current_disturbance(self) -> np.ndarray:
-        """The latest load wrench; zero (nominal) if none arrived or it is older than the timeout."""
-        age = self.wrench_age()
-        if age is None:
-            return np.zeros(6)
-        if age > self.config.wrench_timeout:
-            self.warn_throttled(
-                "load_wrench/stale",
-                f"load_wrench is {age:.2f} s old (timeout {self.config.wrench_timeout} s): using nominal load",
-            )
-            return np.zeros(6)
-        return self.wrench
+    def on_feedback(self, message: JointState) -> None:
+        arrays = parse_joint_state(message, ("position",))
+        if isinstance(arrays, Rejected):
+            self.reject("leg_length_feedback", arrays)
+            return
+        if self.controller.on_feedback(arrays["position"], stamp_seconds(message.header.stamp), self.seconds_now()):
+            self.feedbacks += 1
 
     def on_target(self, message: PoseStamped) -> None:
-        """Answer this target and every other one already waiting, solved as one batch."""
+        """Start a move to the newest valid target of this one and those queued behind it."""
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
-        self.largest_batch = max(self.largest_batch, len(batch))
         config = self.config
-        accepted: list[tuple[PoseStamped, Pose]] = []
+        newest = None
         for item in batch:
             pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
             else:
-                accepted.append((item, pose))
-        if accepted:
-            self.answer(accepted)
+                newest = pose
+        if newest is None:
+            return
+        refusal = self.controller.request(newest.position, newest.rotation, self.seconds_now())
+        if refusal is not None:
+            self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
 
-    def answer(self, accepted: list[tuple[PoseStamped, Pose]]) -> None:
-        """Inverse kinematics of valid targets in one batch; publish or refuse each as judged."""
-        config = self.config
-        positions = np.array([pose.position for _, pose in accepted])
-        rotations = np.array([pose.rotation for _, pose in accepted])
-        solution = solve_inverse(
-            config.platform, positions, rotations, self.current_disturbance(), compensate=config.policy.compensate
+    # -- the loop ---------------------------------------------------------------------------------
+    def on_tick(self) -> None:
+        """One control tick: the command now; published when it changed or the hold period passed."""
+        now_time = self.get_clock().now()
+        now = now_time.nanoseconds * 1e-9
+        result = self.controller.tick(now)
+        if result is None:
+            return
+        self.ticks += 1
+        verdict = result.verdict
+        if isinstance(verdict, Refusal):
+            self.held_refusal = verdict.reason
+            self.warn_throttled("tick/refused", f"holding the last command: {verdict.reason}", error=True)
+            command = self.controller.command
+            if command is None:
+                return
+        else:
+            self.held_refusal = ""
+            command = verdict
+        previous = self.last_published
+        deadband = self.config.command_deadband
+        changed = previous is None or float(np.max(np.abs(command.lengths - previous.lengths))) > deadband
+        if not changed and now - self.last_publish_time < 1.0 / self.config.hold_rate:
+            return
+        if command.clamped and command is not previous:
+            self.clamped += 1
+            self.warn_throttled("saturation/clamp", f"clamped command published: {command.clamped}", error=True)
+        stamp = now_time.to_msg()
+        self.leg_publisher.publish(joint_state_message(stamp, command.lengths, command.forces))
+        self.voltage_publisher.publish(leg_array_message(command.voltages))
+        self.compensation_publisher.publish(leg_array_message(command.compression))
+        self.setpoint_publisher.publish(
+            pose_message(stamp, self.config.frame_id, result.position, matrix_to_quaternion(result.rotation))
         )
-        for (message, _), verdict in zip(accepted, judge(config.platform, solution, config.policy), strict=True):
-            if isinstance(verdict, Refusal):
-                self.reject("target_pose", Rejected(verdict.category, verdict.reason))
-                continue
-            if verdict.clamped:
-                self.clamped += 1
-                self.warn_throttled("saturation/clamp", f"clamped command published: {verdict.clamped}", error=True)
-            self.leg_publisher.publish(joint_state_message(message.header.stamp, verdict.lengths, verdict.forces))
-            self.voltage_publisher.publish(leg_array_message(verdict.voltages))
-            self.compensation_publisher.publish(leg_array_message(verdict.compression))
-            self.published += 1
+        estimate = self.controller.estimate
+        if estimate is not None:
+            self.estimate_publisher.publish(wrench_message(stamp, self.config.frame_id, estimate.wrench))
+        self.last_published, self.last_publish_time = command, now
+        self.published += 1
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
+        controller, now = self.controller, self.seconds_now()
+        config = self.config.controller
         values: dict[str, Any] = {
+            "motion state": controller.state.value,
             "targets received": self.targets,
+            "moves started": controller.moves,
+            "moves refused": controller.refused,
+            "ticks": self.ticks,
             "commands published": self.published,
             "commands clamped (total)": self.clamped,
-            "largest batch (targets queued together)": self.largest_batch,
-            "compensation": "on" if self.config.policy.compensate else "off",
-            "saturation_policy": self.config.policy.saturation_policy,
+            "ticks that held the last command (refused)": controller.tick_refusals,
+            "compensation": "on" if config.policy.compensate else "off",
+            "saturation_policy": config.policy.saturation_policy,
+            "feedback_correction": config.correction,
+            "load_source": config.load_source,
+            "feedback received": self.feedbacks,
+            "feedback without a matching command": controller.feedback_unmatched,
         }
-        age = self.wrench_age()
+        if controller.last_refusal:
+            values["last refused move"] = controller.last_refusal
+        values["correction per leg (nm)"] = _legs(controller.correction * 1e9)
+        values["correction headroom per leg (nm)"] = _legs((config.correction_limit - np.abs(controller.correction)) * 1e9)
+        values["last feedback error per leg (nm)"] = _legs(controller.last_error * 1e9)
+        feedback_age = controller.feedback_age(now)
+        values["leg_length_feedback age (s)"] = "none received" if feedback_age is None else feedback_age
+        if controller.estimate is not None:
+            values["estimated wrench [Fx Fy Fz Mx My Mz]"] = _legs(controller.estimate.wrench)
+            values["estimated payload mass (kg)"] = controller.estimate.mass
+            values["estimated CoM offset x y (m, fsp_base)"] = _legs(controller.estimate.com_offset)
+        age = controller.wrench_age(now)
         if age is None:
             values["load_wrench"] = "none received: nominal load"
         else:
             values["load_wrench age (s)"] = age
-            values["load_wrench [Fx Fy Fz Mx My Mz]"] = " ".join(f"{v:.6g}" for v in self.wrench)
-        fresh_clamps = self.clamped - self._reported_clamped
-        self._reported_clamped = self.clamped
-        if fresh_clamps:
-            return Level.ERROR, f"{fresh_clamps} saturated command(s) clamped since the last report", values
-        if age is not None and age > self.config.wrench_timeout:
+            values["load_wrench [Fx Fy Fz Mx My Mz]"] = _legs(controller.disturbance)
+        command = controller.command
+        if self.held_refusal:
+            return Level.ERROR, f"holding the last command: {self.held_refusal}", values
+        if command is not None and command.clamped:
+            return Level.ERROR, f"clamped command held: {command.clamped}", values
+        if config.correction == "integral" and np.any(controller.at_limit()):
+            legs = " ".join(str(i + 1) for i in np.flatnonzero(controller.at_limit()))
+            return Level.ERROR, f"correction held at its limit on leg(s) {legs}", values
+        if controller.state is not MotionState.IDLE and controller.correction_frozen(now):
+            return Level.WARN, "no recent leg_length_feedback: correction frozen", values
+        if config.load_source == "topic" and age is not None and age > config.wrench_timeout:
             return Level.WARN, "load_wrench stale: commanding for the nominal load", values
-        return Level.OK, "running", values
+        return Level.OK, controller.state.value, values
+
+
+def _pivot(value: Any) -> list[float]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
+        raise ConfigError(f"motion.pivot must be [x, y, z] (m), got {value!r}")
+    return [float(item) for item in value]
+
+
+def _legs(values: np.ndarray) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
 
 
 def main(args: list[str] | None = None) -> int:
