@@ -1,0 +1,175 @@
+"""Trajectories: profile against closed forms, limits on samples (finite differences), re-planning
+without a velocity jump, the pivot, and the whole-path check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from fsp_ros.core.command import CommandPolicy
+from fsp_ros.core.kinematics import leg_lengths
+from fsp_ros.core.motion import (
+    MotionLimits,
+    check_path,
+    plan,
+    rotation_exp,
+    rotation_log,
+    time_optimal_profile,
+)
+
+LIMITS = MotionLimits()
+ZERO = np.zeros(3)
+
+
+def _finite_difference_limits(samples, platform, pivot=ZERO):
+    step = np.diff(samples.times)[:, None]
+    origin = samples.positions - samples.rotations @ pivot
+    lengths = leg_lengths(platform, origin, samples.rotations)
+    return {
+        "linear speed": np.max(np.linalg.norm(np.diff(samples.positions, axis=0) / step, axis=1)),
+        "linear acceleration": np.max(np.linalg.norm(np.diff(samples.linear_velocities, axis=0) / step, axis=1)),
+        "angular acceleration": np.max(np.linalg.norm(np.diff(samples.angular_velocities, axis=0) / step, axis=1)),
+        "leg rate": np.max(np.abs(np.diff(lengths, axis=0)) / step),
+    }
+
+
+def test_rotation_exp_and_log_match_scipy(rng) -> None:
+    vectors = rng.normal(size=(50, 3)) * rng.uniform(0.0, 3.0, size=(50, 1))
+    np.testing.assert_allclose(rotation_exp(vectors), Rotation.from_rotvec(vectors).as_matrix(), atol=1e-13)
+    for vector in vectors:
+        matrix = Rotation.from_rotvec(vector).as_matrix()
+        np.testing.assert_allclose(rotation_log(matrix), Rotation.from_matrix(matrix).as_rotvec(), atol=1e-9)
+
+
+@pytest.mark.parametrize(("distance", "speed", "cap", "acceleration"),
+                         [(1.0, 0.0, 2.0, 3.0), (1.0, 0.0, 0.5, 3.0), (1.0, 1.5, 1.0, 3.0), (1.0, -1.0, 2.0, 3.0),
+                          (1.0, 3.0, 2.0, 3.0), (-0.5, 0.4, 2.0, 3.0)])
+def test_profile_reaches_the_distance_at_rest_within_its_caps(distance, speed, cap, acceleration) -> None:
+    profile = time_optimal_profile(distance, speed, cap, acceleration)
+    times = np.linspace(0.0, profile.duration, 20001)
+    s, u, a = profile.evaluate(times)
+    assert s[0] == 0.0 and u[0] == pytest.approx(speed)
+    assert s[-1] == pytest.approx(distance, abs=1e-12) and u[-1] == pytest.approx(0.0, abs=1e-12)
+    assert np.max(np.abs(a)) <= acceleration * (1 + 1e-12)
+    assert np.max(np.abs(u[times > abs(speed - cap) / acceleration + 1e-9])) <= cap * (1 + 1e-9)
+    # speed is the derivative of position (trapezoid rule of u gives s)
+    integral = np.concatenate([[0.0], np.cumsum((u[1:] + u[:-1]) / 2 * np.diff(times))])
+    np.testing.assert_allclose(integral, s, atol=1e-7)
+
+
+def test_profile_from_rest_takes_the_closed_form_time() -> None:
+    # trapezoid: T = D/V + V/A; triangle: T = 2 sqrt(D/A)
+    assert time_optimal_profile(1.0, 0.0, 0.5, 3.0).duration == pytest.approx(1.0 / 0.5 + 0.5 / 3.0)
+    assert time_optimal_profile(1.0, 0.0, 5.0, 3.0).duration == pytest.approx(2 * math.sqrt(1.0 / 3.0))
+
+
+def test_a_10_mm_3_degree_move_takes_what_the_limits_imply_and_keeps_them(platform) -> None:
+    start = platform.home_position
+    target, rotation = start + [0.010, 0.0, 0.0], Rotation.from_euler("z", 3, degrees=True).as_matrix()
+    trajectory = plan(platform, LIMITS, ZERO, start, np.eye(3), target, rotation)
+    angle = math.radians(3)
+    lower_bound = max(0.010 / LIMITS.max_linear_velocity + LIMITS.max_linear_velocity / LIMITS.max_linear_acceleration,
+                      angle / LIMITS.max_angular_velocity)
+    assert trajectory.duration >= lower_bound
+    assert trajectory.duration < 1.2 * lower_bound  # and not much slower than needed
+    samples = trajectory.sample(np.linspace(0.0, trajectory.duration, 20001))
+    np.testing.assert_allclose(samples.positions[-1], target, atol=1e-15)
+    np.testing.assert_allclose(samples.rotations[-1], rotation, atol=1e-14)
+    peaks = _finite_difference_limits(samples, platform)
+    assert peaks["linear speed"] <= LIMITS.max_linear_velocity
+    assert peaks["linear acceleration"] <= LIMITS.max_linear_acceleration * 1.001
+    assert peaks["leg rate"] <= platform.max_leg_velocity
+    # straight line: every sample lies on the segment
+    offsets = samples.positions - start
+    np.testing.assert_allclose(np.cross(offsets, target - start), 0.0, atol=1e-18)
+    # one profile for all axes: the rotation angle is the same fraction of the way as the position
+    fraction = offsets[:, 0] / 0.010
+    turned = Rotation.from_matrix(samples.rotations).as_rotvec()[:, 2] / angle
+    np.testing.assert_allclose(turned, fraction, atol=1e-9)
+
+
+def test_the_leg_velocity_limit_slows_a_move_down(platform) -> None:
+    slow_legs = platform.replace(max_leg_velocity=0.001)
+    start, target = platform.home_position, platform.home_position + [0.0, 0.0, 0.010]
+    fast = plan(platform, LIMITS, ZERO, start, np.eye(3), target, np.eye(3))
+    slow = plan(slow_legs, LIMITS, ZERO, start, np.eye(3), target, np.eye(3))
+    assert slow.duration > 2 * fast.duration
+    peaks = _finite_difference_limits(slow.sample(np.linspace(0.0, slow.duration, 20001)), slow_legs)
+    assert 0.9 * slow_legs.max_leg_velocity <= peaks["leg rate"] <= slow_legs.max_leg_velocity
+
+
+@pytest.mark.parametrize("when", [0.05, 0.6, 1.5])
+def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platform, when) -> None:
+    start = platform.home_position
+    first = plan(platform, LIMITS, ZERO, start, np.eye(3), start + [0.010, 0.0, 0.0],
+                 Rotation.from_euler("z", 3, degrees=True).as_matrix())
+    now = first.sample([when])
+    target = start + [0.0, 0.008, 0.004]
+    second = plan(platform, LIMITS, ZERO, now.positions[0], now.rotations[0], target, np.eye(3),
+                  now.linear_velocities[0], now.angular_velocities[0])
+    samples = second.sample(np.linspace(0.0, second.duration, 40001))
+    np.testing.assert_allclose(samples.positions[0], now.positions[0], atol=1e-18)
+    np.testing.assert_allclose(samples.linear_velocities[0], now.linear_velocities[0], atol=1e-15)
+    np.testing.assert_allclose(samples.angular_velocities[0], now.angular_velocities[0], atol=1e-15)
+    # the analytic velocity is the derivative of the sampled position right after the switch
+    step = samples.times[1] - samples.times[0]
+    early = (samples.positions[1] - samples.positions[0]) / step
+    np.testing.assert_allclose(early, now.linear_velocities[0], rtol=0, atol=LIMITS.max_linear_acceleration * step)
+    np.testing.assert_allclose(samples.positions[-1], target, atol=1e-15)
+    np.testing.assert_allclose(samples.rotations[-1], np.eye(3), atol=1e-14)
+    peaks = _finite_difference_limits(samples, platform)
+    assert peaks["linear speed"] <= LIMITS.max_linear_velocity * 1.001
+    assert peaks["linear acceleration"] <= LIMITS.max_linear_acceleration * 1.01
+    assert peaks["angular acceleration"] <= LIMITS.max_angular_acceleration * 1.01
+    assert peaks["leg rate"] <= platform.max_leg_velocity * 1.001
+
+
+def test_rotations_turn_about_the_pivot(platform) -> None:
+    pivot = np.array([0.0, 0.0, 0.05])  # 50 mm above the platform origin
+    start = platform.home_position + pivot
+    rotation = Rotation.from_euler("x", 2, degrees=True).as_matrix()
+    trajectory = plan(platform, LIMITS, pivot, start, np.eye(3), start, rotation)
+    samples = trajectory.sample(np.linspace(0.0, trajectory.duration, 501))
+    np.testing.assert_allclose(samples.positions, np.broadcast_to(start, samples.positions.shape), atol=1e-18)
+    origins = samples.positions - samples.rotations @ pivot
+    # the platform origin moves on a circle of radius |pivot| about the pivot point
+    np.testing.assert_allclose(np.linalg.norm(origins - start, axis=1), 0.05, rtol=1e-12)
+    assert np.ptp(origins[:, 1]) > 1e-3
+
+
+#: Two poses of the nominal workspace whose straight line dips below both ends' shortest leg.
+DIP_START = np.array([-0.01868408, -0.01434303, 0.2561503])
+DIP_END = np.array([-0.00644407, -0.0090989, 0.25181968])
+
+
+def test_a_path_that_leaves_the_stroke_between_valid_end_points_is_refused(platform) -> None:
+    line = DIP_START + np.linspace(0.0, 1.0, 2001)[:, None] * (DIP_END - DIP_START)
+    lengths = leg_lengths(platform, line, np.broadcast_to(np.eye(3), (len(line), 3, 3)))
+    ends, inside = min(lengths[0].min(), lengths[-1].min()), lengths.min()
+    assert ends - inside > 2e-5
+    short_stroke = platform.replace(min_length=(ends + inside) / 2)  # both end points are inside the stroke
+    trajectory = plan(short_stroke, LIMITS, ZERO, DIP_START, np.eye(3), DIP_END, np.eye(3))
+    refusal = check_path(short_stroke, trajectory, ZERO, CommandPolicy(), None, None, 1e-3)
+    assert refusal is not None and refusal.category == "stroke"
+    assert 0.0 < refusal.time < trajectory.duration
+    assert f"leg {refusal.leg + 1}" in refusal.reason and "along the move" in refusal.reason
+    # the leg named really is below the stroke at that time (recomputed from the geometry)
+    at = trajectory.sample([refusal.time])
+    compensated = leg_lengths(short_stroke, at.positions, at.rotations)[0, refusal.leg] + 60e-9
+    assert compensated < short_stroke.min_length
+
+
+def test_a_path_through_a_singularity_is_refused(platform) -> None:
+    start = platform.home_position + [0.0, 0.0, 0.030]
+    rotations = [Rotation.from_euler("z", angle, degrees=True).as_matrix() for angle in (80.0, 100.0)]
+    light = platform.replace(mass=1.0)  # uncompensated, 1 kg: only the singularity can refuse
+    trajectory = plan(light, LIMITS, ZERO, start, rotations[0], start, rotations[1])
+    refusal = check_path(light, trajectory, ZERO, CommandPolicy(compensate=False), None, None, 1e-3)
+    assert refusal is not None and refusal.category == "singular", refusal
+    at = trajectory.sample([refusal.time])
+    yaw = Rotation.from_matrix(at.rotations[0]).as_euler("xyz", degrees=True)[2]
+    assert 80.0 < yaw < 90.0  # refused on the way, before the singular yaw of 90 degrees
+    assert 0.0 < refusal.time < trajectory.duration
