@@ -30,11 +30,11 @@ def _run(controller, plant, seconds, feedback_period=0.01, latency=0.003, noise=
     """Tick at 1 kHz; the plant settles at each command it samples, feedback arrives late and noisy."""
     rng = np.random.default_rng(seed)
     pending, pose, errors = [], None, []
-    ticks = int(round(seconds * 1000))
+    ticks = round(seconds * 1000)
     for k in range(ticks):
         now = start + k * 1e-3
         result = controller.tick(now)
-        if k % int(round(feedback_period * 1000)) == 0:
+        if k % round(feedback_period * 1000) == 0:
             state = reach(plant, result.verdict.lengths, None, initial=pose)
             pose = state.poses[0]
             pending.append((now + latency, state.lengths[0] + rng.normal(0.0, noise, 6), now))
