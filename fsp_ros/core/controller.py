@@ -173,6 +173,7 @@ class Controller:
         self.settings = settings
         self.state = MotionState.IDLE
         self.trajectory: Trajectory | None = None
+        self.pending: tuple[Trajectory, float] | None = None  # an accepted move and its start time (s)
         self.move_start = 0.0  # s
         self.hold_position = platform.home_position + settings.pivot  # the pivot at home
         self.hold_rotation = np.eye(3)
@@ -219,16 +220,22 @@ class Controller:
         """Pivot position, rotation, linear and angular velocity of the setpoint at ``now``."""
         if self.trajectory is None:
             return self.hold_position, self.hold_rotation, np.zeros(3), np.zeros(3)
+        if now - self.move_start >= self.trajectory.duration:
+            end = self.trajectory
+            return end.target_position, end.target_rotation, np.zeros(3), np.zeros(3)
         samples = self.trajectory.sample(now - self.move_start)
         return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
 
-    def request(self, position: ArrayLike, rotation: ArrayLike, now: float) -> PathRefusal | None:
-        """Start a move of the pivot frame to a target, from the setpoint and its velocity now.
+    def request(self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0) -> PathRefusal | None:
+        """Start a move of the pivot frame to a target at ``now + lead`` (s), from the setpoint and its
+        velocity then (``lead``: longer than planning and checking take, so the switch is seamless).
 
         The whole path is checked first (under the load and correction in use); a refused path
         changes nothing: the current move, if any, goes on.
         """
-        p, r, v, w = self.setpoint(now)
+        start = now + lead
+        self._activate(start)
+        p, r, v, w = self.setpoint(start)
         trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
         refusal = check_path(
             self.platform, trajectory, self.settings.pivot, self.settings.policy, self.load_in_use(r, now),
@@ -240,11 +247,17 @@ class Controller:
             if self.state is not MotionState.MOVING:
                 self.state = MotionState.REFUSED
             return refusal
-        self.trajectory, self.move_start = trajectory, now
-        self.hold_position, self.hold_rotation = trajectory.target_position, trajectory.target_rotation
-        self.state = MotionState.MOVING
+        self.pending = (trajectory, start)
         self.moves += 1
         return None
+
+    def _activate(self, now: float) -> None:
+        """Switch to the accepted move once its start time has come."""
+        if self.pending is None or now < self.pending[1]:
+            return
+        (self.trajectory, self.move_start), self.pending = self.pending, None
+        # the setpoint before the switch stays on the old move; after it, the new one's end is held
+        self.state = MotionState.MOVING
 
     def on_feedback(self, measured: ArrayLike, stamp: float, now: float) -> bool:
         """Measured geometric lengths (m) sampled at ``stamp`` (s); False if no command matches it."""
@@ -291,9 +304,11 @@ class Controller:
     # -- the tick ---------------------------------------------------------------------------------
     def tick(self, now: float) -> TickResult | None:
         """The command at ``now``; None while idle (no target yet)."""
+        self._activate(now)
         if self.state is MotionState.IDLE:
             return None
         if self.trajectory is not None and now - self.move_start >= self.trajectory.duration:
+            self.hold_position, self.hold_rotation = self.trajectory.target_position, self.trajectory.target_rotation
             self.trajectory = None
             if self.state is MotionState.MOVING:
                 self.state = MotionState.HOLDING

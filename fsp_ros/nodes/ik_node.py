@@ -17,6 +17,7 @@ moves nothing and is counted with its reason. Every tick at ``control_rate`` run
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,6 +54,11 @@ from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
 _DEFAULT_LIMITS = MotionLimits()
+#: A move starts this many times the last planning time after its target arrived (within the
+#: bounds below, s), so that the setpoint switches to it seamlessly after the check.
+PLANNING_LEAD_FACTOR = 2.0
+MIN_PLANNING_LEAD = 0.005
+MAX_PLANNING_LEAD = 0.25
 
 SPECS = (
     *platform_specs(),
@@ -166,6 +172,7 @@ class IkNode(FspNode[IkConfig]):
         self.last_published: Command | None = None
         self.last_publish_time = -math.inf
         self.held_refusal = ""  # why the last tick held the previous command
+        self.planning_time = 0.02  # s, how long the last target took to plan and check
         outputs = QoSProfile(depth=OUTPUT_DEPTH)
         self.leg_publisher = self.create_publisher(JointState, "leg_lengths", outputs)
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
@@ -246,7 +253,10 @@ class IkNode(FspNode[IkConfig]):
                 newest = pose
         if newest is None:
             return
-        refusal = self.controller.request(newest.position, newest.rotation, self.seconds_now())
+        began = time.monotonic()
+        lead = min(max(PLANNING_LEAD_FACTOR * self.planning_time, MIN_PLANNING_LEAD), MAX_PLANNING_LEAD)
+        refusal = self.controller.request(newest.position, newest.rotation, self.seconds_now(), lead)
+        self.planning_time = time.monotonic() - began
         if refusal is not None:
             self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
 
@@ -298,6 +308,7 @@ class IkNode(FspNode[IkConfig]):
             "targets received": self.targets,
             "moves started": controller.moves,
             "moves refused": controller.refused,
+            "last planning time (s)": self.planning_time,
             "ticks": self.ticks,
             "commands published": self.published,
             "commands clamped (total)": self.clamped,
