@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -422,8 +423,9 @@ def test_ik_node_survives_fuzzed_targets_and_wrenches(shipped: Platform) -> None
     outputs = {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray, "pzt_compensation": Float64MultiArray}
     with make_rig(IkNode, outputs, diagnostics_period=0.2, warn_throttle=3600.0) as rig:
         node = rig.node
-        rig.watch("target_pose", malformed_pose, lambda: node.published)
-        rig.watch("load_wrench", malformed_wrench, lambda: node.wrench)
+        # a valid target starts a move (or its path is refused): the ticks publish the commands
+        rig.watch("target_pose", malformed_pose, lambda: node.controller.moves)
+        rig.watch("load_wrench", malformed_wrench, lambda: node.controller.disturbance)
         rig.wait_matched()
         fuzz = Generator(shipped, seed=1)
         half = MESSAGES_PER_TOPIC // 2
@@ -568,9 +570,12 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
             saturating.header.frame_id = FRAME
             saturating.pose.position.z = shipped.home_height
             saturating.pose.orientation.w = 1.0
-            node.wrench = np.array([0.0, 0.0, -1500.0, 0.0, 0.0, 0.0])  # far beyond F_max per leg
-            node.wrench_received = node.seconds_now()
+            # far beyond F_max per leg
+            node.controller.set_disturbance(np.array([0.0, 0.0, -1500.0, 0.0, 0.0, 0.0]), node.seconds_now())
             node.on_target(saturating)
+            deadline = time.monotonic() + 5.0
+            while node.published == 0 and time.monotonic() < deadline:
+                node.on_tick()  # the move starts after its planning lead
             assert node.clamped == 1 and node.published == 1
         finally:
             node.destroy_node()

@@ -83,16 +83,17 @@ def test_an_accepted_change_takes_effect(platform) -> None:
     pose = np.array([0.01, 0.0, 0.275, 0.0, 0.02, 0.0])
     with harness() as rig:
         ik = rig.add(IkNode(context=rig.context))
-        outputs = rig.collect(JointState, "leg_lengths")
+        outputs = rig.collect(JointState, "leg_lengths", 1000)
         targets = rig.publisher(PoseStamped, "target_pose")
         rig.wait_connected(targets, "leg_lengths")
+        targets.publish(target_message(pose, 1.0))
+        assert rig.spin_until(lambda: ik.controller.state.value == "holding")
+        # held at the target: the change applies from the next tick, without a new target
         [result] = ik.set_parameters([Parameter("load.mass", value=60.0)])
         assert result.successful
-        targets.publish(target_message(pose, 1.0))
-        assert rig.spin_until(lambda: len(outputs) == 1)
         heavier = platform.replace(mass=60.0)
         expected = solve_inverse(heavier, pose[:3], Rotation.from_euler("xyz", pose[3:]).as_matrix())
-        np.testing.assert_allclose(outputs[0].effort, expected.forces, rtol=1e-12)
+        assert rig.spin_until(lambda: np.allclose(outputs[-1].effort, expected.forces, rtol=1e-12, atol=0))
 
 
 @pytest.mark.parametrize(

@@ -108,6 +108,10 @@ def judge(
         off_voltage = ~((voltages >= platform.min_voltage) & (voltages <= platform.max_voltage))
         saturated = over_force | (off_voltage if policy.compensate else False)
         stroke_room = np.minimum(commanded - platform.min_length, platform.max_length - commanded)
+    # per pose, once for the batch (a path check judges thousands of poses)
+    finite_forces = np.all(np.isfinite(forces), axis=1)
+    within_stroke = np.all(stroke_room >= 0.0, axis=1)
+    any_saturated = np.any(saturated, axis=1)
     verdicts: list[Verdict] = []
     for i in range(lengths.shape[0]):
         kappa = float(conditions[i])
@@ -116,13 +120,13 @@ def judge(
                 "singular",
                 f"pose too close to a singularity: condition number {kappa:.4g} > {policy.max_condition:g}",
             ))
-        elif not np.all(np.isfinite(forces[i])):
+        elif not finite_forces[i]:
             verdicts.append(Refusal(
                 "load",
                 "the leg forces are not finite under the external wrench (gravity plus load) "
                 f"[{_legs(wrenches[i])}]: the load is out of range",
             ))
-        elif not np.all(stroke_room[i] >= 0.0):
+        elif not within_stroke[i]:
             leg = int(np.argmin(np.where(np.isnan(stroke_room[i]), -np.inf, stroke_room[i])))
             verdicts.append(Refusal(
                 "stroke",
@@ -130,7 +134,7 @@ def judge(
                 f"[{platform.min_length}, {platform.max_length}] m",
                 leg,
             ))
-        elif np.any(saturated[i]):
+        elif any_saturated[i]:
             leg = int(np.flatnonzero(saturated[i])[0])
             reason = (
                 f"leg {leg + 1} needs {voltages[i, leg]:.2f} V / {forces[i, leg]:.2f} N, "

@@ -235,6 +235,9 @@ class Controller:
         """
         start = now + lead
         self._activate(start)
+        end = self._judge_end(np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64), now)
+        if end is not None:
+            return self._refuse(end)
         p, r, v, w = self.setpoint(start)
         trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
         refusal = check_path(
@@ -242,14 +245,29 @@ class Controller:
             self.correction if self.settings.correction == "integral" else None, 1.0 / self.settings.control_rate,
         )
         if refusal is not None:
-            self.refused += 1
-            self.last_refusal = refusal.reason
-            if self.state is not MotionState.MOVING:
-                self.state = MotionState.REFUSED
-            return refusal
+            return self._refuse(refusal)
         self.pending = (trajectory, start)
         self.moves += 1
         return None
+
+    def _judge_end(self, position: FloatArray, rotation: FloatArray, now: float) -> PathRefusal | None:
+        """The target itself judged first: an end point that fails refuses the move without planning it."""
+        settings = self.settings
+        origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
+        solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
+                                 compensate=settings.policy.compensate)
+        verdict = judge(self.platform, solution, settings.policy,
+                        self.correction if settings.correction == "integral" else None)[0]
+        if isinstance(verdict, Refusal):
+            return PathRefusal(math.inf, verdict.category, verdict.leg, f"at the end of the move: {verdict.reason}")
+        return None
+
+    def _refuse(self, refusal: PathRefusal) -> PathRefusal:
+        self.refused += 1
+        self.last_refusal = refusal.reason
+        if self.state is not MotionState.MOVING:
+            self.state = MotionState.REFUSED
+        return refusal
 
     def _activate(self, now: float) -> None:
         """Switch to the accepted move once its start time has come."""

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+from fsp_ros.core.command import CommandPolicy, Refusal, judge
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.platform import Platform
@@ -33,14 +33,16 @@ from fsp_ros.core.rotations import FloatArray
 PLANNING_SAMPLES = 201
 #: Fraction of each limit the planner aims for (the rest absorbs sampling and rounding).
 PLANNING_MARGIN = 0.99
-#: Largest number of path samples :func:`check_path` takes.
-MAX_CHECK_SAMPLES = 20000
+#: Largest number of leg-rate samples :func:`check_path` takes.
+MAX_CHECK_SAMPLES = 100000
+#: Interval (s) of the poses :func:`check_path` judges between the end points and the legs' extrema.
+CHECK_INTERVAL = 0.01
 #: Share of the acceleration limits the profile gets while a blend decays (the blend gets the rest).
 PROFILE_ACCELERATION_SHARE = 0.5
 #: Fractions of the speed caps tried, fastest first, for a profile that runs with a blend.
 BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 #: Samples :func:`peak_usage` takes along a trajectory.
-USAGE_SAMPLES = 2001
+USAGE_SAMPLES = 501
 
 
 def skew(vectors: FloatArray) -> FloatArray:
@@ -62,6 +64,17 @@ def rotation_exp(rotation_vectors: ArrayLike) -> FloatArray:
     a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
     b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
     return np.asarray(np.eye(3) + a * k + b * (k @ k), dtype=np.float64)
+
+
+def rotations_about(vector: FloatArray, scales: FloatArray) -> FloatArray:
+    """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``: rotations about one fixed axis (Rodrigues)."""
+    angle = float(np.linalg.norm(vector))
+    if angle == 0.0:
+        return np.broadcast_to(np.eye(3), (len(scales), 3, 3)).copy()
+    k = skew(vector / angle)
+    turned = scales * angle
+    return np.asarray(np.eye(3) + np.sin(turned)[:, None, None] * k + (1.0 - np.cos(turned))[:, None, None] * (k @ k),
+                      dtype=np.float64)
 
 
 def rotation_log(matrix: ArrayLike) -> FloatArray:
@@ -229,8 +242,8 @@ class Trajectory:
             h_rate = np.where(t < self.blend_time, (1.0 - inside) * (1.0 - 3.0 * inside), 0.0)
         else:
             h = h_rate = np.zeros_like(t)
-        path_rotation = rotation_exp(s[:, None] * self.rotation_vector) @ self.start_rotation
-        blend_rotation = rotation_exp(h[:, None] * self.blend_angular)
+        path_rotation = rotations_about(self.rotation_vector, s) @ self.start_rotation
+        blend_rotation = rotations_about(self.blend_angular, h)
         positions = self.start_position + s[:, None] * self.displacement + h[:, None] * self.blend_linear
         turned = np.einsum("nij,j->ni", blend_rotation, self.rotation_vector)
         angular = h_rate[:, None] * self.blend_angular + turned * speed[:, None]
@@ -282,7 +295,7 @@ def plan(
     ) if blending else 0.0
     # the leg rate along the path is s' dℓ/ds; dℓ/ds from the path's leg lengths
     grid = np.linspace(0.0, 1.0, PLANNING_SAMPLES)
-    rotations = rotation_exp(grid[:, None] * theta) @ r0
+    rotations = rotations_about(theta, grid) @ r0
     positions = p0 + grid[:, None] * displacement
     lengths = leg_lengths(platform, origin_poses(positions, rotations, arm), rotations)
     slope = float(np.max(np.abs(np.gradient(lengths, grid, axis=0)))) / PLANNING_MARGIN
@@ -326,14 +339,13 @@ def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, traj
     step = np.diff(times)[:, None]
     linear_acceleration = np.linalg.norm(np.diff(samples.linear_velocities, axis=0) / step, axis=1)
     angular_acceleration = np.linalg.norm(np.diff(samples.angular_velocities, axis=0) / step, axis=1)
-    lengths = leg_lengths(platform, origin_poses(samples.positions, samples.rotations, pivot), samples.rotations)
-    leg_rates = np.abs(np.diff(lengths, axis=0)) / step
+    rates = np.abs(leg_rates(platform, samples, pivot))
     return float(max(
         np.max(np.linalg.norm(samples.linear_velocities, axis=1)) / limits.max_linear_velocity,
         np.max(np.linalg.norm(samples.angular_velocities, axis=1)) / limits.max_angular_velocity,
         np.max(linear_acceleration) / limits.max_linear_acceleration,
         np.max(angular_acceleration) / limits.max_angular_acceleration,
-        np.max(leg_rates) / platform.max_leg_velocity,
+        np.max(rates) / platform.max_leg_velocity,
     ))
 
 
@@ -347,6 +359,18 @@ class PathRefusal:
     reason: str
 
 
+def leg_rates(platform: Platform, samples: Samples, pivot: FloatArray) -> FloatArray:
+    """Rates of the geometric leg lengths ``(N, 6)`` (m/s) along samples: ``u_i · (v_o + ω × R b_i)``."""
+    arm = samples.rotations @ pivot
+    origins = samples.positions - arm
+    hinges = np.einsum("nij,kj->nki", samples.rotations, platform.platform_hinges)
+    vectors = origins[:, None, :] + hinges - platform.base_hinges
+    units = vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
+    origin_velocity = samples.linear_velocities - np.cross(samples.angular_velocities, arm)
+    hinge_velocity = origin_velocity[:, None, :] + np.cross(samples.angular_velocities[:, None, :], hinges)
+    return np.asarray(np.einsum("nki,nki->nk", units, hinge_velocity), dtype=np.float64)
+
+
 def check_path(
     platform: Platform,
     trajectory: Trajectory,
@@ -356,31 +380,41 @@ def check_path(
     correction: ArrayLike | None,
     sample_interval: float,
 ) -> PathRefusal | None:
-    """Judge every sample of the move (end points included) as a command, and each leg's rate.
+    """Judge a move before it starts: every leg's rate, and the command at enough poses.
 
-    Samples every ``sample_interval`` s (the control period: exactly the ticks' spacing); the
-    leg rate between two samples must stay within ``platform.max_leg_velocity``.
+    The leg rates are checked against ``platform.max_leg_velocity`` every ``sample_interval`` s
+    (the control period). Commands are judged by :func:`judge` at the end points, every
+    :data:`CHECK_INTERVAL` s, and wherever a leg's rate changes sign (its length's extremum,
+    located between two rate samples), so that no leg's extremum is missed.
     """
+    arm = np.asarray(pivot, dtype=np.float64)
     duration = trajectory.duration
     count = int(min(MAX_CHECK_SAMPLES, max(2, math.ceil(duration / sample_interval) + 1)))
-    times = np.linspace(0.0, duration, count)
+    dense = trajectory.sample(np.linspace(0.0, duration, count))
+    rates = leg_rates(platform, dense, arm)
+    over = np.abs(rates) > platform.max_leg_velocity
+    if np.any(over):
+        index, leg = (int(i) for i in np.argwhere(over)[0])
+        time = float(dense.times[index])
+        return PathRefusal(
+            time, "leg_velocity", leg,
+            f"at t = {time:.3f} s of {duration:.3f} s along the move: leg {leg + 1} would move at "
+            f"{abs(rates[index, leg]):.4g} m/s, limit leg.max_velocity {platform.max_leg_velocity:g} m/s",
+        )
+    # where a rate changes sign, the zero crossing by linear interpolation between the samples
+    before, after = rates[:-1], rates[1:]
+    turning = np.argwhere(before * after < 0.0)
+    extrema = [
+        dense.times[i] + (dense.times[i + 1] - dense.times[i]) * before[i, leg] / (before[i, leg] - after[i, leg])
+        for i, leg in turning
+    ]
+    coarse = np.linspace(0.0, duration, max(2, math.ceil(duration / CHECK_INTERVAL) + 1))
+    times = np.unique(np.concatenate([coarse, np.asarray(extrema, dtype=np.float64)]))
     samples = trajectory.sample(times)
-    origins = origin_poses(samples.positions, samples.rotations, np.asarray(pivot, dtype=np.float64))
+    origins = origin_poses(samples.positions, samples.rotations, arm)
     solution = solve_inverse(platform, origins, samples.rotations, disturbance, compensate=policy.compensate)
-    verdicts = judge(platform, solution, policy, correction)
-    for time, verdict in zip(times, verdicts, strict=True):
+    for time, verdict in zip(times, judge(platform, solution, policy, correction), strict=True):
         if isinstance(verdict, Refusal):
             return PathRefusal(float(time), verdict.category, verdict.leg,
                                f"at t = {time:.3f} s of {duration:.3f} s along the move: {verdict.reason}")
-    if count > 1:
-        commanded = np.array([verdict.lengths for verdict in verdicts if isinstance(verdict, Command)])
-        rates = np.abs(np.diff(commanded, axis=0)) / np.diff(times)[:, None]
-        over = rates > platform.max_leg_velocity
-        if np.any(over):
-            index, leg = (int(i) for i in np.argwhere(over)[0])
-            return PathRefusal(
-                float(times[index]), "leg_velocity", leg,
-                f"at t = {times[index]:.3f} s of {duration:.3f} s along the move: leg {leg + 1} would move at "
-                f"{rates[index, leg]:.4g} m/s, limit leg.max_velocity {platform.max_leg_velocity:g} m/s",
-            )
     return None
