@@ -434,11 +434,13 @@ def test_ik_node_survives_fuzzed_targets_and_wrenches(shipped: Platform) -> None
             if policy == "clamp":
                 result = node.set_parameters([Parameter("saturation_policy", value="clamp")])[0]
                 assert result.successful, result.reason
+                node.timer.reset()
             for _ in range(half // 50):
                 # Interleave: a few wrenches (the load the next targets are solved for), then targets.
                 rig.drive("load_wrench", (fuzz.wrench(index + k) for k in range(50)))
                 rig.drive("target_pose", (fuzz.target(index + k) for k in range(50)))
                 index += 50
+            node.timer.cancel()  # the loop streams commands: stop it so every output can be counted
             rig.settle()
             if policy == "reject":
                 assert check_ik_outputs(rig, shipped, clamp=False) == 0
