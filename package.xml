@@ -11,16 +11,22 @@
   <maintainer email="maintainers@fsp-ros.org">fsp_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Run dependencies: exactly what the node executables import (a unit test checks it). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- fk_node trains its network in torch when no cached model exists. -->
+  <exec_depend>python3-torch</exec_depend>
 
+  <!-- The tools (python -m fsp_ros report / bench / demo) and the tests. -->
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>python3-matplotlib</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -1,3 +1,39 @@
-"""fsp_ros: kinematics, piezo compensation and ROS 2 nodes for a flexible Stewart platform."""
+"""fsp_ros: kinematics, piezo compensation and ROS 2 nodes for a flexible Stewart platform.
+
+The package has four rooms, with imports running one way (tools -> nodes -> learning -> core):
+
+- :mod:`fsp_ros.core`: the model and its decisions, numpy only (no ROS);
+- :mod:`fsp_ros.learning`: the forward-kinematics network (torch only inside training);
+- :mod:`fsp_ros.nodes`: the rclpy nodes, thin glue around the core;
+- :mod:`fsp_ros.tools`: the command line (``python -m fsp_ros``), report, benchmarks and demo.
+
+The public API below is the ROS-free core: everything a script needs to compute commands and
+poses without a running ROS graph.
+"""
+
+from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+from fsp_ros.core.errors import ConfigError, FspError, LegLengthError, ModelFileError, PoseError
+from fsp_ros.core.forward import ForwardSolution, solve_forward
+from fsp_ros.core.kinematics import InverseSolution, check_limits, solve_inverse
+from fsp_ros.core.platform import Platform, load_platform
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "Command",
+    "CommandPolicy",
+    "ConfigError",
+    "ForwardSolution",
+    "FspError",
+    "InverseSolution",
+    "LegLengthError",
+    "ModelFileError",
+    "Platform",
+    "PoseError",
+    "Refusal",
+    "check_limits",
+    "judge",
+    "load_platform",
+    "solve_forward",
+    "solve_inverse",
+]

@@ -1,12 +1,24 @@
-"""Shared fixtures: the shipped platform and a reproducible random generator."""
+"""Shared fixtures (the shipped platform, a reproducible random generator, a small trained network)
+and the ``integration`` marker on every test under ``test/integration``."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file, load_platform
 from fsp_ros.learning.dataset import Workspace, workspaces_from_parameters
+
+INTEGRATION = Path(__file__).resolve().parent / "integration"
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the tests that need DDS, a colcon install or processes, so they can be left out."""
+    for item in items:
+        if INTEGRATION in Path(item.path).parents:
+            item.add_marker(pytest.mark.integration)
 
 
 @pytest.fixture(scope="session")

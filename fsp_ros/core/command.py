@@ -6,7 +6,8 @@ the same verdict with the same reason. The checks, in order, each refusing the p
 1. ``singular``: the statics Jacobian's condition number exceeds ``max_condition``
    (:data:`~fsp_ros.core.kinematics.MAX_CONDITION_NUMBER` by default);
 2. ``load``: the leg forces are not finite under the external wrench;
-3. ``stroke``: a commanded length is outside ``[L_min, L_max]``;
+3. ``stroke``: a commanded length is outside ``[L_min, L_max]`` (``load`` when the PZT share
+   alone is longer than the whole stroke: no pose could carry that load);
 4. ``saturation``: a leg's force exceeds ``F_max`` or (when compensating) its drive voltage
    leaves ``[V_min, V_max]``. Under the ``reject`` policy the pose is refused; under ``clamp``
    the voltages are clipped, the PZT share and the commanded lengths follow, and the command
@@ -81,6 +82,11 @@ def _legs(values: FloatArray) -> str:
     return " ".join(f"{v:.3g}" for v in values)
 
 
+def _metres(value: float) -> str:
+    """A length for a reason: µm resolution where that is short, three digits where it is absurd."""
+    return f"{value:.6f}" if abs(value) < 1e3 else f"{value:.3g}"
+
+
 def judge(
     platform: Platform,
     solution: InverseSolution,
@@ -124,9 +130,17 @@ def judge(
             ))
         elif not np.all(stroke_room[i] >= 0.0):
             leg = int(np.argmin(np.where(np.isnan(stroke_room[i]), -np.inf, stroke_room[i])))
+            if not abs(share[i, leg]) <= platform.max_length - platform.min_length:
+                verdicts.append(Refusal(  # no pose could take it: blame the load, not the pose
+                    "load",
+                    f"leg {leg + 1}'s PZT share would be {_metres(share[i, leg])} m under the external wrench "
+                    f"[{_legs(wrenches[i])}], more than the whole stroke: the load is out of range",
+                    leg,
+                ))
+                continue
             verdicts.append(Refusal(
                 "stroke",
-                f"leg {leg + 1} would need {commanded[i, leg]:.6f} m, outside the stroke "
+                f"leg {leg + 1} would need {_metres(commanded[i, leg])} m, outside the stroke "
                 f"[{platform.min_length}, {platform.max_length}] m",
                 leg,
             ))

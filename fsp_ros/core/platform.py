@@ -177,16 +177,17 @@ _FIELD_NAMES = (
 )
 
 
-def default_config_path() -> Path:
-    """The shipped ``config/fsp_params.yaml`` (source tree, or ``share/fsp_ros`` when installed)."""
-    source = Path(__file__).resolve().parents[2] / "config" / "fsp_params.yaml"
-    if source.is_file():
-        return source
-    try:
-        from ament_index_python.packages import get_package_share_directory
-    except ImportError as error:  # pragma: no cover - only without the source tree and ROS
-        raise ConfigError("cannot find config/fsp_params.yaml") from error
-    return Path(get_package_share_directory("fsp_ros")) / "config" / "fsp_params.yaml"
+def default_config_path(prefix: Path | None = None) -> Path:
+    """The shipped ``fsp_params.yaml``: in ``<prefix>/share/fsp_ros/config`` of the install at
+    ``prefix``; without one, of the install this package runs from, else of the source tree."""
+    if prefix is not None:
+        return prefix / "share" / "fsp_ros" / "config" / "fsp_params.yaml"
+    here = Path(__file__).resolve()  # <prefix>/lib/pythonX.Y/site-packages/fsp_ros/core/ when installed
+    if len(here.parents) > 5 and here.parents[2].name == "site-packages":
+        installed = default_config_path(here.parents[5])
+        if installed.is_file():
+            return installed
+    return here.parents[2] / "config" / "fsp_params.yaml"
 
 
 def load_parameters_file(path: str | Path, section: str = SHARED_SECTION) -> dict[str, Any]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 from fsp_ros.core.errors import ConfigError
@@ -63,20 +62,9 @@ class Accepted(Generic[Config]):
     config: Config
 
 
-def shipped_parameters_file() -> Path:
-    """The shipped parameters file: ``<prefix>/share/fsp_ros/config`` next to an installed package
-    (found without a sourced environment), else the source tree's."""
-    package = Path(__file__).resolve().parents[1]  # <prefix>/lib/pythonX.Y/site-packages/fsp_ros when installed
-    if len(package.parents) > 3:
-        installed = package.parents[3] / "share" / "fsp_ros" / "config" / "fsp_params.yaml"
-        if installed.is_file():
-            return installed
-    return default_config_path()
-
-
 def shared_defaults() -> dict[str, Any]:
     """The ``/**`` values of the shipped parameters file (flat dotted names)."""
-    return load_parameters_file(shipped_parameters_file())
+    return load_parameters_file(default_config_path())
 
 
 def platform_specs(read_only: bool = False) -> list[ParameterSpec]:

@@ -1,1 +1,1 @@
-"""x"""
+"""The tools: command line, paper report, benchmarks, demo and the node-process launcher."""

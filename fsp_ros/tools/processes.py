@@ -1,25 +1,29 @@
 """Start the installed node executables as separate processes, and stop exactly those again.
 
+The one launcher of the package: the demo, the benchmarks and the tests start nodes through it.
 The executables are those ``colcon build`` installs in ``<prefix>/lib/fsp_ros/`` (what
 ``ros2 run fsp_ros <node>`` runs); the parameters file is ``<prefix>/share/fsp_ros/config/``.
-Every child gets the same ``ROS_DOMAIN_ID``, DDS discovery limited to this machine, and the
-install's Python path, so it runs with or without a sourced ROS environment. Output goes to one
-log file per node. Processes are stopped by their PID: SIGINT, then SIGTERM, then SIGKILL.
+Every child gets the same ``ROS_DOMAIN_ID``, DDS discovery limited to this machine (unless the
+caller's environment chooses a range), a private ``ROS_HOME`` if asked, and the install on its
+Python and ament paths, so it runs with or without a sourced ROS environment. Its stdout and
+stderr go to files. Processes are stopped by their PID: SIGINT, then SIGTERM, then SIGKILL.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from signal import SIGINT, SIGKILL, SIGTERM
 from types import TracebackType
 
 from fsp_ros.core.errors import FspError
+from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes import NODE_EXECUTABLES
 
 PACKAGE = "fsp_ros"
@@ -43,26 +47,135 @@ def find_install_prefix(explicit: str | Path | None = None) -> Path:
     raise FspError(f"no fsp_ros install with the node executables found in {where}; run `make build` first")
 
 
-def parameters_file(prefix: Path) -> Path:
-    """The parameters YAML shipped in the install."""
-    return prefix / "share" / PACKAGE / "config" / "fsp_params.yaml"
-
-
-def node_environment(prefix: Path, domain: int) -> dict[str, str]:
-    """Environment of a child node: this one plus the domain, discovery limited to this machine, and
-    the install on the Python and ament prefix paths."""
+def node_environment(
+    prefix: Path, domain: int, ros_home: Path | None = None, extra: Mapping[str, str] | None = None
+) -> dict[str, str]:
+    """Environment of a child node: this one plus the domain, discovery limited to this machine
+    (unless already chosen), the install on the Python and ament prefix paths, one BLAS thread,
+    a private ``ROS_HOME`` (and its log directory) if given, then ``extra``."""
     environment = dict(os.environ)
     site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     paths = [str(site)] + [p for p in environment.get("PYTHONPATH", "").split(os.pathsep) if p]
     prefixes = [str(prefix)] + [p for p in environment.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     environment.update({
         "AMENT_PREFIX_PATH": os.pathsep.join(dict.fromkeys(prefixes)),
         "ROS_DOMAIN_ID": str(domain),
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         "PYTHONPATH": os.pathsep.join(paths),
         "PYTHONUNBUFFERED": "1",
+        "RCUTILS_COLORIZED_OUTPUT": "0",
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
     })
+    if ros_home is not None:
+        environment.update(ROS_HOME=str(ros_home), ROS_LOG_DIR=str(ros_home / "log"))
+    environment.update(extra or {})
     return environment
+
+
+@dataclass
+class NodeProcess:
+    """One installed node running in its own process (the PID is the node's Python).
+
+    ``arguments`` follow ``--ros-args``; ``environment`` adds to :func:`node_environment`. Output
+    goes to ``<name>.stdout`` and ``<name>.stderr`` in ``workdir``, appended across restarts.
+    """
+
+    name: str
+    domain: int
+    workdir: Path
+    arguments: list[str] = field(default_factory=list)
+    environment: dict[str, str] = field(default_factory=dict)
+    prefix: Path | None = None  # install prefix; found by find_install_prefix() when None
+    ros_home: Path | None = None  # private ROS_HOME; workdir/ros_home when None
+    process: subprocess.Popen[bytes] | None = None
+    starts: int = 0
+
+    def start(self) -> NodeProcess:
+        """Start (or restart) the node."""
+        if self.running():
+            raise FspError(f"{self.name} is already running")
+        prefix = self.prefix or find_install_prefix()
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        self.starts += 1
+        command = [str(prefix / "lib" / PACKAGE / self.name)]
+        if self.arguments:
+            command += ["--ros-args", *self.arguments]
+        environment = node_environment(
+            prefix, self.domain, self.ros_home or self.workdir / "ros_home", self.environment
+        )
+        with self.stdout_path.open("ab") as out, self.stderr_path.open("ab") as err:
+            self.process = subprocess.Popen(command, stdout=out, stderr=err, env=environment, cwd=self.workdir)
+        return self
+
+    @property
+    def pid(self) -> int:
+        return self._started().pid
+
+    @property
+    def stdout_path(self) -> Path:
+        return self.workdir / f"{self.name}.stdout"
+
+    @property
+    def stderr_path(self) -> Path:
+        return self.workdir / f"{self.name}.stderr"
+
+    def _started(self) -> subprocess.Popen[bytes]:
+        if self.process is None:
+            raise FspError(f"{self.name} was never started")
+        return self.process
+
+    def output(self) -> str:
+        """Everything the node wrote so far (stdout, then stderr)."""
+        texts = [path.read_text(errors="replace") for path in (self.stdout_path, self.stderr_path) if path.exists()]
+        return "\n".join(texts)
+
+    def tail(self, lines: int = 15) -> str:
+        """The last lines the node wrote."""
+        return "\n".join(self.output().splitlines()[-lines:])
+
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def exit_code(self) -> int | None:
+        """The exit code, or None while it runs (or never ran)."""
+        return None if self.process is None else self.process.poll()
+
+    def signal(self, signum: int) -> None:
+        """Send ``signum`` once (nothing happens once the process has exited)."""
+        self._started().send_signal(signum)
+
+    def settle(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for the process to exit; whether it has."""
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self._started().wait(timeout=max(timeout, 0.0))
+        return not self.running()
+
+    def stop(self, signum: int = SIGINT, timeout: float = STOP_GRACE) -> int:
+        """Send ``signum``, then SIGTERM and SIGKILL each after ``timeout`` s; the exit code."""
+        process = self._started()
+        for escalation in (signum, SIGTERM, SIGKILL):
+            if not self.running():
+                break
+            process.send_signal(escalation)
+            self.settle(timeout)
+        return int(process.wait())
+
+    def wait(self, timeout: float) -> int:
+        """The exit code, waiting up to ``timeout`` s (then SIGKILL and :class:`FspError`)."""
+        try:
+            return int(self._started().wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise FspError(f"{self.name} did not exit within {timeout} s:\n{self.tail()}") from None
+
+    def kill(self) -> None:
+        """SIGKILL, as a crash would end it."""
+        if self.running():
+            process = self._started()
+            process.kill()
+            process.wait(timeout=STOP_GRACE)
 
 
 class NodeProcesses:
@@ -72,49 +185,34 @@ class NodeProcesses:
         self.prefix = prefix
         self.domain = domain
         self.log_directory = log_directory
-        self.processes: dict[str, subprocess.Popen[bytes]] = {}
+        self.nodes: dict[str, NodeProcess] = {}
         self.exit_codes: dict[str, int] = {}
 
     def start(self, name: str, ros_arguments: Sequence[str] = (), parameters: Path | None = None) -> int:
         """Start node ``name`` with the install's (or the given) parameters file; returns its PID."""
-        self.log_directory.mkdir(parents=True, exist_ok=True)
-        command = [
-            str(self.prefix / "lib" / PACKAGE / name), "--ros-args",
-            "--params-file", str(parameters or parameters_file(self.prefix)), *ros_arguments,
-        ]
-        with open(self.log_path(name), "wb") as log:
-            process = subprocess.Popen(
-                command, env=node_environment(self.prefix, self.domain), stdout=log, stderr=subprocess.STDOUT,
-            )
-        self.processes[name] = process
-        return process.pid
-
-    def log_path(self, name: str) -> Path:
-        return self.log_directory / f"{name}.log"
+        arguments = ["--params-file", str(parameters or default_config_path(self.prefix)), *ros_arguments]
+        node = NodeProcess(name, self.domain, self.log_directory, arguments, prefix=self.prefix)
+        self.nodes[name] = node.start()
+        return node.pid
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         """The last lines a node wrote."""
-        try:
-            text = self.log_path(name).read_text(encoding="utf-8", errors="replace")
-        except OSError:
-            return ""
-        return "\n".join(text.splitlines()[-lines:])
+        return self.nodes[name].tail(lines)
 
     def exited(self) -> dict[str, int]:
         """Nodes that have already exited, with their exit codes."""
-        return {name: code for name, p in self.processes.items() if (code := p.poll()) is not None}
+        return {name: code for name, node in self.nodes.items() if (code := node.exit_code()) is not None}
 
     def stop(self) -> dict[str, int]:
-        """Stop every started process by PID (SIGINT, SIGTERM, SIGKILL); their exit codes."""
-        for escalation in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            running = [p for p in self.processes.values() if p.poll() is None]
-            for process in running:
-                process.send_signal(escalation)
+        """Stop every started process by PID (SIGINT, SIGTERM, SIGKILL, all at once); their exit codes."""
+        for escalation in (SIGINT, SIGTERM, SIGKILL):
+            running = [node for node in self.nodes.values() if node.running()]
+            for node in running:
+                node.signal(escalation)
             deadline = time.monotonic() + STOP_GRACE
-            for process in running:
-                with contextlib.suppress(subprocess.TimeoutExpired):
-                    process.wait(timeout=max(deadline - time.monotonic(), 0.1))
-        self.exit_codes = {name: process.wait() for name, process in self.processes.items()}
+            for node in running:
+                node.settle(deadline - time.monotonic())
+        self.exit_codes = {name: node.stop() for name, node in self.nodes.items()}
         return self.exit_codes
 
     def __enter__(self) -> NodeProcesses:

@@ -38,14 +38,13 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.core.platform import load_parameters_file, load_platform
+from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
 from fsp_ros.core.rotations import rpy_to_matrix, rpy_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.nodes.base import run as run_node
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import joint_state_message, pose_message, stamp_seconds
-from fsp_ros.nodes.parameters import shipped_parameters_file
 from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
 
 TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz streams, closed loop across processes"
@@ -296,7 +295,7 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
                 WrenchStamped, "load_wrench", lambda _: arrivals.append(time.monotonic()), qos_profile_sensor_data
             )
             commands = probe.node.create_publisher(JointState, "leg_lengths", 10)
-            platform = load_platform(shipped_parameters_file())
+            platform = load_platform(default_config_path())
             command = solve_inverse(platform, TARGET[:3], rpy_to_matrix(TARGET[3:])).commanded_lengths
             assert probe.spin_until(lambda: len(arrivals) > 10 and commands.get_subscription_count() > 0, 60.0)
             commands.publish(joint_state_message(probe.node.get_clock().now().to_msg(), command))
@@ -345,8 +344,8 @@ def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path
 
 def _model(quick: bool, directory: Path) -> Path:
     """The hybrid method's network: the cached one of the shipped settings, or a small one."""
-    platform = load_platform(shipped_parameters_file())
-    workspace = workspaces_from_parameters(load_parameters_file(shipped_parameters_file()))["nominal"]
+    platform = load_platform(default_config_path())
+    workspace = workspaces_from_parameters(load_parameters_file(default_config_path()))["nominal"]
     settings = TrainingSettings(samples=300, hidden=12, epochs=40) if quick else TrainingSettings()
     if quick:
         path = directory / "fk_quick.npz"

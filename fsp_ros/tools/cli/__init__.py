@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from fsp_ros.core.errors import FspError
 
@@ -27,8 +29,17 @@ COMMANDS: dict[str, str] = {
 USAGE_ERROR = 2
 
 
+#: What counts as a negative number, not an option: argparse's own pattern misses "-2e3" and "-inf".
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf(inity)?$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with a one-line reason (argparse prints usage too; keep it short)."""
+    """argparse that exits 2 with a one-line reason (argparse prints usage too; keep it short) and
+    takes negative numbers in any float notation as values."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(USAGE_ERROR, f"{self.prog}: error: {message}\n")

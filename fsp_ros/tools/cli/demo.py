@@ -30,11 +30,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.errors import FspError
-from fsp_ros.core.platform import load_platform
+from fsp_ros.core.platform import default_config_path, load_platform
 from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.nodes import NODE_EXECUTABLES
 from fsp_ros.nodes.messages import pose_message, stamp_seconds
 from fsp_ros.tools.demo_report import PAPER, Recording, format_block, plot, rotation_angle
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, find_install_prefix, parameters_file
+from fsp_ros.tools.processes import NodeProcesses, find_install_prefix
 
 #: Targets per second while a pose is held.
 TARGET_RATE = 50.0
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     prefix = find_install_prefix(args.install)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    platform = load_platform(parameters_file(prefix))
+    platform = load_platform(default_config_path(prefix))
     compensate = not args.no_compensation
     print("fsp_ros closed-loop demo: ik_node -> load_simulator -> fk_node, saturation_monitor watching")
     print(f"compensation {'ON' if compensate else 'OFF'}; load nominal, then the step profile "

@@ -12,9 +12,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from fsp_ros import training as net_module
 from fsp_ros.core.errors import ModelFileError
 from fsp_ros.core.forward import DEFAULT_TOLERANCE, FkStatus, solve_forward
+from fsp_ros.learning import training as net_module
 from fsp_ros.learning.dataset import make_dataset, make_test_sets, pose_lengths, sample_poses
 from fsp_ros.learning.network import FkNetwork, relative_errors
 from fsp_ros.learning.training import (

@@ -7,7 +7,7 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import DescribeParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
-from ros_harness import harness, overrides, small_model, target_message
+from ros_harness import harness, overrides, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
@@ -45,9 +45,9 @@ def test_validate_changes_judges_the_whole_set() -> None:
 
 
 @pytest.mark.parametrize("node_class", NODES)
-def test_a_bad_geometry_is_rejected_and_the_old_one_kept(platform, small_model, node_class) -> None:
+def test_a_bad_geometry_is_rejected_and_the_old_one_kept(platform, fk_model_file, node_class) -> None:
     with harness() as rig:
-        extra = {"method": "hybrid", "model_path": str(small_model)} if node_class is FkNode else {}
+        extra = {"method": "hybrid", "model_path": str(fk_model_file)} if node_class is FkNode else {}
         node = rig.add(node_class(context=rig.context, parameter_overrides=overrides(**extra)))
         before = node.get_parameter("geometry.platform_hinges").value
         [result] = node.set_parameters([Parameter("geometry.platform_hinges", value=_coinciding_hinges(platform))])
@@ -121,9 +121,9 @@ def test_invalid_changes_are_rejected_with_a_reason(node_class, name, value, rea
         assert node.get_parameter(name).value == before
 
 
-def test_fk_method_changes_follow_the_network(platform, small_model) -> None:
+def test_fk_method_changes_follow_the_network(platform, fk_model_file) -> None:
     with harness() as rig:
-        fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(model_path=str(small_model))))
+        fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(model_path=str(fk_model_file))))
         assert rig.spin_until(lambda: fk.started)
         assert fk.set_parameters([Parameter("method", value="lm")])[0].successful
         moved = platform.platform_hinges.copy()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros import rotations
+from fsp_ros.core import rotations
 
 
 @pytest.fixture

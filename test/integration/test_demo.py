@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 import pytest
-from ros_harness import REPO, colcon_install, small_model
+from ros_harness import REPO, colcon_install
 
 
 def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[str]:
@@ -34,8 +34,8 @@ def _assert_all_stopped(output: str) -> None:
     assert "stopped load_simulator (exit 0), ik_node (exit 0), fk_node (exit 0), saturation_monitor (exit 0)" in output
 
 
-def test_demo_with_compensation_reaches_the_targets(colcon_install, small_model, tmp_path) -> None:
-    result = _run_demo(colcon_install, small_model, tmp_path)
+def test_demo_with_compensation_reaches_the_targets(colcon_install, fk_model_file, tmp_path) -> None:
+    result = _run_demo(colcon_install, fk_model_file, tmp_path)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     out = result.stdout
     assert "leg   command L (mm)    δ (nm)   voltage (V)   force (N)   monitor" in out
@@ -56,8 +56,8 @@ def test_demo_with_compensation_reaches_the_targets(colcon_install, small_model,
     assert (tmp_path / "logs" / "fk_node.log").is_file()
 
 
-def test_demo_without_compensation_misses_by_tens_of_nanometres(colcon_install, small_model, tmp_path) -> None:
-    result = _run_demo(colcon_install, small_model, tmp_path, "--no-compensation")
+def test_demo_without_compensation_misses_by_tens_of_nanometres(colcon_install, fk_model_file, tmp_path) -> None:
+    result = _run_demo(colcon_install, fk_model_file, tmp_path, "--no-compensation")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     _assert_all_stopped(result.stdout)
     summary = json.loads((tmp_path / "closed_loop_no_compensation_summary.json").read_text())

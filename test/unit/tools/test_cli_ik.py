@@ -14,7 +14,7 @@ from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import rpy_to_matrix
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[3]
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:

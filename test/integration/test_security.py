@@ -22,7 +22,6 @@ from ros_helpers import (
     NODE_NAMES,
     REPOSITORY,
     NodeProcess,
-    install_environment,
     isolated_domain,
     node_processes,
     port_classes,
@@ -33,6 +32,7 @@ from fsp_ros.core.errors import ConfigError, ModelFileError
 from fsp_ros.core.platform import Platform, load_parameters_file
 from fsp_ros.learning.dataset import Workspace
 from fsp_ros.learning.network import FkNetwork
+from fsp_ros.tools.processes import find_install_prefix, node_environment
 
 
 class TouchMarker:
@@ -317,7 +317,7 @@ def test_nodes_open_only_dds_sockets(tmp_path: Path, fk_model_file: Path) -> Non
 
     with isolated_domain() as domain:
         reference = subprocess.Popen(
-            [sys.executable, "-c", BARE_NODE], env=install_environment(domain, tmp_path / "reference"),
+            [sys.executable, "-c", BARE_NODE], env=node_environment(find_install_prefix(), domain, tmp_path / "reference"),
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )
         nodes = [

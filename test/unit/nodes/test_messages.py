@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from ros_harness import stamp
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -24,6 +24,12 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
+
+
+def stamp(seconds: float) -> Time:
+    """A ``builtin_interfaces/Time`` of ``seconds`` (whole seconds and nanoseconds)."""
+    whole = int(np.floor(seconds))
+    return Time(sec=whole, nanosec=round((seconds - whole) * 1e9))
 
 
 def _pose(position=(0.01, -0.02, 0.27), quaternion=(0.0, 0.0, 0.0, 1.0), frame="fsp_base") -> PoseStamped:

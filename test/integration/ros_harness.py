@@ -33,10 +33,9 @@ from fsp_ros.learning.training import train_lm
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 #: Generous wait for anything over DDS (the test machine may be loaded).
 WAIT = 30.0
-EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
 
 
 @contextmanager
@@ -168,21 +167,6 @@ def status_values(status: DiagnosticStatus) -> dict[str, str]:
 
 def level(status: DiagnosticStatus) -> int:
     return status.level[0] if isinstance(status.level, bytes) else int(status.level)
-
-
-@pytest.fixture(scope="session")
-def shipped_platform() -> Platform:
-    return load_platform()
-
-
-@pytest.fixture(scope="session")
-def small_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A quickly trained LM network (nominal workspace) saved to a file, for fk_node's model_path."""
-    platform = load_platform()
-    network, _ = train_lm(platform, Workspace(0.02, np.deg2rad(5.0)), samples=300, hidden=12, epochs=40, seed=1)
-    path = tmp_path_factory.mktemp("model") / "fk_small.npz"
-    network.save(path)
-    return path
 
 
 @pytest.fixture(scope="session")

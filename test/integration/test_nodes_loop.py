@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import qos_profile_sensor_data
-from ros_harness import harness, overrides, sim_time, small_model, stamp, target_message
+from ros_harness import harness, overrides, sim_time, stamp, target_message
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
@@ -88,9 +88,9 @@ def _errors(estimate: PoseStamped, target: np.ndarray) -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("profile", ["nominal", "step", "sine"])
-def test_compensated_loop_recovers_the_target_within_a_nanometre(platform, small_model, profile: str) -> None:
+def test_compensated_loop_recovers_the_target_within_a_nanometre(platform, fk_model_file, profile: str) -> None:
     with harness() as rig:
-        loop = Loop(rig, profile, compensate=True, model_path=str(small_model))
+        loop = Loop(rig, profile, compensate=True, model_path=str(fk_model_file))
         for t in TIMES[profile]:
             wrench = loop.advance(t)
             for target in TARGETS:
@@ -105,9 +105,9 @@ def test_compensated_loop_recovers_the_target_within_a_nanometre(platform, small
         assert sum(node.rejections.total() for node in (loop.ik, loop.sim, loop.fk)) == 0
 
 
-def test_without_compensation_the_platform_misses_by_tens_of_nanometres(small_model) -> None:
+def test_without_compensation_the_platform_misses_by_tens_of_nanometres(fk_model_file) -> None:
     with harness() as rig:
-        loop = Loop(rig, "step", compensate=False, model_path=str(small_model))
+        loop = Loop(rig, "step", compensate=False, model_path=str(fk_model_file))
         misses = {}
         for t in (0.5, 1.5):
             loop.advance(t)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
-from ros_harness import harness, overrides, ros_context, small_model, stamp, status_values
+from ros_harness import harness, overrides, ros_context, stamp, status_values
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
@@ -69,18 +69,18 @@ def _check_pose(message: PoseStamped, pose: np.ndarray, tolerance: float) -> Non
 
 
 @pytest.mark.parametrize("method", ["hybrid", "newton"])
-def test_leg_lengths_in_any_order_give_the_pose(platform, small_model, method: str) -> None:
+def test_leg_lengths_in_any_order_give_the_pose(platform, fk_model_file, method: str) -> None:
     with harness() as rig:
-        fk = FkRig(rig, method=method, model_path=str(small_model))
+        fk = FkRig(rig, method=method, model_path=str(fk_model_file))
         for index, pose in enumerate(POSES):
             message = _feedback(_lengths(platform, pose), 10.0 + index, order=[5, 2, 0, 4, 1, 3])
             _check_pose(fk.estimate(message), pose, 1e-12)
         assert fk.node.rejections == {}
 
 
-def test_network_alone_is_accurate_to_its_tolerance(platform, small_model) -> None:
+def test_network_alone_is_accurate_to_its_tolerance(platform, fk_model_file) -> None:
     with harness() as rig:
-        fk = FkRig(rig, method="lm", model_path=str(small_model), network_tolerance=5e-3)
+        fk = FkRig(rig, method="lm", model_path=str(fk_model_file), network_tolerance=5e-3)
         _check_pose(fk.estimate(_feedback(_lengths(platform, POSES[0]), 1.0)), POSES[0], 5e-3)
 
 
@@ -208,9 +208,9 @@ def _count_taken(node) -> list[int]:
 
 
 @pytest.mark.parametrize("method", ["hybrid", "newton"])
-def test_queued_feedback_is_solved_together_and_each_correctly(platform, small_model, method: str) -> None:
+def test_queued_feedback_is_solved_together_and_each_correctly(platform, fk_model_file, method: str) -> None:
     with harness() as rig:
-        fk = FkRig(rig, method=method, model_path=str(small_model))
+        fk = FkRig(rig, method=method, model_path=str(fk_model_file))
         taken = _count_taken(fk.node)
         bad = _bad_feedback(platform, "nan")
         bad.header.stamp = stamp(21.0)

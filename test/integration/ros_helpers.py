@@ -3,8 +3,8 @@
 - :func:`ros_context`: one rclpy Context on a domain of its own (``domain_coordinator``), discovery
   limited to this host.
 - :func:`spin_until`: spin an executor until a condition holds, with a timeout.
-- :class:`NodeProcess`: a node started from the colcon install (``install/fsp_ros/lib/fsp_ros``,
-  built by ``make build``) in its own process, stopped by signal, with its output kept.
+- :class:`~fsp_ros.tools.processes.NodeProcess` (the package's one launcher): a node started from
+  the colcon install (``install/fsp_ros/lib/fsp_ros``, built by ``make build``) in its own process.
 - :class:`Probe`: the test's own node talking to node processes (inputs, outputs, statuses).
 - :func:`socket_summary`: what sockets a process holds, read from ``/proc``.
 """
@@ -31,10 +31,13 @@ from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
-REPOSITORY = Path(__file__).resolve().parents[1]
+from fsp_ros.core.platform import default_config_path
+from fsp_ros.nodes import NODE_EXECUTABLES
+from fsp_ros.tools.processes import NodeProcess, find_install_prefix
+
+REPOSITORY = Path(__file__).resolve().parents[2]
 INSTALL = REPOSITORY / "install"
-EXECUTABLES = INSTALL / "fsp_ros" / "lib" / "fsp_ros"
-NODE_NAMES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
+NODE_NAMES = NODE_EXECUTABLES
 #: File name of the shipped Fast DDS profile for crash recovery on one host.
 LOOPBACK_PROFILE = "fastdds_loopback_udp.xml"
 
@@ -97,9 +100,7 @@ def spin_for(executor: Executor, seconds: float, step: float = 0.01) -> None:
 
 def shipped_parameters_file() -> Path:
     """The parameters YAML of the install (what ``ros2 run ... --params-file`` would be given)."""
-    path = INSTALL / "fsp_ros" / "share" / "fsp_ros" / "config" / "fsp_params.yaml"
-    assert path.is_file(), f"{path.relative_to(REPOSITORY)} is missing: run `make build` first"
-    return path
+    return default_config_path(find_install_prefix())
 
 
 def node_arguments(node: str, workdir: Path, **parameters: object) -> list[str]:
@@ -119,110 +120,6 @@ def node_arguments(node: str, workdir: Path, **parameters: object) -> list[str]:
         overlay.write_text("\n".join(lines) + "\n")
         result += ["--params-file", str(overlay)]
     return result
-
-
-def executable(name: str) -> Path:
-    """The installed console script of node ``name`` (fails with a hint if not built)."""
-    path = EXECUTABLES / name
-    assert path.is_file(), f"{path.relative_to(REPOSITORY)} is missing: run `make build` first"
-    return path
-
-
-def install_environment(domain: int, ros_home: Path, **extra: str) -> dict[str, str]:
-    """Environment of a node process: the install sourced, the domain, a private ROS_HOME."""
-    environment = dict(os.environ)
-    environment.update(
-        ROS_DOMAIN_ID=str(domain),
-        ROS_AUTOMATIC_DISCOVERY_RANGE=discovery_range(),
-        ROS_HOME=str(ros_home),
-        ROS_LOG_DIR=str(ros_home / "log"),
-        PYTHONUNBUFFERED="1",
-        RCUTILS_COLORIZED_OUTPUT="0",
-        OMP_NUM_THREADS="1",
-        OPENBLAS_NUM_THREADS="1",
-        MKL_NUM_THREADS="1",
-    )
-    environment.update(extra)
-    return environment
-
-
-@dataclass
-class NodeProcess:
-    """One node of the install running in its own process (the PID is the node's Python)."""
-
-    name: str
-    domain: int
-    workdir: Path
-    arguments: list[str] = field(default_factory=list)
-    environment: dict[str, str] = field(default_factory=dict)
-    process: subprocess.Popen[bytes] | None = None
-    starts: int = 0
-
-    def start(self) -> NodeProcess:
-        """Start (or restart) the node; its stdout and stderr go to files in ``workdir``."""
-        assert self.process is None or self.process.poll() is not None, f"{self.name} is running"
-        self.starts += 1
-        command = ["bash", "-c", 'source "$0" && exec "$@"', str(INSTALL / "setup.bash"), str(executable(self.name))]
-        if self.arguments:
-            command += ["--ros-args", *self.arguments]
-        env = install_environment(self.domain, self.workdir / "ros_home", **self.environment)
-        with open(self.stdout_path, "ab") as out, open(self.stderr_path, "ab") as err:
-            self.process = subprocess.Popen(command, stdout=out, stderr=err, env=env, cwd=self.workdir)
-        return self
-
-    @property
-    def pid(self) -> int:
-        assert self.process is not None
-        return self.process.pid
-
-    @property
-    def stdout_path(self) -> Path:
-        return self.workdir / f"{self.name}.stdout"
-
-    @property
-    def stderr_path(self) -> Path:
-        return self.workdir / f"{self.name}.stderr"
-
-    def output(self) -> str:
-        """Everything the node wrote so far (stdout, then stderr)."""
-        texts = [path.read_text(errors="replace") for path in (self.stdout_path, self.stderr_path) if path.exists()]
-        return "\n".join(texts)
-
-    def running(self) -> bool:
-        return self.process is not None and self.process.poll() is None
-
-    def stop(self, signum: int = signal.SIGINT, timeout: float = 10.0) -> int:
-        """Send ``signum`` and wait for the exit code (SIGKILL after ``timeout`` s)."""
-        assert self.process is not None
-        if self.process.poll() is None:
-            self.process.send_signal(signum)
-            try:
-                self.process.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(timeout=timeout)
-        return int(self.process.returncode)
-
-    def signal(self, signum: int) -> None:
-        """Send ``signum`` once."""
-        assert self.process is not None and self.process.poll() is None, f"{self.name} is not running"
-        self.process.send_signal(signum)
-
-    def wait(self, timeout: float) -> int:
-        """The exit code, waiting up to ``timeout`` s (then SIGKILL, and the test will fail on it)."""
-        assert self.process is not None
-        try:
-            return int(self.process.wait(timeout=timeout))
-        except subprocess.TimeoutExpired:
-            self.kill()
-            raise AssertionError(f"{self.name} did not exit within {timeout} s:\n{self.output()}") from None
-
-    def kill(self) -> None:
-        """SIGKILL, as a crash would end it."""
-        if self.running():
-            assert self.process is not None
-            self.process.kill()
-            self.process.wait(timeout=10.0)
 
 
 @contextlib.contextmanager

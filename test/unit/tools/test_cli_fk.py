@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from fsp_ros.core.platform import load_platform
 from fsp_ros.tools.cli import main
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[3]
 POSE = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 
 

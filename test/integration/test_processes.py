@@ -14,7 +14,6 @@ from ros_harness import (
     Harness,
     colcon_install,
     ros_context,
-    small_model,
     target_message,
 )
 from scipy.spatial.transform import Rotation
@@ -22,18 +21,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes.messages import stamp_seconds
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, parameters_file
+from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses
 
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 START = 120.0  # s; four Python processes starting on a loaded 2-core machine
 
 
-def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, small_model, tmp_path) -> None:
+def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, fk_model_file, tmp_path) -> None:
     with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
         nodes.start("ik_node")
         nodes.start("load_simulator")
-        nodes.start("fk_node", ["-p", f"model_path:={small_model}"])
+        nodes.start("fk_node", ["-p", f"model_path:={fk_model_file}"])
         nodes.start("saturation_monitor")
         rig = Harness(context)
         try:
@@ -104,7 +104,7 @@ def test_executables_run_without_a_sourced_environment(colcon_install, override:
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     result = subprocess.run(
         [str(colcon_install / "lib" / "fsp_ros" / "ik_node"), "--ros-args",
-         "--params-file", str(parameters_file(colcon_install)), "-p", override],
+         "--params-file", str(default_config_path(colcon_install)), "-p", override],
         env=environment, capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 2, result.stderr
