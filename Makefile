@@ -1,6 +1,7 @@
 # Two entry points for a fresh machine (both idempotent, see README):
 #   make demo  - set up .venv, build with colcon, run the main job
-#   make test  - set up the same way, run the whole test suite
+#   make test  - set up the same way, lint, run the whole test suite
+# For development: make lint, make test-unit (the ROS-free tests, no build, about 30 s).
 SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 PYTHON ?= python3
@@ -21,7 +22,7 @@ $(STAMP): requirements.txt
 
 build: $(INSTALL_STAMP)
 
-$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml' -o -name '*.xml')
+$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.rviz')
 	source $(VENV)/bin/activate && colcon --log-base log build --base-paths . --build-base build \
 		--install-base install --event-handlers console_cohesion- summary-
 	touch $@
@@ -42,7 +43,10 @@ test: lint build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m pytest test
 	source $(VENV)/bin/activate && source install/setup.bash && \
 		FASTRTPS_DEFAULT_PROFILES_FILE=$(CURDIR)/install/fsp_ros/share/fsp_ros/config/fastdds_loopback_udp.xml \
-		python -m pytest test/test_faults.py
+		python -m pytest test/integration/test_faults.py
+
+test-unit: $(STAMP)
+	source $(VENV)/bin/activate && python -m pytest test -m "not integration"
 
 bench: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros bench

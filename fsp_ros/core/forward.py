@@ -64,6 +64,24 @@ SINGULAR_CONDITION = RANK_DEFICIENT_CONDITION
 MATRIX_TRAP_EXAMPLE = np.array([0.0901, -0.0597, 0.2142, -0.7194, -0.9805, -0.7787])
 #: Accepted values of ``solve_forward(method=...)``.
 METHODS = ("hybrid", "newton", "lm", "bp")
+#: The network each method uses (its training method), None for none; lm and bp answer with it alone.
+NETWORK_OF_METHOD: dict[str, str | None] = {"hybrid": "lm", "newton": None, "lm": "lm", "bp": "bp"}
+NETWORK_ONLY_METHODS = ("lm", "bp")
+#: Largest leg residual (m) accepted from a network's estimate alone (methods lm and bp).
+DEFAULT_NETWORK_TOLERANCE = 1e-4
+
+
+def method_tolerance(method: str, tolerance: float, network_tolerance: float) -> float:
+    """The leg residual (m) a solve by ``method`` must reach: the network's for lm and bp."""
+    return network_tolerance if method in NETWORK_ONLY_METHODS else tolerance
+
+
+def network_problem(method: str, network_method: str | None) -> str | None:
+    """Why ``method`` cannot run with a network trained by ``network_method`` (None: no network)."""
+    if method not in NETWORK_ONLY_METHODS or network_method == method:
+        return None
+    have = "no network" if network_method is None else f"a network trained with {network_method}"
+    return f"method {method} needs the {method.upper()} network, and there is {have}"
 
 
 class FkStatus(enum.IntEnum):
@@ -138,10 +156,10 @@ class ForwardSolution:
                 f"the legs cannot reach it (geometric estimate residual {residual:.2e} m)"
             )
         if status is FkStatus.CONVERGED:
-            if self.method in ("lm", "bp"):
+            if self.method in NETWORK_ONLY_METHODS:
                 return f"{self.method} network estimate, residual {residual:.2e} m"
             return f"converged in {iterations} iterations, residual {residual:.2e} m"
-        if self.method in ("lm", "bp") and iterations == 0:
+        if self.method in NETWORK_ONLY_METHODS and iterations == 0:
             return (
                 f"{self.method} network estimate only: residual {residual:.2e} m is above the "
                 f"tolerance {self.tolerance:.1e} m"
@@ -376,7 +394,7 @@ def solve_forward(
     """
     if method not in METHODS:
         raise LegLengthError(f"unknown forward-kinematics method {method!r}; use one of {METHODS}")
-    if method in ("lm", "bp") and network is None:
+    if method in NETWORK_ONLY_METHODS and network is None:
         raise LegLengthError(f"method {method!r} needs a trained network")
     if not (np.isfinite(tolerance) and tolerance > 0.0):
         raise LegLengthError(f"tolerance must be a finite length > 0 (m), got {tolerance!r}")
@@ -401,7 +419,7 @@ def solve_forward(
     )
     index = np.flatnonzero(valid)
     inside = np.all((target >= platform.min_length) & (target <= platform.max_length), axis=1)
-    iterations = 0 if method in ("lm", "bp") else max_iterations
+    iterations = 0 if method in NETWORK_ONLY_METHODS else max_iterations
     _newton(platform, search, index, tolerance, iterations)
     if method == "hybrid":
         # Lengths outside the stroke fail whatever the search finds: they keep Newton's estimate
@@ -409,7 +427,7 @@ def solve_forward(
         stuck = index[~(search.best_residual[index] <= tolerance) & inside[index]]
         if stuck.size:
             _levenberg_marquardt(platform, search, stuck, tolerance, FALLBACK_ITERATIONS)
-    if method not in ("lm", "bp"):
+    if method not in NETWORK_ONLY_METHODS:
         residual = search.best_residual[index]
         _polish(platform, search, index[(residual <= tolerance) & (residual > ROUND_OFF)])
     poses = _wrap_angles(search.best)
@@ -417,7 +435,7 @@ def solve_forward(
     converged = valid & inside & (residual <= tolerance)
     status = np.full(count, int(FkStatus.MAX_ITERATIONS), dtype=np.int64)
     # The trap is a failure of the iteration; network estimates alone are not classified.
-    failed = np.flatnonzero(~converged) if method not in ("lm", "bp") else np.empty(0, dtype=np.intp)
+    failed = np.flatnonzero(~converged) if method not in NETWORK_ONLY_METHODS else np.empty(0, dtype=np.intp)
     if failed.size:
         condition = condition_number(residual_and_jacobian(platform, poses[failed])[1])
         trapped = (condition > TRAP_CONDITION) & (condition < SINGULAR_CONDITION)

@@ -26,7 +26,17 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.errors import ConfigError, FspError
-from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
+from fsp_ros.core.forward import (
+    DEFAULT_MAX_ITERATIONS,
+    DEFAULT_NETWORK_TOLERANCE,
+    DEFAULT_TOLERANCE,
+    METHODS,
+    NETWORK_OF_METHOD,
+    NETWORK_ONLY_METHODS,
+    FkStatus,
+    method_tolerance,
+    solve_forward,
+)
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.learning.dataset import workspaces_from_parameters
@@ -40,7 +50,6 @@ if TYPE_CHECKING:  # imported in the background thread, off the executor's start
 #: Seconds between two training progress lines in the log.
 PROGRESS_PERIOD = 2.0
 #: Training method of the network each forward-kinematics method uses (None: no network).
-NETWORK_OF_METHOD: dict[str, str | None] = {"hybrid": "lm", "lm": "lm", "bp": "bp", "newton": None}
 
 SPECS = (
     *platform_specs(),
@@ -68,7 +77,7 @@ SPECS = (
         "largest leg-length residual of a converged iterative solve (m)", bounds=(1e-15, 1e-3),
     ),
     ParameterSpec(
-        "network_tolerance", 1e-4,
+        "network_tolerance", DEFAULT_NETWORK_TOLERANCE,
         "largest leg-length residual accepted from the network alone, methods lm and bp (m)",
         bounds=(1e-15, 1e-2),
     ),
@@ -186,12 +195,12 @@ class FkNode(FspNode[FkConfig]):
                     f"method {method} needs the {kind.upper()} network, which is prepared at start-up; "
                     f"restart fk_node with method {method}"
                 )
-            if method in ("lm", "bp") and network is not None and network.platform_digest != platform.digest:
+            if method in NETWORK_ONLY_METHODS and network is not None and network.platform_digest != platform.digest:
                 raise ConfigError(
                     f"method {method} uses the network alone, which was trained for another geometry; "
                     "use hybrid or newton with a changed geometry"
                 )
-        tolerance = values["network_tolerance"] if method in ("lm", "bp") else values["tolerance"]
+        tolerance = method_tolerance(method, values["tolerance"], values["network_tolerance"])
         return FkConfig(
             platform, method, values["frame_id"], tolerance, values["max_iterations"], values["stale_timeout"]
         )
@@ -210,7 +219,7 @@ class FkNode(FspNode[FkConfig]):
         self.last_feedback = self.seconds_now()
         config = self.config
         network = self.network
-        if network is None and config.method in ("lm", "bp"):
+        if network is None and config.method in NETWORK_ONLY_METHODS:
             for _ in accepted:
                 self.reject("leg_length_feedback", Rejected("not_ready", "the network is still being prepared"))
             return

@@ -11,12 +11,20 @@ from typing import Any
 import numpy as np
 
 from fsp_ros.core.errors import FspError, LegLengthError
-from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
+from fsp_ros.core.forward import (
+    DEFAULT_MAX_ITERATIONS,
+    DEFAULT_NETWORK_TOLERANCE,
+    DEFAULT_TOLERANCE,
+    METHODS,
+    FkStatus,
+    method_tolerance,
+    network_problem,
+    solve_forward,
+)
 from fsp_ros.core.platform import load_platform
 from fsp_ros.learning.network import FkNetwork
 
 #: Largest leg residual (m) accepted from a network estimate alone (methods lm and bp).
-NETWORK_TOLERANCE = 1e-4
 #: Exit code of a failed solve (the dispatcher uses the same code for bad arguments).
 FAILED = 2
 
@@ -36,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--tolerance", type=float, default=None,
         help=f"largest leg residual accepted (m); default {DEFAULT_TOLERANCE:g} for hybrid/newton, "
-        f"{NETWORK_TOLERANCE:g} for lm/bp",
+        f"{DEFAULT_NETWORK_TOLERANCE:g} for lm/bp",
     )
     parser.add_argument(
         "--max-iterations", type=int, default=DEFAULT_MAX_ITERATIONS, help="Newton iterations"
@@ -69,20 +77,16 @@ def fk_report(args: argparse.Namespace) -> dict[str, Any]:
     if args.max_iterations < 0:
         raise LegLengthError(f"--max-iterations must be >= 0, got {args.max_iterations}")
     platform = load_platform(args.config)
-    network = None
-    if args.model:
-        network = FkNetwork.load(args.model, platform)
-        if args.method in ("lm", "bp") and network.method != args.method:
-            raise LegLengthError(
-                f"--method {args.method} asks for the {args.method.upper()} network, but {args.model} "
-                f"was trained with {network.method}"
-            )
-    elif args.method in ("lm", "bp"):
-        raise LegLengthError(
-            f"--method {args.method} needs --model FILE (make one with `python -m fsp_ros train "
-            f"--out FILE{' --method bp' if args.method == 'bp' else ''}`)"
+    network = FkNetwork.load(args.model, platform) if args.model else None
+    problem = network_problem(args.method, None if network is None else network.method)
+    if problem:
+        hint = (
+            f"{args.model} was trained with {network.method}" if network is not None else
+            f"give --model FILE (make one with `python -m fsp_ros train --out FILE"
+            f"{' --method bp' if args.method == 'bp' else ''}`)"
         )
-    default = NETWORK_TOLERANCE if args.method in ("lm", "bp") else DEFAULT_TOLERANCE
+        raise LegLengthError(f"{problem}: {hint}")
+    default = method_tolerance(args.method, DEFAULT_TOLERANCE, DEFAULT_NETWORK_TOLERANCE)
     tolerance = default if args.tolerance is None else args.tolerance
     if not (math.isfinite(tolerance) and tolerance > 0):
         raise LegLengthError(f"--tolerance must be a finite positive length (m), got {tolerance!r}")
