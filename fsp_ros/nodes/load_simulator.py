@@ -162,7 +162,8 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.wrench_publisher.publish(wrench_message(stamp, self.config.frame_id, wrench))
         seconds = now.nanoseconds * 1e-9
         due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
-        if self.command is not None and due and not np.array_equal(wrench, self.reached_wrench):
+        held = self.reached_wrench is not None and np.array_equal(wrench, self.reached_wrench)
+        if self.command is not None and due and not held:
             self.resettled_at = seconds
             self.settle(self.command, wrench, stamp)
 

@@ -318,6 +318,7 @@ def _heatmap(context: ReportContext, method: str, network: FkNetwork | None, num
     poses[:, 0], poses[:, 1] = grid_x.ravel(), grid_y.ravel()
     lengths = pose_lengths(platform, poses)
     if method in ("lm", "bp"):
+        assert network is not None, f"method {method} is drawn from its network"
         estimate = network.predict(lengths)
     else:
         estimate = solve_forward(platform, lengths, method=method, network=network).poses
@@ -510,6 +511,7 @@ def table_timing(context: ReportContext) -> Section:
     data = sample_pose_set(platform, context.workspaces["nominal"], settings.timing_poses, rng)
     networks = {method: (_trained(context, trained)[0] if trained else None) for method, trained in TIMED_METHODS}
     lm_network = networks["lm"]
+    assert lm_network is not None  # TIMED_METHODS trains it
     batch_times: dict[str, list[float]] = {method: [] for method in (*networks, PREDICT_ONLY)}
     single_times: dict[str, list[float]] = {method: [] for method in batch_times}
     for _ in range(settings.timing_repeats):  # methods interleaved, so load changes hit all alike
