@@ -5,8 +5,8 @@ The executables are those ``colcon build`` installs in ``<prefix>/lib/fsp_ros/``
 ``ros2 run fsp_ros <node>`` runs); the parameters file is ``<prefix>/share/fsp_ros/config/``.
 Every child gets the same ``ROS_DOMAIN_ID``, DDS discovery limited to this machine (unless the
 caller's environment chooses a range), a private ``ROS_HOME`` if asked, and the install on its
-Python and ament paths, so it runs with or without a sourced ROS environment. Its stdout and
-stderr go to files. Processes are stopped by their PID: SIGINT, then SIGTERM, then SIGKILL.
+Python and ament paths, so it runs with or without a sourced ROS environment. Its output goes
+to ``<name>.log``. Processes are stopped by their PID: SIGINT, then SIGTERM, then SIGKILL.
 """
 
 from __future__ import annotations
@@ -78,8 +78,8 @@ def node_environment(
 class NodeProcess:
     """One installed node running in its own process (the PID is the node's Python).
 
-    ``arguments`` follow ``--ros-args``; ``environment`` adds to :func:`node_environment`. Output
-    goes to ``<name>.stdout`` and ``<name>.stderr`` in ``workdir``, appended across restarts.
+    ``arguments`` follow ``--ros-args``; ``environment`` adds to :func:`node_environment`. Its
+    stdout and stderr go to ``<name>.log`` in ``workdir``, appended across restarts.
     """
 
     name: str
@@ -105,8 +105,10 @@ class NodeProcess:
         environment = node_environment(
             prefix, self.domain, self.ros_home or self.workdir / "ros_home", self.environment
         )
-        with self.stdout_path.open("ab") as out, self.stderr_path.open("ab") as err:
-            self.process = subprocess.Popen(command, stdout=out, stderr=err, env=environment, cwd=self.workdir)
+        with self.log_path.open("ab") as log:
+            self.process = subprocess.Popen(
+                command, stdout=log, stderr=subprocess.STDOUT, env=environment, cwd=self.workdir
+            )
         return self
 
     @property
@@ -114,12 +116,8 @@ class NodeProcess:
         return self._started().pid
 
     @property
-    def stdout_path(self) -> Path:
-        return self.workdir / f"{self.name}.stdout"
-
-    @property
-    def stderr_path(self) -> Path:
-        return self.workdir / f"{self.name}.stderr"
+    def log_path(self) -> Path:
+        return self.workdir / f"{self.name}.log"
 
     def _started(self) -> subprocess.Popen[bytes]:
         if self.process is None:
@@ -127,9 +125,8 @@ class NodeProcess:
         return self.process
 
     def output(self) -> str:
-        """Everything the node wrote so far (stdout, then stderr)."""
-        texts = [path.read_text(errors="replace") for path in (self.stdout_path, self.stderr_path) if path.exists()]
-        return "\n".join(texts)
+        """Everything the node wrote so far."""
+        return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 
     def tail(self, lines: int = 15) -> str:
         """The last lines the node wrote."""

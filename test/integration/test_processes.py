@@ -61,9 +61,9 @@ def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, fk_mo
             assert legs.level == b"\x00", legs.message
         finally:
             rig.close()
-        pids = {name: process.pid for name, process in nodes.processes.items()}
-        nodes.processes["ik_node"].send_signal(signal.SIGTERM)
-        assert nodes.processes["ik_node"].wait(timeout=30) == 0
+        pids = {name: node.pid for name, node in nodes.nodes.items()}
+        nodes.nodes["ik_node"].signal(signal.SIGTERM)
+        assert nodes.nodes["ik_node"].wait(timeout=30) == 0
     assert nodes.exit_codes == dict.fromkeys(pids, 0), {n: nodes.log_tail(n) for n in pids}
     for pid in pids.values():
         with pytest.raises(ProcessLookupError):
