@@ -43,6 +43,8 @@ from fsp_ros.core.rotations import FloatArray
 CORRECTIONS = ("integral", "off")
 #: Choices of ``load_source``.
 LOAD_SOURCES = ("topic", "estimated", "nominal")
+#: load_wrench samples kept to look up the load at a feedback stamp.
+DISTURBANCE_LOG_LENGTH = 64
 #: Commands the history keeps (at 1 kHz: 4 s of a move, far longer than any feedback latency).
 HISTORY_LENGTH = 4096
 
@@ -98,6 +100,7 @@ class CommandHistory:
     commanded: FloatArray = field(init=False)
     corrections: FloatArray = field(init=False)
     jacobians: FloatArray = field(init=False)
+    disturbances: FloatArray = field(init=False)
     count: int = 0
 
     def __post_init__(self) -> None:
@@ -106,16 +109,19 @@ class CommandHistory:
         self.commanded = np.zeros((self.capacity, 6))
         self.corrections = np.zeros((self.capacity, 6))
         self.jacobians = np.zeros((self.capacity, 6, 6))
+        self.disturbances = np.zeros((self.capacity, 6))
 
     def append(self, time: float, geometric: FloatArray, commanded: FloatArray, correction: FloatArray,
-               jacobian: FloatArray) -> None:
-        """Record the command sent at ``time`` (s; not earlier than the last one)."""
+               jacobian: FloatArray, disturbance: FloatArray) -> None:
+        """Record the command sent at ``time`` (s; not earlier than the last one) with the correction it
+        applied, the statics Jacobian and the disturbance its model compression was computed for."""
         index = self.count % self.capacity
         self.times[index] = time
         self.geometric[index] = geometric
         self.commanded[index] = commanded
         self.corrections[index] = correction
         self.jacobians[index] = jacobian
+        self.disturbances[index] = disturbance
         self.count += 1
 
     def in_force(self, time: float) -> int | None:
@@ -181,6 +187,7 @@ class Controller:
         self.history = CommandHistory()
         self.command: Command | None = None  # the command in force
         self.disturbance = np.zeros(6)  # latest load_wrench (topic), N / N·m
+        self.disturbance_log: list[tuple[float, FloatArray]] = []  # (valid from, wrench), oldest first
         self.disturbance_time: float | None = None
         self.estimate: LoadEstimate | None = None
         self.feedback_time: float | None = None  # node clock of the latest feedback, s
@@ -197,10 +204,20 @@ class Controller:
         """New parameters: they apply from the next tick (the move in progress goes on)."""
         self.platform, self.settings = platform, settings
 
-    def set_disturbance(self, wrench: ArrayLike, now: float) -> None:
-        """The latest ``load_wrench`` (the disturbance on top of gravity)."""
+    def set_disturbance(self, wrench: ArrayLike, now: float, stamp: float | None = None) -> None:
+        """The latest ``load_wrench`` (the disturbance on top of gravity), received at ``now`` and
+        valid from ``stamp`` (s, its header; default ``now``)."""
         self.disturbance = np.asarray(wrench, dtype=np.float64)
         self.disturbance_time = now
+        self.disturbance_log.append((now if stamp is None else stamp, self.disturbance))
+        del self.disturbance_log[:-DISTURBANCE_LOG_LENGTH]
+
+    def disturbance_at(self, stamp: float) -> FloatArray:
+        """The load_wrench valid at ``stamp`` (the newest stamped at or before it; else the oldest kept)."""
+        for valid_from, wrench in reversed(self.disturbance_log):
+            if valid_from <= stamp:
+                return wrench
+        return self.disturbance_log[0][1] if self.disturbance_log else np.zeros(6)
 
     def wrench_age(self, now: float) -> float | None:
         """Seconds since the last load_wrench, None if none arrived."""
@@ -215,6 +232,13 @@ class Controller:
         if source == "estimated" and self.estimate is not None:
             return np.asarray(self.estimate.wrench - gravity_wrench(self.platform, rotation), dtype=np.float64)
         return np.zeros(6)
+
+    def load_at(self, stamp: float, now: float) -> FloatArray:
+        """The disturbance the plant was under at ``stamp`` as far as the load source tells."""
+        if self.settings.load_source != "topic":
+            return self.load_in_use(self.setpoint(stamp)[1], now)
+        age = self.wrench_age(now)
+        return self.disturbance_at(stamp) if age is not None and age <= self.settings.wrench_timeout else np.zeros(6)
 
     def setpoint(self, now: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Pivot position, rotation, linear and angular velocity of the setpoint at ``now``."""
@@ -290,14 +314,20 @@ class Controller:
             self.feedback_unmatched += 1  # out of order or repeated
             return False
         self.feedback_stamp, self.feedback_time = stamp, now
-        error = self.history.geometric[slot] - lengths
+        history = self.history
+        error = history.geometric[slot] - lengths
         self.last_error = error
         if settings.correction == "integral":
+            # what the model explains of the error, the load that changed since that command, the
+            # next command adds anyway: the integrator gets only what the model cannot explain
+            jacobian = history.jacobians[slot]
+            change = self.load_at(stamp, now) - history.disturbances[slot]
+            explained = np.linalg.solve(jacobian.T, -change) / self.platform.stiffness if np.any(change) else 0.0
             step = min(settings.gain * min(interval, settings.feedback_timeout), 1.0)
             # from the correction really applied then (a clamped command applied less): no windup
-            updated = self.history.corrections[slot] + step * error
+            updated = history.corrections[slot] + step * (error - explained)
             self.correction = np.clip(updated, -settings.correction_limit, settings.correction_limit)
-        raw = estimate_load(self.platform, self.history.jacobians[slot], self.history.commanded[slot], lengths)
+        raw = estimate_load(self.platform, history.jacobians[slot], history.commanded[slot], lengths)
         if self.estimate is None or settings.estimate_time_constant == 0.0:
             wrench = raw.wrench
         else:
@@ -333,8 +363,8 @@ class Controller:
         position, rotation, _, _ = self.setpoint(now)
         settings = self.settings
         origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
-        solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
-                                 compensate=settings.policy.compensate)
+        disturbance = self.load_in_use(rotation, now)
+        solution = solve_inverse(self.platform, origin, rotation, disturbance, compensate=settings.policy.compensate)
         correction = self.correction if settings.correction == "integral" else None
         verdict = judge(self.platform, solution, settings.policy, correction)[0]
         if isinstance(verdict, Refusal):
@@ -342,5 +372,6 @@ class Controller:
             return TickResult(position, rotation, verdict)
         self.command = verdict
         applied = verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate else np.zeros(6)
-        self.history.append(now, verdict.geometric_lengths, verdict.lengths, applied, solution.jacobian.reshape(-1, 6, 6)[0])
+        self.history.append(now, verdict.geometric_lengths, verdict.lengths, applied,
+                            solution.jacobian.reshape(-1, 6, 6)[0], disturbance)
         return TickResult(position, rotation, verdict)

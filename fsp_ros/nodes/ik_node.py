@@ -229,7 +229,7 @@ class IkNode(FspNode[IkConfig]):
         if isinstance(wrench, Rejected):
             self.reject("load_wrench", wrench)
             return
-        self.controller.set_disturbance(wrench, self.seconds_now())
+        self.controller.set_disturbance(wrench, self.seconds_now(), stamp_seconds(message.header.stamp))
 
     def on_feedback(self, message: JointState) -> None:
         arrays = parse_joint_state(message, ("position",))
@@ -263,8 +263,8 @@ class IkNode(FspNode[IkConfig]):
     # -- the loop ---------------------------------------------------------------------------------
     def on_tick(self) -> None:
         """One control tick: the command now; published when it changed or the hold period passed."""
-        now_time = self.get_clock().now()
-        now = now_time.nanoseconds * 1e-9
+        stamp = self.get_clock().now().to_msg()
+        now = stamp_seconds(stamp)  # as the feedback's stamp will be read: the history matches it exactly
         result = self.controller.tick(now)
         if result is None:
             return
@@ -287,7 +287,6 @@ class IkNode(FspNode[IkConfig]):
         if command.clamped and command is not previous:
             self.clamped += 1
             self.warn_throttled("saturation/clamp", f"clamped command published: {command.clamped}", error=True)
-        stamp = now_time.to_msg()
         self.leg_publisher.publish(joint_state_message(stamp, command.lengths, command.forces))
         self.voltage_publisher.publish(leg_array_message(command.voltages))
         self.compensation_publisher.publish(leg_array_message(command.compression))

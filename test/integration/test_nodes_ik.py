@@ -33,12 +33,28 @@ class IkRig:
         self.targets = rig.publisher(PoseStamped, "target_pose")
         self.wrenches = rig.publisher(WrenchStamped, "load_wrench", qos_profile_sensor_data)
         self.feedback = rig.publisher(JointState, "leg_length_feedback", qos_profile_sensor_data)
+        self.wrench_timer = None
         self.lengths = rig.collect(JointState, "leg_lengths", 1000)
         self.voltages = rig.collect(Float64MultiArray, "pzt_voltage", 1000)
         self.compensation = rig.collect(Float64MultiArray, "pzt_compensation", 1000)
         self.setpoints = rig.collect(PoseStamped, "setpoint_pose", 1000)
         rig.wait_connected(self.targets, self.wrenches, self.feedback, "leg_lengths", "pzt_voltage",
                            "pzt_compensation", "setpoint_pose")
+
+    def send(self, message: PoseStamped) -> None:
+        self.targets.publish(message)
+
+    def set_wrench(self, wrench: np.ndarray) -> None:
+        """Publish a load wrench until ik_node holds it, then on at 20 Hz, as a force sensor would."""
+        message = wrench_message(stamp(0.0), "fsp_base", wrench)
+        if self.wrench_timer is not None:
+            self.rig.probe.destroy_timer(self.wrench_timer)
+        self.wrench_timer = self.rig.probe.create_timer(0.05, lambda: self.wrenches.publish(message))
+        for _ in range(100):
+            self.wrenches.publish(message)
+            if self.rig.spin_until(lambda: np.array_equal(self.node.controller.disturbance, wrench), timeout=0.2):
+                return
+        raise AssertionError("ik_node did not receive the wrench")
 
     def move(self, pose: np.ndarray, timeout: float = 20.0) -> None:
         """Send a target and spin until the move is over and the node holds."""

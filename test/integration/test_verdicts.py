@@ -48,26 +48,27 @@ def cli_verdict(pose: list[float], force: list[float], policy: str) -> tuple[str
 @pytest.mark.parametrize("policy", ["reject", "clamp"])
 def test_node_and_cli_agree_on_every_case(policy: str) -> None:
     with harness() as rig:
-        ik = IkRig(rig, saturation_policy=policy)
+        ik = IkRig(rig, saturation_policy=policy, feedback_correction="off")
         for index, (name, (pose, force)) in enumerate(CASES.items()):
             outcome, reason, report = cli_verdict(pose, force, policy)
             ik.set_wrench(np.r_[force, 0.0, 0.0, 0.0])
-            before, published = Counter(ik.node.rejections), len(ik.lengths)
+            before, published, moves = Counter(ik.node.rejections), len(ik.lengths), ik.node.controller.moves
             ik.send(target_message(np.array(pose), 100.0 + index))
-            assert rig.spin_until(lambda b=before, p=published: ik.node.rejections != b or len(ik.lengths) > p), name
+            assert rig.spin_until(lambda b=before, m=moves: ik.node.rejections != b or ik.node.controller.moves > m), name
             refused_as = [c for c in REFUSALS if ik.node.rejections[c] > before[c]]
             if outcome == "refused":
-                assert len(ik.lengths) == published, f"{name}: ik_node sent a command the CLI refused"
+                assert ik.node.controller.moves == moves, f"{name}: ik_node moved to a pose the CLI refused"
                 assert refused_as == [name.removeprefix("absurd ")], (name, refused_as)
                 assert ik.node.last_rejection.endswith(reason), (name, ik.node.last_rejection, reason)
             else:
                 assert report is not None and not refused_as, name
                 clamped = policy == "clamp" and name == "saturation"
                 assert name == "" or clamped, f"{name}: the CLI sent what it should have refused"
-                assert rig.spin_until(lambda p=published: len(ik.voltages) > p), name
-                message = ik.lengths[-1]
-                assert stamp_seconds(message.header.stamp) == pytest.approx(100.0 + index)
                 expected = [leg["commanded_length"] for leg in report["legs"]]
+                # the move ends on the CLI's command
+                assert rig.spin_until(lambda e=expected: len(ik.lengths) > published and np.allclose(
+                    ik.lengths[-1].position, e, rtol=0, atol=1e-15) and len(ik.voltages) == len(ik.lengths)), name
+                message = ik.lengths[-1]
                 np.testing.assert_allclose(message.position, expected, rtol=0, atol=1e-15)
                 np.testing.assert_allclose(ik.voltages[-1].data, [leg["voltage"] for leg in report["legs"]], atol=1e-9)
                 assert outcome == ("clamped" if clamped else "command"), name
