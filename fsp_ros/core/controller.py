@@ -179,8 +179,10 @@ class Controller:
         self.settings = settings
         self.state = MotionState.IDLE
         self.trajectory: Trajectory | None = None
-        self.pending: tuple[Trajectory, float] | None = None  # an accepted move and its start time (s)
-        self.move_start = 0.0  # s
+        # an accepted move not yet started: the old move's clock at the switch (None: from rest), start time
+        self.pending: tuple[Trajectory, float | None, float] | None = None
+        self.move_clock = 0.0  # s along the current move
+        self.last_tick: float | None = None  # s
         self.hold_position = platform.home_position + settings.pivot  # the pivot at home
         self.hold_rotation = np.eye(3)
         self.correction = np.zeros(6)
@@ -240,29 +242,35 @@ class Controller:
         age = self.wrench_age(now)
         return self.disturbance_at(stamp) if age is not None and age <= self.settings.wrench_timeout else np.zeros(6)
 
-    def setpoint(self, now: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Pivot position, rotation, linear and angular velocity of the setpoint at ``now``."""
+    def _state(self, clock: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Pivot position, rotation, linear and angular velocity at ``clock`` s along the current move."""
         if self.trajectory is None:
             return self.hold_position, self.hold_rotation, np.zeros(3), np.zeros(3)
-        if now - self.move_start >= self.trajectory.duration:
-            end = self.trajectory
-            return end.target_position, end.target_rotation, np.zeros(3), np.zeros(3)
-        samples = self.trajectory.sample(now - self.move_start)
+        samples = self.trajectory.sample(clock)
         return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
 
+    def _clock_at(self, when: float) -> float:
+        """The move's clock at ``when`` (s) if no tick is missed until then."""
+        return self.move_clock + (0.0 if self.last_tick is None else max(0.0, when - self.last_tick))
+
+    def setpoint(self, when: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Pivot position, rotation, linear and angular velocity of the setpoint expected at ``when``."""
+        return self._state(self._clock_at(when))
+
     def request(self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0) -> PathRefusal | None:
-        """Start a move of the pivot frame to a target at ``now + lead`` (s), from the setpoint and its
-        velocity then (``lead``: longer than planning and checking take, so the switch is seamless).
+        """Start a move of the pivot frame to a target ``lead`` s after ``now`` (longer than planning and
+        checking take), from the setpoint and its velocity then, without a jump.
 
         The whole path is checked first (under the load and correction in use); a refused path
-        changes nothing: the current move, if any, goes on.
+        changes nothing: the current move, if any, goes on. An accepted move replaces one that was
+        accepted but has not started.
         """
-        start = now + lead
-        self._activate(start)
         end = self._judge_end(np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64), now)
         if end is not None:
             return self._refuse(end)
-        p, r, v, w = self.setpoint(start)
+        start = now + lead
+        switch = None if self.trajectory is None else min(self._clock_at(start), self.trajectory.duration)
+        p, r, v, w = self._state(0.0 if switch is None else switch)
         trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
         refusal = check_path(
             self.platform, trajectory, self.settings.pivot, self.settings.policy, self.load_in_use(r, now),
@@ -270,7 +278,7 @@ class Controller:
         )
         if refusal is not None:
             return self._refuse(refusal)
-        self.pending = (trajectory, start)
+        self.pending = (trajectory, switch, start)
         self.moves += 1
         return None
 
@@ -293,13 +301,28 @@ class Controller:
             self.state = MotionState.REFUSED
         return refusal
 
-    def _activate(self, now: float) -> None:
-        """Switch to the accepted move once its start time has come."""
-        if self.pending is None or now < self.pending[1]:
-            return
-        (self.trajectory, self.move_start), self.pending = self.pending, None
-        # the setpoint before the switch stays on the old move; after it, the new one's end is held
-        self.state = MotionState.MOVING
+    def _advance(self, now: float) -> None:
+        """One tick of the move's clock (never more than one control period: a late tick slows the
+        move instead of jumping it), the switch to an accepted move, and the end of a move."""
+        period = 1.0 / self.settings.control_rate
+        advance = period if self.last_tick is None else min(max(now - self.last_tick, 0.0), period)
+        self.last_tick = now
+        if self.trajectory is not None:
+            self.move_clock += advance
+        if self.pending is not None:
+            trajectory, switch, start = self.pending
+            if switch is None and now >= start:  # from rest
+                self.trajectory, self.move_clock, self.pending = trajectory, 0.0, None
+                self.state = MotionState.MOVING
+            elif switch is not None and self.trajectory is not None and self.move_clock >= switch:
+                # the old move's state at the switch is where the new one starts
+                self.trajectory, self.move_clock, self.pending = trajectory, self.move_clock - switch, None
+                self.state = MotionState.MOVING
+        if self.trajectory is not None and self.move_clock >= self.trajectory.duration:
+            self.hold_position, self.hold_rotation = self.trajectory.target_position, self.trajectory.target_rotation
+            self.trajectory = None
+            if self.state is MotionState.MOVING:
+                self.state = MotionState.HOLDING
 
     def on_feedback(self, measured: ArrayLike, stamp: float, now: float) -> bool:
         """Measured geometric lengths (m) sampled at ``stamp`` (s); False if no command matches it."""
@@ -352,15 +375,10 @@ class Controller:
     # -- the tick ---------------------------------------------------------------------------------
     def tick(self, now: float) -> TickResult | None:
         """The command at ``now``; None while idle (no target yet)."""
-        self._activate(now)
+        self._advance(now)
         if self.state is MotionState.IDLE:
             return None
-        if self.trajectory is not None and now - self.move_start >= self.trajectory.duration:
-            self.hold_position, self.hold_rotation = self.trajectory.target_position, self.trajectory.target_rotation
-            self.trajectory = None
-            if self.state is MotionState.MOVING:
-                self.state = MotionState.HOLDING
-        position, rotation, _, _ = self.setpoint(now)
+        position, rotation, _, _ = self._state(self.move_clock)
         settings = self.settings
         origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         disturbance = self.load_in_use(rotation, now)

@@ -22,7 +22,6 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import default_config_path
-from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses
 
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
@@ -42,17 +41,17 @@ def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, fk_mo
             seen = {f"/{name}" for name in NODE_EXECUTABLES}
             assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
                 nodes.exited(), sorted(rig.diagnostics), {n: nodes.log_tail(n) for n in NODE_EXECUTABLES})
-            sent = []
+            rig.wait_connected(targets, "estimated_pose", timeout=START)
+            targets.publish(target_message(TARGET, 1.0))  # once: ik_node moves there and holds
 
-            def answered() -> bool:
-                return any(stamp_seconds(e.header.stamp) in sent for e in estimates)
+            def on_target() -> bool:
+                if not estimates:
+                    return False
+                p = estimates[-1].pose.position
+                return bool(np.linalg.norm(np.array([p.x, p.y, p.z]) - TARGET[:3]) < 1e-9)
 
-            for attempt in range(200):
-                sent.append(1000.0 + attempt)
-                targets.publish(target_message(TARGET, sent[-1]))
-                if rig.spin_until(answered, timeout=0.5):
-                    break
-            estimate = next(e for e in estimates if stamp_seconds(e.header.stamp) in sent)
+            assert rig.spin_until(on_target, timeout=60.0)
+            estimate = estimates[-1]
             p, o = estimate.pose.position, estimate.pose.orientation
             assert np.linalg.norm(np.array([p.x, p.y, p.z]) - TARGET[:3]) < 1e-9
             angle = (Rotation.from_quat([o.x, o.y, o.z, o.w]).inv() * Rotation.from_euler("xyz", TARGET[3:])).magnitude()
@@ -81,12 +80,14 @@ def test_command_line_overrides_beat_the_parameters_file(platform, colcon_instal
             targets = rig.publisher(PoseStamped, "target_pose")
             rig.wait_connected(targets, "pzt_voltage", "leg_lengths", timeout=START)
             targets.publish(target_message(TARGET, 1.0))
-            assert rig.spin_until(lambda: voltages and lengths)
+            rotation = Rotation.from_euler("xyz", TARGET[3:]).as_matrix()
+            geometric = solve_inverse(platform, TARGET[:3], rotation).lengths
+            # the move ends on the geometric lengths of the target
+            assert rig.spin_until(lambda: bool(lengths) and np.allclose(lengths[-1].position, geometric, rtol=0,
+                                                                         atol=1e-15), timeout=60.0)
         finally:
             rig.close()
-    assert list(voltages[0].data) == [0.0] * 6
-    rotation = Rotation.from_euler("xyz", TARGET[3:]).as_matrix()
-    np.testing.assert_allclose(lengths[0].position, solve_inverse(platform, TARGET[:3], rotation).lengths, atol=1e-15)
+    assert all(list(message.data) == [0.0] * 6 for message in voltages)
 
 
 @pytest.mark.parametrize(

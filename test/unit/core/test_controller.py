@@ -135,8 +135,29 @@ def test_estimate_load_inverts_the_statics(platform) -> None:
 def test_a_refused_target_leaves_the_move_going(platform) -> None:
     controller = Controller(platform, _settings())
     assert controller.request(TARGET, TARGET_ROTATION, 0.0) is None
+    for k in range(200):
+        controller.tick(k * 1e-3)
     far = platform.home_position + [0.0, 0.0, 0.2]  # outside the stroke
     refusal = controller.request(far, np.eye(3), 0.2)
     assert refusal is not None and refusal.category == "stroke"
     assert controller.state is MotionState.MOVING and controller.refused == 1
     np.testing.assert_allclose(controller.trajectory.target_position, TARGET)
+
+
+def test_late_ticks_slow_the_move_and_a_new_target_mid_move_needs_no_jump(platform) -> None:
+    controller = Controller(platform, _settings(correction="off"))
+    assert controller.request(platform.home_position + [0.008, 0.0, 0.0], np.eye(3), 0.0, lead=0.005) is None
+    rng = np.random.default_rng(3)
+    now, commands, requested = 0.0, [], False
+    while controller.state is not MotionState.HOLDING or not requested:
+        now += 1e-3 if rng.random() < 0.9 else 0.025  # one tick in ten comes 25 ms late
+        result = controller.tick(now)
+        if result is not None:
+            commands.append(result.verdict.lengths)
+        if not requested and now > 0.8:
+            assert controller.request(platform.home_position + [0.0, 0.006, 0.003], TARGET_ROTATION, now, lead=0.01) is None
+            requested = True
+    steps = np.max(np.abs(np.diff(np.array(commands), axis=0)), axis=1)
+    assert np.max(steps) <= platform.max_leg_velocity * 1e-3 * 1.01
+    np.testing.assert_allclose(commands[-1], solve_inverse(platform, platform.home_position + [0.0, 0.006, 0.003],
+                                                           TARGET_ROTATION).commanded_lengths, atol=1e-15)
