@@ -195,6 +195,7 @@ class Controller:
         self.feedback_time: float | None = None  # node clock of the latest feedback, s
         self.feedback_stamp: float | None = None  # its stamp, s
         self.last_error = np.full(6, np.nan)  # ℓ_s(t_f) - ℓ_m of the latest feedback, m
+        self._held: tuple[tuple[int, int, bytes, bytes], TickResult] | None = None  # the held command and its inputs
         self.moves = 0
         self.refused = 0
         self.last_refusal = ""
@@ -380,16 +381,24 @@ class Controller:
             return None
         position, rotation, _, _ = self._state(self.move_clock)
         settings = self.settings
-        origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         disturbance = self.load_in_use(rotation, now)
+        # holding with nothing new (load, correction, parameters): the same command as the last tick
+        key = (id(self.platform), id(settings), disturbance.tobytes(), self.correction.tobytes())
+        if self.trajectory is None and self._held is not None and self._held[0] == key:
+            if isinstance(self._held[1].verdict, Refusal):
+                self.tick_refusals += 1
+            return self._held[1]
+        origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         solution = solve_inverse(self.platform, origin, rotation, disturbance, compensate=settings.policy.compensate)
         correction = self.correction if settings.correction == "integral" else None
         verdict = judge(self.platform, solution, settings.policy, correction)[0]
+        result = TickResult(position, rotation, verdict)
+        self._held = (key, result) if self.trajectory is None else None
         if isinstance(verdict, Refusal):
             self.tick_refusals += 1
-            return TickResult(position, rotation, verdict)
+            return result
         self.command = verdict
         applied = verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate else np.zeros(6)
         self.history.append(now, verdict.geometric_lengths, verdict.lengths, applied,
                             solution.jacobian.reshape(-1, 6, 6)[0], disturbance)
-        return TickResult(position, rotation, verdict)
+        return result

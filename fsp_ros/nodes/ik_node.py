@@ -11,13 +11,15 @@ moves nothing and is counted with its reason. Every tick at ``control_rate`` run
 = commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
 ``setpoint_pose`` (PoseStamped) when the command changed by more than ``command_deadband``, and at
-``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped) is the load the feedback implies.
+``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped, stamped with each feedback's
+sampling time) is the load the feedback implies.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,6 +56,8 @@ from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
 _DEFAULT_LIMITS = MotionLimits()
+#: Ticks over which the loop's timing is reported in the status.
+TIMING_WINDOW = 2000
 #: A move starts this many times the last planning time after its target arrived (within the
 #: bounds below, s), so that the setpoint switches to it seamlessly after the check.
 PLANNING_LEAD_FACTOR = 2.0
@@ -173,6 +177,12 @@ class IkNode(FspNode[IkConfig]):
         self.last_publish_time = -math.inf
         self.held_refusal = ""  # why the last tick held the previous command
         self.planning_time = 0.02  # s, how long the last target took to plan and check
+        self.last_tick_time: float | None = None  # node clock, s
+        self.tick_intervals: deque[float] = deque(maxlen=TIMING_WINDOW)  # s between ticks
+        self.tick_computes: deque[float] = deque(maxlen=TIMING_WINDOW)  # s of work per tick
+        self.feedback_to_command: deque[float] = deque(maxlen=TIMING_WINDOW)  # s
+        self.feedback_arrived: float | None = None  # node clock of feedback no command has followed yet
+        self.ticks_missed = 0
         outputs = QoSProfile(depth=OUTPUT_DEPTH)
         self.leg_publisher = self.create_publisher(JointState, "leg_lengths", outputs)
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
@@ -236,8 +246,14 @@ class IkNode(FspNode[IkConfig]):
         if isinstance(arrays, Rejected):
             self.reject("leg_length_feedback", arrays)
             return
-        if self.controller.on_feedback(arrays["position"], stamp_seconds(message.header.stamp), self.seconds_now()):
+        now = self.seconds_now()
+        if self.controller.on_feedback(arrays["position"], stamp_seconds(message.header.stamp), now):
             self.feedbacks += 1
+            estimate = self.controller.estimate
+            if estimate is not None:  # the load this feedback implies, stamped with its sampling time
+                self.estimate_publisher.publish(wrench_message(message.header.stamp, self.config.frame_id, estimate.wrench))
+            if self.feedback_arrived is None:
+                self.feedback_arrived = now
 
     def on_target(self, message: PoseStamped) -> None:
         """Start a move to the newest valid target of this one and those queued behind it."""
@@ -263,8 +279,21 @@ class IkNode(FspNode[IkConfig]):
     # -- the loop ---------------------------------------------------------------------------------
     def on_tick(self) -> None:
         """One control tick: the command now; published when it changed or the hold period passed."""
+        began = time.perf_counter()
         stamp = self.get_clock().now().to_msg()
         now = stamp_seconds(stamp)  # as the feedback's stamp will be read: the history matches it exactly
+        if self.last_tick_time is not None:
+            interval = now - self.last_tick_time
+            self.tick_intervals.append(interval)
+            self.ticks_missed += max(0, round(interval * self.config.controller.control_rate) - 1)
+        self.last_tick_time = now
+        try:
+            self.tick(now, stamp)
+        finally:
+            self.tick_computes.append(time.perf_counter() - began)
+
+    def tick(self, now: float, stamp: Any) -> None:
+        """The controller's tick at ``now`` (s) and what it publishes, stamped ``stamp``."""
         result = self.controller.tick(now)
         if result is None:
             return
@@ -293,11 +322,11 @@ class IkNode(FspNode[IkConfig]):
         self.setpoint_publisher.publish(
             pose_message(stamp, self.config.frame_id, result.position, matrix_to_quaternion(result.rotation))
         )
-        estimate = self.controller.estimate
-        if estimate is not None:
-            self.estimate_publisher.publish(wrench_message(stamp, self.config.frame_id, estimate.wrench))
         self.last_published, self.last_publish_time = command, now
         self.published += 1
+        if self.feedback_arrived is not None:
+            self.feedback_to_command.append(now - self.feedback_arrived)
+            self.feedback_arrived = None
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         controller, now = self.controller, self.seconds_now()
@@ -309,6 +338,10 @@ class IkNode(FspNode[IkConfig]):
             "moves refused": controller.refused,
             "last planning time (s)": self.planning_time,
             "ticks": self.ticks,
+            "ticks missed (total)": self.ticks_missed,
+            **_timing("tick interval", self.tick_intervals, 1e3, "ms"),
+            **_timing("tick compute", self.tick_computes, 1e6, "us"),
+            **_timing("feedback -> next command", self.feedback_to_command, 1e3, "ms"),
             "commands published": self.published,
             "commands clamped (total)": self.clamped,
             "ticks that held the last command (refused)": controller.tick_refusals,
@@ -355,6 +388,15 @@ def _pivot(value: Any) -> list[float]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
         raise ConfigError(f"motion.pivot must be [x, y, z] (m), got {value!r}")
     return [float(item) for item in value]
+
+
+def _timing(name: str, samples: deque[float], scale: float, unit: str) -> dict[str, float]:
+    """p50 and p99 of the recent ``samples`` (s) in ``unit``; empty without samples."""
+    if not samples:
+        return {}
+    values = np.asarray(samples) * scale
+    return {f"{name} p50 ({unit})": float(np.percentile(values, 50)),
+            f"{name} p99 ({unit})": float(np.percentile(values, 99))}
 
 
 def _legs(values: np.ndarray) -> str:
