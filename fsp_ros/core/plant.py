@@ -8,16 +8,42 @@ problem for the lengths ``L - δ``; it is found by iterating ``x ← x - J_ℓ(x
 from a forward solve of ``L - δ_guess`` (or from the given pose). ``δ`` depends on ``x`` only
 weakly (through the leg directions), so this is Newton's method on the lengths with the coupling
 contracting by about ``δ / ℓ`` (~1e-7) per step: two or three steps from a warm start.
+
+:class:`Plant` is that platform when it is not the controller's model (:class:`PlantMismatch`):
+
+- each stack's true stiffness ``k_i = s_i k`` and the true payload ``m + Δm`` at ``c + Δc``;
+- the stack's free extension from its drive voltage through hysteresis
+  (:mod:`fsp_ros.core.hysteresis`), not the share of ``L`` that was asked of it: a command is the
+  pair ``(L, V)``, its coarse share ``L - n d33 V`` is set exactly and the stack adds
+  ``e = H(V, history)``, so the free (unloaded) length is ``u = L - n d33 V + e`` and the platform
+  settles where ``ℓ_i(x) = u_i - f_i(x) / k_i``. Without hysteresis ``e = n d33 V`` and ``u = L``
+  whatever the voltage, which is also what is assumed while no voltage has been given (the stack
+  delivers exactly what was asked, the plant of the paper);
+- a first-order lag of each leg to its command (time constant ``τ``): the coarse share and the drive
+  voltage both follow their targets as ``y ← y* + (y - y*) e^{-Δt/τ}``, the exact solution for a
+  command held over ``Δt``, so the plant can be advanced to any instant without a fixed step; the
+  hysteresis sees the lagging voltage, monotone between two commands, which its rate independence
+  makes exact too. The legs start at the first command;
+- a sensor that adds Gaussian noise, quantises to its resolution and delivers after a latency
+  (:class:`DelayLine`).
+
+The motion is quasi-static: the platform is in elastic equilibrium with its load at every instant.
+With every mismatch at its default the plant is the model and :func:`reach` of ``L`` exactly.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.forward import DEFAULT_TOLERANCE, residual_and_jacobian, solve_forward
+from fsp_ros.core.hysteresis import HysteresisShape, StackHysteresis
 from fsp_ros.core.kinematics import BoolArray, solve_inverse
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
@@ -26,6 +52,10 @@ from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
 MAX_PLANT_ITERATIONS = 8
 #: Residual (m) below which another step cannot improve a float64 leg length (~0.3 m) any more.
 ROUND_OFF = 2e-16
+#: Prefix of the load simulator's mismatch parameters (``plant.stiffness_scale`` ...).
+PLANT_PREFIX = "plant."
+
+Item = TypeVar("Item")
 
 
 @dataclass(frozen=True)
@@ -48,13 +78,16 @@ def reach(
     initial: ArrayLike | None = None,
     compression: ArrayLike | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
+    stiffness: ArrayLike | None = None,
 ) -> PlantState:
     """Reached poses for commanded lengths ``(N, 6)`` or ``(6,)`` (m) under a disturbance wrench.
 
     ``disturbance`` ``(6,)`` or ``(N, 6)`` (N, N·m, fsp_base axes, about the platform origin) adds
     to gravity. ``initial`` (a pose ``(6,)`` or ``(N, 6)`` close to the answer, e.g. the last one
     reached) starts the iteration directly; without it a forward solve of the commanded lengths less
-    ``compression`` (``(6,)`` or ``(N, 6)`` m, default 0) starts it.
+    ``compression`` (``(6,)`` or ``(N, 6)`` m, default 0) starts it. ``stiffness`` ``(6,)`` (N/m)
+    is each stack's true stiffness, default the platform's ``k`` for all; the payload is the
+    platform's (pass the true one, :meth:`Platform.replace`).
     """
     commanded = np.atleast_2d(np.asarray(commanded_lengths, dtype=np.float64))
     count = commanded.shape[0]
@@ -71,7 +104,8 @@ def reach(
     for _ in range(MAX_PLANT_ITERATIONS + 1):
         lengths, jacobian = residual_and_jacobian(platform, poses)
         statics = solve_inverse(platform, poses[:, :3], rpy_to_matrix(poses[:, 3:]), disturbance=disturbance)
-        error = lengths + statics.compression - commanded
+        squeezed = statics.compression if stiffness is None else statics.forces / np.asarray(stiffness, dtype=np.float64)
+        error = lengths + squeezed - commanded
         residual = np.max(np.abs(error), axis=1)
         # beyond the tolerance, keep stepping while it still helps: the result is exact to round-off
         active = np.isfinite(residual) & (residual > ROUND_OFF) & ((residual > tolerance) | (residual < previous))
@@ -100,7 +134,7 @@ def reach(
     return PlantState(
         poses=poses,
         lengths=lengths,
-        compression=statics.compression,
+        compression=squeezed,
         forces=statics.forces,
         residual=residual,
         converged=converged,
@@ -109,11 +143,242 @@ def reach(
 
 
 def feedback_lengths(
-    state: PlantState, noise_std: float = 0.0, rng: np.random.Generator | None = None
+    state: PlantState, noise_std: float = 0.0, rng: np.random.Generator | None = None, resolution: float = 0.0
 ) -> FloatArray:
-    """What the leg length sensors read ``(N, 6)`` (m): reached lengths plus Gaussian noise."""
-    if noise_std == 0.0:
-        return state.lengths.copy()
-    generator = rng if rng is not None else np.random.default_rng()
-    return state.lengths + generator.normal(0.0, noise_std, size=state.lengths.shape)
+    """What the leg length sensors read ``(N, 6)`` (m): reached lengths plus Gaussian noise of
+    ``noise_std`` (m), rounded to the nearest multiple of ``resolution`` (m) unless it is 0."""
+    measured = state.lengths.copy()
+    if noise_std != 0.0:
+        generator = rng if rng is not None else np.random.default_rng()
+        measured = measured + generator.normal(0.0, noise_std, size=measured.shape)
+    if resolution != 0.0:
+        measured = resolution * np.round(measured / resolution)
+    return measured
 
+
+
+@dataclass(frozen=True)
+class PlantMismatch:
+    """How the plant differs from the controller's model; every field at its default: not at all."""
+
+    stiffness_scale: tuple[float, ...] = (1.0,) * 6  # true stack stiffness / model's, per leg
+    mass_offset: float = 0.0  # kg, true payload mass minus the configured one
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, true CoM minus configured, fsp_platform
+    hysteresis: HysteresisShape = field(default_factory=HysteresisShape)
+    actuator_time_constant: float = 0.0  # s, first-order lag of each leg to its command
+    feedback_latency: float = 0.0  # s, from the sensor's sample to its delivery
+    noise_std: float = 0.0  # m, Gaussian sensor noise
+    sensor_resolution: float = 0.0  # m, quantum of the sensor's output (0: not quantised)
+
+    def __post_init__(self) -> None:
+        scale = _reals(PLANT_PREFIX + "stiffness_scale", self.stiffness_scale, 6)
+        if not np.all(scale > 0.0):
+            raise ConfigError(f"{PLANT_PREFIX}stiffness_scale must be > 0 for every leg, got {scale.tolist()}")
+        object.__setattr__(self, "stiffness_scale", tuple(scale.tolist()))
+        object.__setattr__(self, "com_offset", tuple(_reals(PLANT_PREFIX + "com_offset", self.com_offset, 3).tolist()))
+        object.__setattr__(self, "mass_offset", float(_reals(PLANT_PREFIX + "mass_offset", [self.mass_offset], 1)[0]))
+        for name in ("actuator_time_constant", "feedback_latency", "noise_std", "sensor_resolution"):
+            parameter = name if name == "noise_std" else PLANT_PREFIX + name
+            value = float(_reals(parameter, [getattr(self, name)], 1)[0])
+            if value < 0.0:
+                raise ConfigError(f"{parameter} must be >= 0, got {value!r}")
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, Any]) -> PlantMismatch:
+        """From flat dotted parameters ``plant.<field>``, ``plant.hysteresis.<field>`` and ``noise_std``."""
+        prefix = PLANT_PREFIX
+        values = {
+            name: parameters[prefix + name]
+            for name in ("stiffness_scale", "mass_offset", "com_offset", "actuator_time_constant",
+                         "feedback_latency", "sensor_resolution")
+            if prefix + name in parameters
+        }
+        if "noise_std" in parameters:
+            values["noise_std"] = parameters["noise_std"]
+        shape = {
+            name: parameters[f"{prefix}hysteresis.{name}"]
+            for name in ("fraction", "operators", "threshold_span")
+            if f"{prefix}hysteresis.{name}" in parameters
+        }
+        return cls(**values, hysteresis=HysteresisShape(**shape))
+
+    @property
+    def dynamic(self) -> bool:
+        """True when the legs lag or the sensor delays: no sample can answer a command at once."""
+        return self.actuator_time_constant > 0.0 or self.feedback_latency > 0.0
+
+    def active(self) -> dict[str, str]:
+        """Every mismatch that is not at its default, by parameter name, with its value and unit."""
+        default = PlantMismatch()
+        found: dict[str, str] = {}
+        if self.stiffness_scale != default.stiffness_scale:
+            found["stiffness_scale"] = " ".join(f"{value:.4g}" for value in self.stiffness_scale)
+        if self.mass_offset != 0.0:
+            found["mass_offset (kg)"] = f"{self.mass_offset:.6g}"
+        if self.com_offset != default.com_offset:
+            found["com_offset (m)"] = " ".join(f"{value:.6g}" for value in self.com_offset)
+        if self.hysteresis.enabled:
+            shape = self.hysteresis
+            found["hysteresis"] = (
+                f"fraction {shape.fraction:.4g} of the free stroke, {shape.operators} operators up to "
+                f"{shape.threshold_span:.4g} of the voltage range"
+            )
+        for name, unit in (("actuator_time_constant", "s"), ("feedback_latency", "s"), ("noise_std", "m"),
+                           ("sensor_resolution", "m")):
+            if getattr(self, name) != 0.0:
+                found[f"{name} ({unit})"] = f"{getattr(self, name):.6g}"
+        return found
+
+
+class DelayLine(Generic[Item]):
+    """Samples held for ``latency`` (s): each is released at its sampling time plus the latency."""
+
+    def __init__(self, latency: float) -> None:
+        self.latency = latency
+        self.queue: deque[tuple[float, Item]] = deque()
+
+    def push(self, sampled_at: float, item: Item) -> None:
+        """Hold ``item`` sampled at ``sampled_at`` (s); samples must come in time order."""
+        self.queue.append((sampled_at, item))
+
+    def due(self, now: float) -> list[tuple[float, Item]]:
+        """The held samples whose delivery time has come at ``now`` (s), oldest first, with their sampling time."""
+        released = []
+        while self.queue and self.queue[0][0] + self.latency <= now:
+            released.append(self.queue.popleft())
+        return released
+
+
+class Plant:
+    """The platform with its mismatch: commands in, reached poses and sensor readings out (SI units).
+
+    Call :meth:`command` for each new command, :meth:`advance` to a later instant of the plant's
+    clock (s), :meth:`settle` for the equilibrium there under the disturbance of that instant, and
+    :meth:`measure` for what the sensor reads of it.
+    """
+
+    def __init__(self, model: Platform, mismatch: PlantMismatch) -> None:
+        self.model = model
+        self.mismatch = mismatch
+        self.true_platform = model.replace(
+            mass=model.mass + mismatch.mass_offset, com=model.com + np.asarray(mismatch.com_offset)
+        )
+        self.stiffness = model.stiffness * np.asarray(mismatch.stiffness_scale)  # (6,) N/m
+        self.stack = StackHysteresis(mismatch.hysteresis, model.stroke_per_volt, model.min_voltage, model.max_voltage)
+        self.time: float | None = None  # s, the instant the state below belongs to
+        self.command_lengths: FloatArray | None = None  # (6,) L of the command in force, m
+        self.command_voltages: FloatArray | None = None  # (6,) its V, or None when none was given
+        self._coarse_target = np.zeros(6)  # m, what the coarse share (the whole L without a voltage) heads for
+        self._coarse = np.zeros(6)  # m, where it is
+        self._voltage_target: FloatArray | None = None  # V, only with hysteresis
+        self._voltage = np.zeros(6)  # V, the lagging drive voltage
+        self._extension = np.zeros(6)  # m, the stack's free extension at that voltage
+        self.reached: PlantState | None = None  # the last equilibrium that converged
+
+    def command(self, lengths: ArrayLike, voltages: ArrayLike | None, time: float) -> None:
+        """A new command at ``time`` (s): lengths ``L`` ``(6,)`` (m), drive voltages ``(6,)`` (V) or None."""
+        self.command_lengths = np.asarray(lengths, dtype=np.float64).copy()
+        self.command_voltages = None if voltages is None else np.asarray(voltages, dtype=np.float64).copy()
+        first = self.time is None
+        if not first:
+            self.advance(time)
+        self.time = time
+        if self.command_voltages is None or not self.mismatch.hysteresis.enabled:
+            self._coarse_target = self.command_lengths
+            if self._voltage_target is not None:  # the stack's share returns to the coarse one: keep u
+                self._coarse = self._coarse + self._extension
+                self._voltage_target = None
+        else:
+            self._coarse_target = self.command_lengths - self.model.stroke_per_volt * self.command_voltages
+            if self._voltage_target is None:  # the stack joins at rest: keep u continuous
+                self._voltage = np.full(6, self.model.min_voltage)
+                self._extension = self.stack.extension(self._voltage)
+                self._coarse = self._coarse - self._extension
+            self._voltage_target = self.command_voltages
+        if first or self.mismatch.actuator_time_constant == 0.0:
+            self._settle_actuators(0.0)
+
+    def advance(self, time: float) -> None:
+        """Let the legs follow their command up to ``time`` (s); an earlier time changes nothing."""
+        if self.time is None or time <= self.time:
+            return
+        tau = self.mismatch.actuator_time_constant
+        self._settle_actuators(0.0 if tau == 0.0 else float(np.exp(-(time - self.time) / tau)))
+        self.time = time
+
+    def _settle_actuators(self, remaining: float) -> None:
+        """Move the coarse share and the voltage to ``remaining`` of their distance from the targets."""
+        self._coarse = self._coarse_target + (self._coarse - self._coarse_target) * remaining
+        if remaining == 0.0:
+            self._coarse = self._coarse_target.copy()
+        if self._voltage_target is not None:
+            self._voltage = self._voltage_target + (self._voltage - self._voltage_target) * remaining
+            self._extension = self.stack.extension(self._voltage)
+
+    def free_lengths(self) -> FloatArray:
+        """Each leg's length without load ``u`` ``(6,)`` (m): coarse share plus the stack's free extension."""
+        if self._voltage_target is None:
+            return self._coarse.copy()
+        return self._coarse + self._extension
+
+    def drive_voltages(self) -> FloatArray | None:
+        """The stacks' (lagging) drive voltages ``(6,)`` (V), None while the voltage plays no part."""
+        return None if self._voltage_target is None else self._voltage.copy()
+
+    def settle(self, disturbance: ArrayLike) -> PlantState:
+        """The equilibrium now under the true payload plus ``disturbance`` ``(6,)`` (N, N·m, fsp_base)."""
+        initial = None if self.reached is None else self.reached.poses[0]
+        ideal_stiffness = self.mismatch.stiffness_scale == PlantMismatch().stiffness_scale
+        state = reach(
+            self.true_platform, self.free_lengths(), disturbance, initial=initial,
+            stiffness=None if ideal_stiffness else self.stiffness,
+        )
+        if state.converged[0]:
+            self.reached = state
+        return state
+
+    def measure(self, state: PlantState, rng: np.random.Generator) -> FloatArray:
+        """What the sensor reads of ``state`` ``(6,)`` (m): noise, then quantisation."""
+        measured = feedback_lengths(state, self.mismatch.noise_std, rng, self.mismatch.sensor_resolution)
+        return np.asarray(measured[0], dtype=np.float64)
+
+    def intended_pose(self, disturbance: ArrayLike) -> FloatArray | None:
+        """The pose ``(6,)`` the command in force means, None before the first command.
+
+        With a voltage it is the pose whose geometric lengths are the coarse share ``L - n d33 V``
+        (the PZT share is there to cancel the compression: for ik_node's commands this is the
+        setpoint, feedback correction or not); without one, the pose the model (configured
+        stiffness and payload, ideal stack) reaches for ``L`` under ``disturbance``.
+        """
+        if self.command_lengths is None:
+            return None
+        initial = None if self.reached is None else self.reached.poses[0]
+        if self.command_voltages is None:
+            poses = reach(self.model, self.command_lengths, disturbance, initial=initial).poses
+        else:
+            coarse = self.command_lengths - self.model.stroke_per_volt * self.command_voltages
+            poses = solve_forward(self.model, coarse, method="newton", initial=initial).poses
+        return np.asarray(poses[0], dtype=np.float64)
+
+
+def pose_error(reached: ArrayLike, intended: ArrayLike) -> tuple[float, float]:
+    """Position error ‖Δp‖ (m) and orientation error (rad, angle of ``R_intendedᵀ R_reached``)."""
+    a = np.asarray(reached, dtype=np.float64)
+    b = np.asarray(intended, dtype=np.float64)
+    relative = rpy_to_matrix(b[3:]).T @ rpy_to_matrix(a[3:])
+    skew = np.array([relative[2, 1] - relative[1, 2], relative[0, 2] - relative[2, 0], relative[1, 0] - relative[0, 1]])
+    angle = float(np.arctan2(0.5 * np.linalg.norm(skew), (np.trace(relative) - 1.0) / 2.0))
+    return float(np.linalg.norm(a[:3] - b[:3])), angle
+
+
+def _reals(name: str, value: Any, count: int) -> FloatArray:
+    """``value`` as ``count`` finite floats, or a ConfigError naming ``name``."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != count:
+        raise ConfigError(f"{name} must be {count} number(s), got {value!r}")
+    if any(isinstance(item, bool) or not isinstance(item, (int, float, np.integer, np.floating)) for item in value):
+        raise ConfigError(f"{name} must be numbers, got {value!r}")
+    array = np.asarray(value, dtype=np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ConfigError(f"{name} must be finite, got {array.tolist()}")
+    return array
