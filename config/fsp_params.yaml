@@ -46,9 +46,23 @@
   ros__parameters:
     frame_id: fsp_base
     publish_rate: 100.0         # Hz
-    feedback_rate: 100.0        # Hz, re-published reached lengths while a command holds
+    feedback_rate: 100.0        # Hz: the sensor stream's rate, or the highest re-publishing rate without it
+    feedback_stream: false      # true: a sensor stream stamped with sampling times; false: each command answered at once
     noise_std: 0.0              # m, leg-length sensor noise
-    noise_seed: 0
+    noise_seed: 0               # the plant's only random draw
+    # How the plant differs from the model above; all off (config/realistic_plant.yaml sets a mismatch).
+    plant:
+      stiffness_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # true stack stiffness / k, per leg
+      mass_offset: 0.0          # kg, true payload minus load.mass
+      com_offset: [0.0, 0.0, 0.0]  # m, true centre of mass minus load.com, fsp_platform
+      hysteresis:
+        fraction: 0.0           # widest loop gap / free stroke n d33 (V_max - V_min)
+        operators: 10           # Prandtl-Ishlinskii play operators
+        threshold_span: 0.25    # largest play threshold / (V_max - V_min), at most 0.25
+      actuator_time_constant: 0.0  # s, first-order lag of each leg (needs feedback_stream)
+      feedback_latency: 0.0     # s, sample to message (needs feedback_stream)
+      sensor_resolution: 0.0    # m, quantum of the sensor's output
+      step_rate: 1000.0         # Hz, the step that delivers delayed samples (only with a latency)
     profile:
       kind: nominal             # nominal | step | sine | shock | mass_change
       direction: [0.0, 0.0, -1.0]

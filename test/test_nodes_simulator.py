@@ -1,4 +1,5 @@
-"""load_simulator over DDS, on simulated time: the profile's wrench, the reached lengths, noise."""
+"""load_simulator over DDS, on simulated time: the profile's wrench, the reached lengths, noise, and
+the plant's mismatch: commands paired with their voltage, the sensor stream, its latency, the lag."""
 
 from __future__ import annotations
 
@@ -11,12 +12,17 @@ from rclpy.qos import qos_profile_sensor_data
 from ros_harness import harness, overrides, sim_time, stamp
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
+from fsp_ros.core.hysteresis import HysteresisShape
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.loads import LoadProfile
+from fsp_ros.core.plant import Plant, PlantMismatch
+from fsp_ros.core.platform import default_config_path, load_parameters_file
 from fsp_ros.nodes.load_simulator import LoadSimulator
-from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, stamp_seconds
+from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, leg_array_message, stamp_seconds
 
 POSE = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 
@@ -29,9 +35,17 @@ class SimRig:
         ))
         self.clock = rig.publisher(Clock, "/clock")
         self.commands = rig.publisher(JointState, "leg_lengths")
+        self.voltages = rig.publisher(Float64MultiArray, "pzt_voltage")
         self.wrenches = rig.collect(WrenchStamped, "load_wrench", qos_profile_sensor_data)
         self.feedback = rig.collect(JointState, "leg_length_feedback", qos_profile_sensor_data)
-        rig.wait_connected(self.clock, self.commands, "load_wrench", "leg_length_feedback")
+        rig.wait_connected(self.clock, self.commands, self.voltages, "load_wrench", "leg_length_feedback")
+        self.delivered: list[tuple[float, float]] = []  # (stamp, node clock when published), s
+        publish = self.node.publish_feedback
+
+        def recording(stamp_, measured, forces) -> None:
+            self.delivered.append((stamp_seconds(stamp_), self.node.seconds_now()))
+            publish(stamp_, measured, forces)
+        self.node.publish_feedback = recording
 
     def advance(self, seconds: float) -> np.ndarray:
         """Set the simulated clock and return the wrench the simulator publishes for that time."""
@@ -153,3 +167,176 @@ def test_queued_commands_are_superseded_by_the_newest(platform) -> None:
         answered = [stamp_seconds(f.header.stamp) for f in sim.feedback[before:]]
         assert answered == [12.0] and sim.node.superseded == 2
         np.testing.assert_allclose(sim.feedback[-1].position, leg_lengths(platform, POSE[:3], rotation), atol=1e-13)
+
+
+REALISTIC = default_config_path().parent / "realistic_plant.yaml"
+
+
+def _feedback_at(sim: SimRig, seconds: float) -> JointState | None:
+    return next((f for f in sim.feedback if stamp_seconds(f.header.stamp) == pytest.approx(seconds, abs=1e-9)), None)
+
+
+@pytest.mark.parametrize("voltage_first", [False, True])
+def test_with_hysteresis_a_command_acts_with_its_own_voltage(platform, voltage_first: bool) -> None:
+    """A first pair starts the pairing; the second command acts with its voltage in either order."""
+    rotation = Rotation.from_euler("xyz", POSE[3:]).as_matrix()
+    solution = solve_inverse(platform, POSE[:3], rotation)
+    earlier_voltages = 0.6 * solution.voltages  # a command whose voltage is far from the next one's
+    with harness() as rig:
+        sim = SimRig(rig, plant__hysteresis__fraction=0.12)
+        wrench = sim.advance(0.5)
+        sim.voltages.publish(leg_array_message(earlier_voltages))
+        assert rig.spin_until(lambda: sim.node.voltages == 1)
+        sim.settle(solution.commanded_lengths, 99.0)
+        command = joint_state_message(stamp(100.0), solution.commanded_lengths)
+        if voltage_first:
+            sim.voltages.publish(leg_array_message(solution.voltages))
+            assert rig.spin_until(lambda: sim.node.voltages == 2)
+            sim.commands.publish(command)
+        else:
+            sim.commands.publish(command)
+            assert rig.spin_until(lambda: sim.node.commands == 2)
+            rig.spin_until(lambda: False, timeout=0.3)
+            assert _feedback_at(sim, 100.0) is None  # the command waits for its voltage
+            sim.voltages.publish(leg_array_message(solution.voltages))
+        assert rig.spin_until(lambda: _feedback_at(sim, 100.0) is not None)
+        measured = np.array(_feedback_at(sim, 100.0).position)
+        assert sim.node.unpaired == 0
+    plant = Plant(platform, PlantMismatch(hysteresis=HysteresisShape(0.12)))
+    plant.command(solution.commanded_lengths, earlier_voltages, 0.5)
+    plant.command(solution.commanded_lengths, solution.voltages, 0.5)
+    np.testing.assert_allclose(measured, plant.settle(wrench).lengths[0], rtol=0, atol=1e-14)
+    # the stacks' rising branch falls short of the model's n d33 V by nanometres
+    shortfall = leg_lengths(platform, POSE[:3], rotation) - measured
+    assert np.all(shortfall > 1e-9) and np.all(shortfall < 0.12 * platform.stroke_per_volt * platform.max_voltage)
+
+
+def test_the_first_voltage_belongs_to_the_command_in_force(platform) -> None:
+    rotation = Rotation.from_euler("xyz", POSE[3:]).as_matrix()
+    solution = solve_inverse(platform, POSE[:3], rotation)
+    with harness() as rig:
+        sim = SimRig(rig, plant__hysteresis__fraction=0.12)
+        sim.advance(0.5)
+        ideal = np.array(sim.settle(solution.commanded_lengths, 100.0).position)  # no voltage yet: as asked
+        np.testing.assert_allclose(ideal, leg_lengths(platform, POSE[:3], rotation), atol=1e-13)
+        sim.voltages.publish(leg_array_message(solution.voltages))
+        assert rig.spin_until(lambda: _feedback_at(sim, 0.5) is not None)  # re-settled with it, stamped now
+        assert np.all(np.array(_feedback_at(sim, 0.5).position) < ideal - 1e-9)
+        assert sim.node.balance == 0
+
+
+def test_without_hysteresis_the_voltage_changes_nothing(platform) -> None:
+    rotation = Rotation.from_euler("xyz", POSE[3:]).as_matrix()
+    solution = solve_inverse(platform, POSE[:3], rotation)
+    with harness() as rig:
+        sim = SimRig(rig)
+        sim.advance(0.5)
+        sim.voltages.publish(leg_array_message(solution.voltages * 0.5))  # not the command's: no matter
+        assert rig.spin_until(lambda: sim.node.voltages == 1)
+        feedback = sim.settle(solution.commanded_lengths, 100.0)
+        np.testing.assert_allclose(feedback.position, leg_lengths(platform, POSE[:3], rotation), atol=1e-13)
+
+
+def test_stream_samples_carry_their_sampling_time_and_arrive_after_the_latency(platform) -> None:
+    latency, step = 0.0045, 1e-3
+    command = solve_inverse(platform, POSE[:3], Rotation.from_euler("xyz", POSE[3:]).as_matrix()).commanded_lengths
+    with harness() as rig:
+        sim = SimRig(rig, feedback_stream=True, feedback_rate=200.0, publish_rate=1000.0,
+                     plant__feedback_latency=latency, plant__step_rate=1.0 / step)
+        sim.advance(0.5)
+        sim.commands.publish(joint_state_message(stamp(100.0), command))
+        assert rig.spin_until(lambda: sim.node.commands == 1)
+        for tick in range(1, 41):
+            sim.advance(0.5 + tick * step)
+        stamps = [stamp_seconds(f.header.stamp) for f in sim.feedback]
+    assert 100.0 not in stamps and min(stamps) >= 0.5  # a sample carries its sampling time, not the command's
+    assert len(sim.delivered) >= 6
+    for sampled, published in sim.delivered:
+        assert latency - 1e-9 <= published - sampled < latency + step + 1e-9, (sampled, published)
+    sampled_times = np.array([sampled for sampled, _ in sim.delivered[1:]])
+    np.testing.assert_allclose(np.diff(sampled_times), 1.0 / 200.0, atol=1.5e-3)  # the stream's rate
+
+
+def test_a_lagging_leg_shows_63_percent_of_a_step_after_one_time_constant(platform) -> None:
+    tau = 0.01
+    rotation = Rotation.from_euler("xyz", POSE[3:]).as_matrix()
+    before = solve_inverse(platform, POSE[:3], rotation).commanded_lengths
+    after = solve_inverse(platform, POSE[:3] + [0.0, 0.0, 1e-6], rotation).commanded_lengths
+    with harness() as rig:
+        sim = SimRig(rig, feedback_stream=True, feedback_rate=1000.0, plant__actuator_time_constant=tau)
+        sim.advance(0.4)
+        sim.commands.publish(joint_state_message(stamp(10.0), before))
+        assert rig.spin_until(lambda: sim.node.commands == 1)
+        sim.advance(0.5)
+        sim.commands.publish(joint_state_message(stamp(11.0), after))
+        assert rig.spin_until(lambda: sim.node.commands == 2)
+        sim.advance(0.5 + tau)
+        assert rig.spin_until(lambda: _feedback_at(sim, 0.5 + tau) is not None)
+        start = np.array(_feedback_at(sim, 0.5).position)
+        later = np.array(_feedback_at(sim, 0.5 + tau).position)
+    full = leg_lengths(platform, POSE[:3] + [0.0, 0.0, 1e-6], rotation) - leg_lengths(platform, POSE[:3], rotation)
+    np.testing.assert_allclose(start, leg_lengths(platform, POSE[:3], rotation), atol=1e-13)  # not moved yet
+    np.testing.assert_allclose((later - start) / full, 1.0 - np.exp(-1.0), rtol=1e-4)
+
+
+def test_diagnostics_report_the_reached_pose_its_error_and_every_mismatch(platform) -> None:
+    rotation = Rotation.from_euler("xyz", POSE[3:]).as_matrix()
+    solution = solve_inverse(platform, POSE[:3], rotation)
+    with harness() as rig:
+        exact = SimRig(rig)
+        assert exact.node.node_status()[2]["plant"] == "the model (no mismatch)"
+        exact.advance(0.5)
+        exact.settle(solution.commanded_lengths, 100.0)
+        values = exact.node.node_status()[2]
+        assert float(values["reached - intended position error (nm)"]) < 1e-3
+    with harness() as rig:
+        sim = SimRig(rig, plant__stiffness_scale=[0.92, 1.05, 0.95, 1.08, 0.94, 1.03], plant__mass_offset=10.0,
+                     plant__com_offset=[0.004, 0.003, 0.0], noise_std=5e-10)
+        sim.advance(0.5)
+        sim.settle(solution.commanded_lengths, 100.0)
+        values = sim.node.node_status()[2]
+    assert {"mismatch: stiffness_scale", "mismatch: mass_offset (kg)", "mismatch: com_offset (m)",
+            "mismatch: noise_std (m)"} <= set(values)
+    reached = np.array([float(v) for v in values["reached pose [x y z roll pitch yaw]"].split()])
+    intended = np.array([float(v) for v in values["intended pose [x y z roll pitch yaw]"].split()])
+    np.testing.assert_allclose(intended, POSE, atol=1e-12)  # printed to 12 digits: pm
+    assert values["reached - intended position error (nm)"] == pytest.approx(np.linalg.norm(reached[:3] - POSE[:3]) * 1e9,
+                                                                           rel=1e-3)
+    assert 1.0 < values["reached - intended position error (nm)"] < 100.0
+
+
+def test_invalid_plant_parameters_are_refused_with_a_reason() -> None:
+    with harness() as rig:
+        node = rig.add(LoadSimulator(context=rig.context))
+        config = node.config
+        for name, value, reason in [
+            ("plant.actuator_time_constant", 1e-3, "feedback_stream"),
+            ("plant.feedback_latency", 1e-3, "feedback_stream"),
+            ("plant.stiffness_scale", [1.0] * 5, "plant.stiffness_scale"),
+            ("plant.stiffness_scale", [1.0, 1.0, 1.0, -1.0, 1.0, 1.0], "plant.stiffness_scale"),
+            ("plant.mass_offset", -60.0, "negative true payload"),
+            ("plant.hysteresis.fraction", 0.4, "plant.hysteresis.fraction"),
+        ]:
+            [result] = node.set_parameters([Parameter(name, value=value)])
+            assert not result.successful and reason in result.reason, (name, result.reason)
+        assert node.config is config
+        together = node.set_parameters_atomically([
+            Parameter("feedback_stream", value=True), Parameter("plant.actuator_time_constant", value=1e-3)])
+        assert together.successful and node.config.mismatch.actuator_time_constant == 1e-3
+        assert node.stream_timer is not None and node.step_timer is None
+
+
+def test_the_shipped_realistic_plant_loads_with_every_mismatch_on() -> None:
+    values = {**load_parameters_file(default_config_path(), "/**/load_simulator"),
+              **load_parameters_file(REALISTIC, "/**/load_simulator")}
+    plant_values = {name: value for name, value in values.items() if name.startswith(("plant.", "feedback", "noise"))}
+    with harness() as rig:
+        node = rig.add(LoadSimulator(context=rig.context, parameter_overrides=overrides(
+            **{name.replace(".", "__"): value for name, value in plant_values.items()})))
+        mismatch = node.config.mismatch
+        assert len(mismatch.active()) == 8 and node.config.stream
+        assert node.stream_timer is not None and node.step_timer is not None
+    assert all(0.9 <= scale <= 1.1 for scale in mismatch.stiffness_scale)
+    assert mismatch.mass_offset == 10.0 and np.linalg.norm(mismatch.com_offset) == pytest.approx(0.005)
+    assert mismatch.hysteresis.fraction == 0.12 and mismatch.actuator_time_constant == 1e-3
+    assert (mismatch.noise_std, mismatch.sensor_resolution, mismatch.feedback_latency) == (5e-10, 1e-10, 1e-3)

@@ -41,12 +41,12 @@ from typing import Any, Generic, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fsp_ros.core.errors import ConfigError
-from fsp_ros.core.forward import DEFAULT_TOLERANCE, residual_and_jacobian, solve_forward
+from fsp_ros.core.errors import ConfigError, PoseError
+from fsp_ros.core.forward import DEFAULT_TOLERANCE, solve_forward
 from fsp_ros.core.hysteresis import HysteresisShape, StackHysteresis
-from fsp_ros.core.kinematics import BoolArray, solve_inverse
+from fsp_ros.core.kinematics import BoolArray, axial_forces, gravity_wrench, statics_jacobian
 from fsp_ros.core.platform import Platform
-from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
+from fsp_ros.core.rotations import FloatArray, rpy_rate_matrix, rpy_to_matrix
 
 #: Newton steps on the elastic equilibrium before giving up.
 MAX_PLANT_ITERATIONS = 8
@@ -67,6 +67,7 @@ class PlantState:
     compression: FloatArray  # (N, 6) PZT compression δ at the reached pose, m
     forces: FloatArray  # (N, 6) axial leg forces there, compression positive, N
     residual: FloatArray  # (N,) max_i |ℓ_i(x) + δ_i(x) - L_i|, m
+    jacobian: FloatArray  # (N, 6, 6) pose Jacobian dℓ/dx where the residual was last evaluated
     converged: BoolArray  # (N,) residual within tolerance, legs inside the stroke
     reasons: tuple[str, ...]  # (N,) why a pose did not converge ("" where it did)
 
@@ -102,9 +103,8 @@ def reach(
         poses = np.array(np.broadcast_to(np.asarray(initial, dtype=np.float64), commanded.shape))
     previous = np.full(count, np.inf)
     for _ in range(MAX_PLANT_ITERATIONS + 1):
-        lengths, jacobian = residual_and_jacobian(platform, poses)
-        statics = solve_inverse(platform, poses[:, :3], rpy_to_matrix(poses[:, 3:]), disturbance=disturbance)
-        squeezed = statics.compression if stiffness is None else statics.forces / np.asarray(stiffness, dtype=np.float64)
+        lengths, jacobian, forces = _loaded_legs(platform, poses, disturbance)
+        squeezed = forces / (platform.stiffness if stiffness is None else np.asarray(stiffness, dtype=np.float64))
         error = lengths + squeezed - commanded
         residual = np.max(np.abs(error), axis=1)
         # beyond the tolerance, keep stepping while it still helps: the result is exact to round-off
@@ -113,7 +113,10 @@ def reach(
         if not np.any(active):
             break
         try:
-            poses[active] -= np.linalg.solve(jacobian[active], error[active][..., None])[..., 0]
+            if count == 1:  # one pose: numpy's 2-D solve costs less than its batched one
+                poses[0] -= np.linalg.solve(jacobian[0], error[0])
+            else:
+                poses[active] -= np.linalg.solve(jacobian[active], error[active][..., None])[..., 0]
         except np.linalg.LinAlgError:
             break
     inside = np.all((lengths >= platform.min_length) & (lengths <= platform.max_length), axis=1)
@@ -135,11 +138,39 @@ def reach(
         poses=poses,
         lengths=lengths,
         compression=squeezed,
-        forces=statics.forces,
+        forces=forces,
         residual=residual,
+        jacobian=jacobian,
         converged=converged,
         reasons=tuple(reasons),
     )
+
+
+def _loaded_legs(
+    platform: Platform, poses: FloatArray, disturbance: ArrayLike | None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Geometric lengths ``(N, 6)`` (m), pose Jacobian ``dℓ/dx`` ``(N, 6, 6)`` and axial forces ``(N, 6)``
+    (N, NaN where the legs cannot carry the load) at poses ``(N, 6)`` under gravity plus ``disturbance``.
+
+    One leg geometry serves both: the pose Jacobian is the statics Jacobian with its moment columns
+    turned from angular velocity to angle rates, ``[u_iᵀ, ((R b_i) × u_i)ᵀ E(rpy)]``.
+    """
+    rotations = rpy_to_matrix(poses[:, 3:])
+    statics, lengths, _ = statics_jacobian(platform, poses[:, :3], rotations)
+    wrench = gravity_wrench(platform, rotations)
+    if disturbance is not None:
+        extra = np.asarray(disturbance, dtype=np.float64)
+        if extra.shape[-1:] != (6,):
+            raise PoseError(f"disturbance must be (..., 6) [Fx, Fy, Fz, Mx, My, Mz], got {extra.shape}")
+        wrench = wrench + extra
+    try:
+        # one pose through the 2-D solve, which costs less than the batched one
+        forces = axial_forces(statics[0], wrench[0])[None] if len(poses) == 1 else axial_forces(statics, wrench)
+    except np.linalg.LinAlgError:
+        forces = np.full(lengths.shape, np.nan)
+    jacobian = statics.copy()
+    jacobian[..., 3:] = np.matmul(statics[..., 3:], rpy_rate_matrix(poses[:, 3:]))
+    return lengths, jacobian, forces
 
 
 def feedback_lengths(
@@ -265,6 +296,8 @@ class Plant:
             mass=model.mass + mismatch.mass_offset, com=model.com + np.asarray(mismatch.com_offset)
         )
         self.stiffness = model.stiffness * np.asarray(mismatch.stiffness_scale)  # (6,) N/m
+        # the model's own k where the scale is 1, so that the default plant is the model to the last bit
+        self._stiffness = None if mismatch.stiffness_scale == (1.0,) * 6 else self.stiffness
         self.stack = StackHysteresis(mismatch.hysteresis, model.stroke_per_volt, model.min_voltage, model.max_voltage)
         self.time: float | None = None  # s, the instant the state below belongs to
         self.command_lengths: FloatArray | None = None  # (6,) L of the command in force, m
@@ -275,6 +308,7 @@ class Plant:
         self._voltage = np.zeros(6)  # V, the lagging drive voltage
         self._extension = np.zeros(6)  # m, the stack's free extension at that voltage
         self.reached: PlantState | None = None  # the last equilibrium that converged
+        self._reached_free = np.zeros(6)  # m, the free lengths it was found for
 
     def command(self, lengths: ArrayLike, voltages: ArrayLike | None, time: float) -> None:
         """A new command at ``time`` (s): lengths ``L`` ``(6,)`` (m), drive voltages ``(6,)`` (V) or None."""
@@ -298,6 +332,13 @@ class Plant:
             self._voltage_target = self.command_voltages
         if first or self.mismatch.actuator_time_constant == 0.0:
             self._settle_actuators(0.0)
+
+    def take_over(self, previous: Plant, time: float) -> None:
+        """Start where ``previous`` left off: its last equilibrium, and its command acting fully at ``time`` (s)."""
+        self.reached = previous.reached
+        self._reached_free = previous._reached_free
+        if previous.command_lengths is not None:
+            self.command(previous.command_lengths, previous.command_voltages, time)
 
     def advance(self, time: float) -> None:
         """Let the legs follow their command up to ``time`` (s); an earlier time changes nothing."""
@@ -328,14 +369,18 @@ class Plant:
 
     def settle(self, disturbance: ArrayLike) -> PlantState:
         """The equilibrium now under the true payload plus ``disturbance`` ``(6,)`` (N, N·m, fsp_base)."""
-        initial = None if self.reached is None else self.reached.poses[0]
-        ideal_stiffness = self.mismatch.stiffness_scale == PlantMismatch().stiffness_scale
-        state = reach(
-            self.true_platform, self.free_lengths(), disturbance, initial=initial,
-            stiffness=None if ideal_stiffness else self.stiffness,
-        )
+        free = self.free_lengths()
+        initial = None
+        if self.reached is not None:  # a linear step from the last equilibrium: one Newton step fewer
+            moved = free - self._reached_free
+            try:
+                initial = self.reached.poses[0] + np.linalg.solve(self.reached.jacobian[0], moved)
+            except np.linalg.LinAlgError:
+                initial = self.reached.poses[0]
+        state = reach(self.true_platform, free, disturbance, initial=initial, stiffness=self._stiffness)
         if state.converged[0]:
             self.reached = state
+            self._reached_free = free
         return state
 
     def measure(self, state: PlantState, rng: np.random.Generator) -> FloatArray:

@@ -2,15 +2,33 @@
 
 Publishes ``load_wrench`` (geometry_msgs/WrenchStamped, best effort) at ``publish_rate``: the
 disturbance of the configured load profile on top of gravity, in fsp_base axes about the platform
-origin. For every command on ``leg_lengths`` (sensor_msgs/JointState, ``position`` = commanded
-lengths) it finds the pose the platform settles at under the true load (commanded length minus
-the PZT compression there) and publishes ``leg_length_feedback`` (JointState, best effort):
-``position`` = the geometric leg lengths reached plus optional sensor noise (m), ``effort`` = the
-true axial forces (N), stamp copied from the command. Commands that queued up while it was busy
-are superseded by the newest: the platform goes straight there. When the load changes while the
-command holds, the feedback is published again (stamped with the current time) on a tick, at most
-at ``feedback_rate``.
-The profile clock restarts whenever a profile parameter changes.
+origin. Subscribes ``leg_lengths`` (sensor_msgs/JointState, ``position`` = commanded lengths) and
+``pzt_voltage`` (std_msgs/Float64MultiArray, the stacks' drive voltages, V), and publishes
+``leg_length_feedback`` (JointState, best effort): ``position`` = the geometric leg lengths reached
+as the sensor reads them (m), ``effort`` = the true axial forces (N).
+
+The plant (:class:`fsp_ros.core.plant.Plant`) differs from the controller's model as the ``plant.``
+parameters say (all default off: the plant of the paper). With hysteresis a command is the pair of
+a ``leg_lengths`` message and the ``pzt_voltage`` message published with it (ik_node publishes one
+of each per command, in either order of arrival): it acts once both are in, or with the latest
+voltage when its own has not come within ``VOLTAGE_WAIT``. Without hysteresis the voltage makes no
+difference to the lengths and each command acts at once; before any voltage arrives the stack
+delivers exactly the share of ``L`` asked of it.
+
+Feedback timing:
+
+- ``feedback_stream: false`` (default): every new command is answered at once, stamped with the
+  command's stamp; when the load changes while the command holds, the lengths are published again
+  (stamped with the current time) on a ``load_wrench`` tick, at most at ``feedback_rate``.
+- ``feedback_stream: true``: the sensor samples at ``feedback_rate`` whether or not anything
+  changes, as a real one does; a new command shows in the next sample. Every sample is stamped with
+  the instant it was taken (look up the command in force then by it) and delivered
+  ``plant.feedback_latency`` later, to within one step of ``plant.step_rate``. An actuator lag or a
+  latency needs the stream: there is no reading at the instant of a command then.
+
+Commands that queued up while the node was busy are superseded by the newest. The profile clock
+restarts whenever a profile parameter changes; a change of a ``plant.`` or platform parameter
+starts a new plant with its legs at the command in force.
 """
 
 from __future__ import annotations
@@ -24,17 +42,31 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.hysteresis import MAX_THRESHOLD_SPAN, HysteresisShape
 from fsp_ros.core.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile
 from fsp_ros.core.monitor import Level
-from fsp_ros.core.plant import PlantState, feedback_lengths, reach
+from fsp_ros.core.plant import PLANT_PREFIX as PLANT
+from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState, pose_error
 from fsp_ros.core.platform import Platform
-from fsp_ros.core.rotations import rpy_to_matrix
+from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
 from fsp_ros.nodes.base import FspNode, run
-from fsp_ros.nodes.messages import Rejected, joint_state_message, parse_joint_state, wrench_message
+from fsp_ros.nodes.messages import (
+    Rejected,
+    joint_state_message,
+    parse_joint_state,
+    parse_leg_array,
+    wrench_message,
+)
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
+#: Longest wait of a command for its pzt_voltage before it acts with the latest voltage (s).
+VOLTAGE_WAIT = 0.02
+
 _DEFAULT_PROFILE = LoadProfile()
+_DEFAULT_SHAPE = HysteresisShape()
 _PROFILE_DESCRIPTIONS = {
     "kind": "load profile: nominal (gravity only), step, sine, shock or mass_change",
     "direction": "axis of the disturbance force in fsp_base [x, y, z] (normalised; -z adds to gravity)",
@@ -64,15 +96,67 @@ SPECS = (
     ParameterSpec("publish_rate", 100.0, "rate of load_wrench (Hz)", bounds=(0.1, 10000.0)),
     ParameterSpec(
         "feedback_rate", 100.0,
-        "highest rate at which the reached lengths are published again while a command holds and "
-        "the load changes (Hz); every new command is answered at once",
+        "rate of the sensor stream with feedback_stream true; otherwise the highest rate at which the "
+        "reached lengths are published again while a command holds and the load changes (Hz)",
         bounds=(0.1, 10000.0),
+    ),
+    ParameterSpec(
+        "feedback_stream", False,
+        "true: leg_length_feedback is a sensor stream at feedback_rate, each sample stamped with its "
+        "sampling time; false: each command answered at once with its own stamp",
     ),
     ParameterSpec(
         "noise_std", 0.0, "standard deviation of the Gaussian leg-length sensor noise (m)",
         bounds=(0.0, 1e-3),
     ),
-    ParameterSpec("noise_seed", 0, "seed of the sensor noise", bounds=(0, 2**31 - 1)),
+    ParameterSpec("noise_seed", 0, "seed of the sensor noise, the plant's only random draw", bounds=(0, 2**31 - 1)),
+    ParameterSpec(
+        PLANT + "stiffness_scale", [1.0] * 6,
+        "each leg's true PZT stack stiffness over the model's k = E A / t, 6 values > 0 (dimensionless)",
+    ),
+    ParameterSpec(
+        PLANT + "mass_offset", 0.0, "true payload mass minus load.mass (kg)", bounds=(-1.0e4, 1.0e4),
+    ),
+    ParameterSpec(
+        PLANT + "com_offset", [0.0, 0.0, 0.0],
+        "true centre of mass minus load.com, in fsp_platform [x, y, z] (m)",
+    ),
+    ParameterSpec(
+        PLANT + "hysteresis.fraction", _DEFAULT_SHAPE.fraction,
+        "widest gap of the stacks' extension-voltage loop as a fraction of the free stroke "
+        "n d33 (V_max - V_min); 0 for none (open-loop PZT stacks: 0.1-0.15)",
+        bounds=(0.0, 0.5),
+    ),
+    ParameterSpec(
+        PLANT + "hysteresis.operators", _DEFAULT_SHAPE.operators,
+        "number of play operators of the Prandtl-Ishlinskii hysteresis (more: a smoother loop)",
+        bounds=(1, 1000),
+    ),
+    ParameterSpec(
+        PLANT + "hysteresis.threshold_span", _DEFAULT_SHAPE.threshold_span,
+        "largest play threshold as a fraction of V_max - V_min: the voltage after a reversal over "
+        "which the branch turns (dimensionless)",
+        bounds=(1e-3, MAX_THRESHOLD_SPAN),
+    ),
+    ParameterSpec(
+        PLANT + "actuator_time_constant", 0.0,
+        "time constant of each leg's first-order lag to its command (s); 0 for none; needs feedback_stream",
+        bounds=(0.0, 10.0),
+    ),
+    ParameterSpec(
+        PLANT + "feedback_latency", 0.0,
+        "delay from a sensor sample to its leg_length_feedback message (s); needs feedback_stream",
+        bounds=(0.0, 1.0),
+    ),
+    ParameterSpec(
+        PLANT + "sensor_resolution", 0.0,
+        "quantum the sensor rounds each length to (m); 0 for none", bounds=(0.0, 1e-3),
+    ),
+    ParameterSpec(
+        PLANT + "step_rate", 1000.0,
+        "rate of the simulator's step that delivers delayed samples (Hz); runs only with a latency",
+        bounds=(1.0, 100000.0),
+    ),
     *(
         ParameterSpec(
             PARAMETER_PREFIX + item.name, _profile_default(item.name), _PROFILE_DESCRIPTIONS[item.name],
@@ -88,13 +172,24 @@ SPECS = (
 class SimulatorConfig:
     """Validated settings of the node."""
 
-    platform: Platform
+    platform: Platform  # the controller's model, as configured
+    mismatch: PlantMismatch  # how the plant differs from it
     profile: LoadProfile
     frame_id: str
     publish_rate: float  # Hz
     feedback_rate: float  # Hz
-    noise_std: float  # m
+    stream: bool
+    step_rate: float  # Hz
     noise_seed: int
+
+
+@dataclass
+class WaitingCommand:
+    """A command that waits for its pzt_voltage."""
+
+    lengths: FloatArray  # (6,) m
+    stamp: Time
+    since: float  # node clock, s
 
 
 class LoadSimulator(FspNode[SimulatorConfig]):
@@ -104,12 +199,18 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         super().__init__("load_simulator", SPECS, **kwargs)
         self.profile_origin = self.seconds_now()
         self.rng = np.random.default_rng(self.config.noise_seed)
-        self.command: np.ndarray | None = None
-        self.reached: PlantState | None = None
+        self.plant = Plant(self.config.platform, self.config.mismatch)
+        self.delay: DelayLine[tuple[Time, FloatArray, FloatArray]] = DelayLine(self.config.mismatch.feedback_latency)
+        self.voltage: FloatArray | None = None  # (6,) latest pzt_voltage, V
+        self.balance = 0  # voltages minus commands since the first voltage (pairing with hysteresis)
+        self.waiting: WaitingCommand | None = None
+        self.sampled_command = False  # the stream has sampled the command in force
         self.reached_wrench: np.ndarray | None = None
-        self.resettled_at = -np.inf  # node clock of the last feedback published by the timer, s
+        self.resettled_at = -np.inf  # node clock of the last feedback published by the tick, s
         self.commands = 0
         self.superseded = 0
+        self.voltages = 0
+        self.unpaired = 0
         self.feedbacks = 0
         self.wrench_publisher = self.create_publisher(WrenchStamped, "load_wrench", qos_profile_sensor_data)
         self.feedback_publisher = self.create_publisher(
@@ -118,18 +219,37 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.command_subscription = self.create_subscription(
             JointState, "leg_lengths", self.on_command, QoSProfile(depth=10)
         )
+        self.voltage_subscription = self.create_subscription(
+            Float64MultiArray, "pzt_voltage", self.on_voltage, QoSProfile(depth=10)
+        )
         self.timer: Timer = self.create_timer(1.0 / self.config.publish_rate, self.on_tick)
+        self.stream_timer: Timer | None = None
+        self.step_timer: Timer | None = None
+        self.arrange_timers(None)
 
     def build_config(self, values: dict[str, Any]) -> SimulatorConfig:
         platform = Platform.from_parameters(values)
         profile_values = {**values, PARAMETER_PREFIX + "gravity": platform.gravity}
+        mismatch = PlantMismatch.from_parameters(values)
+        if platform.mass + mismatch.mass_offset < 0.0:
+            raise ConfigError(
+                f"{PLANT}mass_offset {mismatch.mass_offset:g} kg leaves a negative true payload "
+                f"(load.mass is {platform.mass:g} kg)"
+            )
+        if mismatch.dynamic and not values["feedback_stream"]:
+            raise ConfigError(
+                f"{PLANT}actuator_time_constant and {PLANT}feedback_latency need feedback_stream: true "
+                "(a lagging leg or a late sensor has no reading at the instant of a command)"
+            )
         return SimulatorConfig(
             platform=platform,
+            mismatch=mismatch,
             profile=LoadProfile.from_parameters(profile_values),
             frame_id=values["frame_id"],
             publish_rate=values["publish_rate"],
             feedback_rate=values["feedback_rate"],
-            noise_std=values["noise_std"],
+            stream=values["feedback_stream"],
+            step_rate=values[PLANT + "step_rate"],
             noise_seed=values["noise_seed"],
         )
 
@@ -141,10 +261,35 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.get_logger().info(f"load profile {config.profile.kind} (profile clock restarted)")
         if config.noise_seed != old.noise_seed:
             self.rng = np.random.default_rng(config.noise_seed)
+        if config.mismatch != old.mismatch or config.platform is not old.platform:
+            previous, self.plant = self.plant, Plant(config.platform, config.mismatch)
+            self.plant.take_over(previous, self.seconds_now())
+            self.delay.latency = config.mismatch.feedback_latency
         if config.publish_rate != old.publish_rate:
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / config.publish_rate, self.on_tick)
+        self.arrange_timers(old)
+
+    def arrange_timers(self, old: SimulatorConfig | None) -> None:
+        """The stream timer while streaming, the step timer while samples are delayed."""
+        config = self.config
+        if old is None or (config.stream, config.feedback_rate) != (old.stream, old.feedback_rate):
+            self.stream_timer = self._replace_timer(
+                self.stream_timer, config.feedback_rate if config.stream else None, self.on_sample
+            )
+        delayed = config.mismatch.feedback_latency > 0.0
+        if old is None or (delayed, config.step_rate) != (old.mismatch.feedback_latency > 0.0, old.step_rate):
+            self.step_timer = self._replace_timer(self.step_timer, config.step_rate if delayed else None, self.on_step)
+            if not delayed:  # nothing stays held once the latency is gone
+                for _, sample in self.delay.due(np.inf):
+                    self.publish_feedback(*sample)
+
+    def _replace_timer(self, timer: Timer | None, rate: float | None, callback: Any) -> Timer | None:
+        if timer is not None:
+            timer.cancel()
+            self.destroy_timer(timer)
+        return None if rate is None else self.create_timer(1.0 / rate, callback)
 
     def profile_time(self) -> float:
         """Seconds since the profile started (node clock)."""
@@ -152,22 +297,13 @@ class LoadSimulator(FspNode[SimulatorConfig]):
 
     def true_wrench(self) -> np.ndarray:
         """The disturbance now, turned with the platform's last reached orientation."""
-        rotation = None if self.reached is None else rpy_to_matrix(self.reached.poses[0, 3:])
+        reached = self.plant.reached
+        rotation = None if reached is None else rpy_to_matrix(reached.poses[0, 3:])
         return self.config.profile.wrench(self.profile_time(), rotation)
 
-    def on_tick(self) -> None:
-        wrench = self.true_wrench()
-        now = self.get_clock().now()
-        stamp = now.to_msg()
-        self.wrench_publisher.publish(wrench_message(stamp, self.config.frame_id, wrench))
-        seconds = now.nanoseconds * 1e-9
-        due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
-        if self.command is not None and due and not np.array_equal(wrench, self.reached_wrench):
-            self.resettled_at = seconds
-            self.settle(self.command, wrench, stamp)
-
+    # -- input ------------------------------------------------------------------------------------
     def on_command(self, message: JointState) -> None:
-        """Settle at the newest valid command of this one and those queued behind it.
+        """Take the newest valid command of this one and those queued behind it.
 
         The platform goes straight to the newest command: older ones still queued are checked and
         counted as superseded, not simulated.
@@ -179,42 +315,152 @@ class LoadSimulator(FspNode[SimulatorConfig]):
                 self.reject("leg_lengths", arrays)
                 continue
             self.commands += 1
+            self.balance -= 1
             if newest is not None:
                 self.superseded += 1
             newest = (item, arrays["position"])
         if newest is None:
             return
-        command_message, self.command = newest
-        self.settle(self.command, self.true_wrench(), command_message.header.stamp)
+        command_message, lengths = newest
+        if self.pairing() and self.balance < 0:
+            if self.waiting is not None:
+                self.superseded += 1
+            self.waiting = WaitingCommand(lengths, command_message.header.stamp, self.seconds_now())
+            return
+        self.waiting = None
+        self.act(lengths, command_message.header.stamp)
 
-    def settle(self, command: np.ndarray, wrench: np.ndarray, stamp: Time) -> None:
-        """Find the reached pose under ``wrench`` and publish the leg-length feedback."""
-        last = self.reached
-        state = reach(self.config.platform, command, wrench, initial=None if last is None else last.poses[0])
+    def on_voltage(self, message: Float64MultiArray) -> None:
+        """Take the newest valid drive voltages; a command waiting for them acts once they are all in."""
+        newest: np.ndarray | None = None
+        for item in [message, *self.take_waiting(self.voltage_subscription)]:
+            voltages = parse_leg_array(item, "pzt_voltage")
+            if isinstance(voltages, Rejected):
+                self.reject("pzt_voltage", voltages)
+                continue
+            self.voltages += 1
+            if self.voltage is None:  # pairing starts here: the first voltage is the command in force's, if any
+                in_force = self.plant.command_lengths
+                self.balance = 1 if in_force is None else 0
+                newest = self.voltage = voltages
+                if in_force is not None and self.config.mismatch.hysteresis.enabled:
+                    self.act(in_force, self.get_clock().now().to_msg())
+                continue
+            self.balance += 1
+            newest = self.voltage = voltages
+        if newest is None:
+            return
+        if self.waiting is not None and self.balance >= 0:
+            waiting, self.waiting = self.waiting, None
+            self.act(waiting.lengths, waiting.stamp)
+
+    def pairing(self) -> bool:
+        """True when a command has to wait for its voltage: only hysteresis makes the voltage matter."""
+        return self.voltage is not None and self.config.mismatch.hysteresis.enabled
+
+    def act(self, lengths: FloatArray, stamp: Time) -> None:
+        """The command ``lengths`` (m) acts on the plant now; answered at once unless the sensor streams."""
+        self.plant.command(lengths, self.voltage, self.seconds_now())
+        self.sampled_command = False
+        if self.config.stream:
+            return  # the stream's next sample shows it
+        state = self.settle(self.true_wrench())
+        if state is not None:
+            self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
+
+    def settle(self, wrench: np.ndarray) -> PlantState | None:
+        """The equilibrium under ``wrench`` now; None (the command counted as unreachable) if there is none."""
+        state = self.plant.settle(wrench)
         self.reached_wrench = wrench
         if not state.converged[0]:
             self.reject("leg_lengths", Rejected("unreachable", f"command not reachable: {state.reasons[0]}"))
-            return
-        self.reached = state
-        measured = feedback_lengths(state, self.config.noise_std, self.rng)[0]
-        self.feedback_publisher.publish(joint_state_message(stamp, measured, state.forces[0]))
+            return None
+        return state
+
+    # -- output -----------------------------------------------------------------------------------
+    def publish_feedback(self, stamp: Time, measured: FloatArray, forces: FloatArray) -> None:
+        self.feedback_publisher.publish(joint_state_message(stamp, measured, forces))
         self.feedbacks += 1
 
+    def on_tick(self) -> None:
+        """Publish the load; re-settle a held command when it changed (no stream); a late voltage."""
+        wrench = self.true_wrench()
+        now = self.get_clock().now()
+        stamp = now.to_msg()
+        self.wrench_publisher.publish(wrench_message(stamp, self.config.frame_id, wrench))
+        seconds = now.nanoseconds * 1e-9
+        if self.waiting is not None and seconds - self.waiting.since >= VOLTAGE_WAIT:
+            waiting, self.waiting = self.waiting, None
+            self.unpaired += 1
+            self.balance = 0
+            self.act(waiting.lengths, waiting.stamp)
+        if self.config.stream or self.plant.command_lengths is None:
+            return
+        due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
+        if due and (self.reached_wrench is None or not np.array_equal(wrench, self.reached_wrench)):
+            self.resettled_at = seconds
+            state = self.settle(wrench)
+            if state is not None:
+                self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
+
+    def on_sample(self) -> None:
+        """One sample of the sensor stream: the legs now under the load now, stamped now, sent after the latency."""
+        if self.plant.command_lengths is None:
+            return
+        now = self.get_clock().now()
+        seconds = now.nanoseconds * 1e-9
+        self.plant.advance(seconds)
+        state = self.plant.settle(self.true_wrench())
+        if not state.converged[0]:
+            if not self.sampled_command:  # counted once per command, not once per sample
+                self.reject("leg_lengths", Rejected("unreachable", f"command not reachable: {state.reasons[0]}"))
+            self.sampled_command = True
+            return
+        self.sampled_command = True
+        sample = (now.to_msg(), self.plant.measure(state, self.rng), state.forces[0])
+        if self.config.mismatch.feedback_latency > 0.0:
+            self.delay.push(seconds, sample)
+        else:
+            self.publish_feedback(*sample)
+
+    def on_step(self) -> None:
+        """Deliver the delayed samples whose time has come."""
+        for _, sample in self.delay.due(self.seconds_now()):
+            self.publish_feedback(*sample)
+
+    # -- diagnostics ------------------------------------------------------------------------------
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         wrench = self.true_wrench()
+        config = self.config
+        mismatches = config.mismatch.active()
         values: dict[str, Any] = {
-            "profile": self.config.profile.kind,
+            "profile": config.profile.kind,
             "profile time (s)": self.profile_time(),
             "disturbance [Fx Fy Fz Mx My Mz]": " ".join(f"{v:.6g}" for v in wrench),
             "commands received": self.commands,
             "commands superseded (a newer one was queued)": self.superseded,
+            "pzt_voltage received": self.voltages,
+            "commands acting without their own voltage (it was late)": self.unpaired,
             "feedback published": self.feedbacks,
-            "noise std (m)": self.config.noise_std,
+            "feedback": (
+                f"stream at {config.feedback_rate:g} Hz, stamped with the sampling time" if config.stream
+                else "each command answered with its stamp"
+            ),
+            "noise std (m)": config.mismatch.noise_std,
+            "plant": "the model (no mismatch)" if not mismatches else f"{len(mismatches)} mismatch(es)",
         }
-        if self.reached is not None:
-            values["reached pose [x y z roll pitch yaw]"] = " ".join(f"{v:.9g}" for v in self.reached.poses[0])
-            values["max compression (nm)"] = float(np.max(self.reached.compression)) * 1e9
-        return Level.OK, f"profile {self.config.profile.kind}", values
+        values.update({f"mismatch: {name}": text for name, text in mismatches.items()})
+        reached = self.plant.reached
+        if reached is not None:
+            values["reached pose [x y z roll pitch yaw]"] = " ".join(f"{v:.12g}" for v in reached.poses[0])
+            values["max compression (nm)"] = float(np.max(reached.compression)) * 1e9
+            intended = self.plant.intended_pose(wrench)
+            if intended is not None:
+                position, angle = pose_error(reached.poses[0], intended)
+                values["intended pose [x y z roll pitch yaw]"] = " ".join(f"{v:.12g}" for v in intended)
+                values["reached - intended position error (nm)"] = position * 1e9
+                values["reached - intended orientation error (nrad)"] = angle * 1e9
+        return Level.OK, f"profile {config.profile.kind}", values
 
 
 def main(args: list[str] | None = None) -> int:
