@@ -8,11 +8,11 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
+from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from ros_harness import harness, overrides, sim_time, stamp
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 

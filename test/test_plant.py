@@ -113,3 +113,36 @@ def test_a_good_compression_guess_gives_the_same_state(platform) -> None:
     # both satisfy ℓ + δ = L to ~1e-14 m; the pose Jacobian (κ ~ 30) spreads that a little
     np.testing.assert_allclose(warm.poses, cold.poses, atol=5e-13, rtol=0)
     np.testing.assert_allclose(warm.lengths + warm.compression, command, atol=1e-13, rtol=0)
+
+
+def test_the_equilibrium_iteration_uses_the_forward_pose_jacobian_and_the_statics_forces(platform) -> None:
+    """The Jacobian reach steps with is forward's dℓ/dx (and finite differences); its forces those of Jᵀf = -w."""
+    from fsp_ros.core.forward import pose_jacobian
+    from fsp_ros.core.plant import _loaded_legs
+
+    disturbance = LoadProfile(kind="sine").wrench(0.3)
+    lengths, jacobian, forces = _loaded_legs(platform, POSES, disturbance)
+    np.testing.assert_allclose(jacobian, pose_jacobian(platform, POSES), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(lengths, leg_lengths(platform, POSES[:, :3], rpy_to_matrix(POSES[:, 3:])), atol=1e-15)
+    statics = solve_inverse(platform, POSES[:, :3], rpy_to_matrix(POSES[:, 3:]), disturbance)
+    np.testing.assert_allclose(forces, statics.forces, rtol=1e-12)
+    step = 1e-7
+    for axis in range(6):
+        shifted = POSES.copy()
+        shifted[:, axis] += step
+        backward = POSES.copy()
+        backward[:, axis] -= step
+        difference = (leg_lengths(platform, shifted[:, :3], rpy_to_matrix(shifted[:, 3:]))
+                      - leg_lengths(platform, backward[:, :3], rpy_to_matrix(backward[:, 3:]))) / (2 * step)
+        np.testing.assert_allclose(jacobian[:, :, axis], difference, rtol=0, atol=1e-7)
+    single = _loaded_legs(platform, POSES[:1], disturbance)  # the one-pose path agrees with the batch
+    np.testing.assert_allclose(single[2], forces[:1], rtol=1e-12)
+
+
+def test_per_leg_stiffness_compresses_each_leg_by_its_own_k(platform) -> None:
+    scale = np.array([0.9, 1.1, 1.0, 0.95, 1.05, 1.2])
+    command = leg_lengths(platform, POSES[1, :3], rpy_to_matrix(POSES[1, 3:]))
+    state = reach(platform, command, stiffness=platform.stiffness * scale)
+    assert state.converged[0]
+    np.testing.assert_allclose(state.compression[0], state.forces[0] / (platform.stiffness * scale), rtol=1e-15)
+    np.testing.assert_allclose(state.lengths[0] + state.compression[0], command, rtol=0, atol=1e-13)

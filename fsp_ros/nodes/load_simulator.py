@@ -261,7 +261,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.get_logger().info(f"load profile {config.profile.kind} (profile clock restarted)")
         if config.noise_seed != old.noise_seed:
             self.rng = np.random.default_rng(config.noise_seed)
-        if config.mismatch != old.mismatch or config.platform is not old.platform:
+        if config.mismatch != old.mismatch or config.platform.to_parameters() != old.platform.to_parameters():
             previous, self.plant = self.plant, Plant(config.platform, config.mismatch)
             self.plant.take_over(previous, self.seconds_now())
             self.delay.latency = config.mismatch.feedback_latency

@@ -7,7 +7,8 @@ as a process of its own for the 1 kHz stream, and ik_node's latency as a process
 loop. For the stream, ik_node's own counters (from its /diagnostics status) tell drops at the
 node from drops on the way back to the probe; a sweep raises the rate until ik_node drops a
 target (the highest sustained rate; the sender thread's lag tells when Python cannot send faster).
-load_simulator's 1 kHz row compares the load_wrench rate the probe sees with the rate asked for.
+load_simulator's 1 kHz row compares the load_wrench rate the probe sees with the rate asked for; its
+realistic-plant row sends 1 kHz commands with their voltages and counts what the node took in.
 The processes are the installed executables (``make build``) with the shipped
 parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
 (trained first if absent; a small one in quick mode).
@@ -36,6 +37,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import load_parameters_file, load_platform
@@ -44,9 +46,9 @@ from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.nodes.base import run as run_node
 from fsp_ros.nodes.ik_node import IkNode
-from fsp_ros.nodes.messages import joint_state_message, pose_message, stamp_seconds
+from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message, stamp_seconds
 from fsp_ros.nodes.parameters import shipped_parameters_file
-from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
+from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment, parameters_file
 
 TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz streams, closed loop across processes"
 
@@ -205,17 +207,23 @@ def _stream(probe: Probe, seconds: float, rate: float = STREAM_RATE) -> tuple[in
 
 def _ik_counters(probe: Probe) -> dict[str, str]:
     """The latest /ik_node status values (targets received, commands published, rejections)."""
+    latest = _node_counters(probe, "/ik_node")
+    probe.spin_until(lambda: bool(latest), 5.0)
+    latest.clear()
+    probe.spin_until(lambda: bool(latest), 5.0)  # one published after the stream ended
+    return latest
+
+
+def _node_counters(probe: Probe, name: str) -> dict[str, str]:
+    """A dict the probe keeps filled with the values of node ``name``'s latest /diagnostics status."""
     latest: dict[str, str] = {}
 
     def on_diagnostics(array: DiagnosticArray) -> None:
         for status in array.status:
-            if status.name == "/ik_node":
+            if status.name == name:
                 latest.update({item.key: item.value for item in status.values})
 
     probe.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
-    probe.spin_until(lambda: bool(latest), 5.0)
-    latest.clear()
-    probe.spin_until(lambda: bool(latest), 5.0)  # one published after the stream ended
     return latest
 
 
@@ -316,6 +324,74 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
     }]
 
 
+def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
+    """load_simulator with config/realistic_plant.yaml under 1 kHz commands, each with its pzt_voltage.
+
+    The commands follow a 5 um circle (every one differs); the sensor streams at 1 kHz with a 1 ms
+    latency. The node's counters say whether it took every command in with its own voltage.
+    """
+    realistic = parameters_file(prefix).with_name("realistic_plant.yaml")
+    platform = load_platform(shipped_parameters_file())
+    count = int(seconds * STREAM_RATE)
+    phase = 2.0 * np.pi * np.arange(count) / STREAM_RATE
+    positions = np.tile(TARGET[:3], (count, 1))
+    positions[:, 0] += 5e-6 * np.cos(phase)
+    positions[:, 1] += 5e-6 * np.sin(phase)
+    solution = solve_inverse(platform, positions, rpy_to_matrix(np.tile(TARGET[3:], (count, 1))))
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
+        nodes.start("load_simulator", ["--params-file", str(realistic)])
+        with probe_context(domain) as context:
+            probe = Probe(context, JointState, "leg_length_feedback", qos_profile_sensor_data)
+            commands = probe.node.create_publisher(JointState, "leg_lengths", ANSWER_DEPTH)
+            voltages = probe.node.create_publisher(Float64MultiArray, "pzt_voltage", ANSWER_DEPTH)
+            counters = _node_counters(probe, "/load_simulator")
+            assert probe.spin_until(
+                lambda: commands.get_subscription_count() > 0 and voltages.get_subscription_count() > 0, 60.0
+            ), "load_simulator did not subscribe"
+            lag = [0.0]
+
+            def sender() -> None:
+                start = time.perf_counter()
+                for index in range(count):
+                    delay = start + index / STREAM_RATE - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                    else:
+                        lag[0] = max(lag[0], -delay)
+                    stamp = probe.node.get_clock().now().to_msg()
+                    commands.publish(joint_state_message(stamp, solution.commanded_lengths[index]))
+                    voltages.publish(leg_array_message(solution.voltages[index]))
+
+            for _ in range(100):  # the stream runs once a command holds; the first may be lost in discovery
+                commands.publish(joint_state_message(probe.node.get_clock().now().to_msg(), solution.commanded_lengths[0]))
+                voltages.publish(leg_array_message(solution.voltages[0]))
+                if probe.spin_until(lambda: len(probe.arrivals) > 10, 0.5):
+                    break
+            thread = threading.Thread(target=sender)
+            probe.arrivals.clear()
+            begin = time.monotonic()
+            thread.start()
+            while thread.is_alive():
+                probe.executor.spin_once(timeout_sec=0.001)
+            elapsed = time.monotonic() - begin
+            samples = len(probe.arrivals)
+            counters.clear()
+            probe.spin_until(lambda: bool(counters), 5.0)
+            counters.clear()
+            probe.spin_until(lambda: bool(counters), 5.0)  # one published after the commands ended
+            probe.close()
+    received = int(counters["commands received"])
+    return [{
+        "case": "load_simulator process, config/realistic_plant.yaml, 1 kHz commands + pzt_voltage",
+        "sent": count,
+        "received": received,
+        "drops": count - received,
+        "sender max lag (ms)": lag[0] * 1e3,
+        "feedback stream (Hz)": samples / elapsed,
+        "commands without their own voltage": int(counters["commands acting without their own voltage (it was late)"]),
+    }]
+
+
 def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path) -> list[dict[str, object]]:
     """ik_node alone as a process, then the full loop of processes, target -> estimated_pose."""
     rows = []
@@ -366,5 +442,6 @@ def run(quick: bool) -> list[dict[str, object]]:
         rows += stream_rows(prefix, 2.0 if quick else 10.0, directory / "logs")
         rows += rate_sweep_rows(prefix, 1.0 if quick else 3.0, directory / "logs")
         rows += simulator_rows(prefix, 2.0 if quick else 5.0, directory / "logs")
+        rows += realistic_plant_rows(prefix, 2.0 if quick else 5.0, directory / "logs")
         rows += process_rows(prefix, count // 2, model, directory / "logs")
     return rows
