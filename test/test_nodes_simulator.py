@@ -235,6 +235,13 @@ def test_without_hysteresis_the_voltage_changes_nothing(platform) -> None:
         assert rig.spin_until(lambda: sim.node.voltages == 1)
         feedback = sim.settle(solution.commanded_lengths, 100.0)
         np.testing.assert_allclose(feedback.position, leg_lengths(platform, POSE[:3], rotation), atol=1e-13)
+        # a voltage after its command (ik_node's order) tells the command's coarse share: the intended pose
+        sim.settle(solution.commanded_lengths, 101.0)
+        sim.voltages.publish(leg_array_message(solution.voltages))
+        assert rig.spin_until(lambda: sim.node.voltages == 2)
+        values = sim.node.node_status()[2]
+        assert values["reached - intended position error (nm)"] < 1e-3
+        np.testing.assert_array_equal(sim.node.plant.command_voltages, solution.voltages)
 
 
 def test_stream_samples_carry_their_sampling_time_and_arrive_after_the_latency(platform) -> None:

@@ -333,6 +333,15 @@ class Plant:
         if first or self.mismatch.actuator_time_constant == 0.0:
             self._settle_actuators(0.0)
 
+    def note_voltages(self, voltages: ArrayLike) -> None:
+        """The drive voltages ``(6,)`` (V) of the command in force, arrived after it acted.
+
+        Without hysteresis the stacks' extension does not depend on them, so the legs do not move;
+        they only tell the command's coarse share, and so its intended pose.
+        """
+        if self.command_lengths is not None and not self.mismatch.hysteresis.enabled:
+            self.command_voltages = np.asarray(voltages, dtype=np.float64).copy()
+
     def take_over(self, previous: Plant, time: float) -> None:
         """Start where ``previous`` left off: its last equilibrium, and its command acting fully at ``time`` (s)."""
         self.reached = previous.reached

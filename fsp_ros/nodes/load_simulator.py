@@ -350,6 +350,8 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             newest = self.voltage = voltages
         if newest is None:
             return
+        if not self.pairing() and self.balance <= 0:  # the voltage of the command in force
+            self.plant.note_voltages(newest)
         if self.waiting is not None and self.balance >= 0:
             waiting, self.waiting = self.waiting, None
             self.act(waiting.lengths, waiting.stamp)

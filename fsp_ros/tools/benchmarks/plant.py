@@ -3,7 +3,8 @@
 One step is what load_simulator does per command: :meth:`Plant.command` (with its voltage),
 :meth:`Plant.settle` under the load, :meth:`Plant.measure`. The commands follow a 1 kHz circle of
 a few micrometres about a pose, compensated by the model (ik_node's commands with the
-correction off). The peer is today's path, :func:`reach` warm-started plus the noise-free reading.
+correction off). The peer is the path before the Plant: :func:`reach` warm-started from the pose
+the previous command reached, plus the noise-free reading.
 "reached - setpoint" is the largest distance of the reached platform origin from the commanded
 pose over the run, the error model-only compensation leaves (lag transients included).
 """
@@ -101,6 +102,6 @@ def run(quick: bool) -> list[dict[str, object]]:
         index = next(step) % count
         feedback_lengths(reach(platform, lengths[index], np.zeros(6), initial=poses[index - 1]))
 
-    rows.append(_row("peer: reach() + reading (the plant before the mismatch)", 0, median_seconds(peer_step, repeats, count),
-                     worst))
+    rows.append(_row("peer: reach() from the last pose + reading (no Plant, no predictor)", 0,
+                     median_seconds(peer_step, repeats, count), worst))
     return rows
