@@ -187,7 +187,6 @@ def feedback_lengths(
     return measured
 
 
-
 @dataclass(frozen=True)
 class PlantMismatch:
     """How the plant differs from the controller's model; every field at its default: not at all."""
