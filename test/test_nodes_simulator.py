@@ -327,10 +327,13 @@ def test_invalid_plant_parameters_are_refused_with_a_reason() -> None:
             [result] = node.set_parameters([Parameter(name, value=value)])
             assert not result.successful and reason in result.reason, (name, result.reason)
         assert node.config is config
+        too_fast = node.set_parameters_atomically([Parameter("feedback_stream", value=True), Parameter(
+            "plant.feedback_latency", value=1e-3), Parameter("feedback_rate", value=2000.0)])
+        assert not too_fast.successful and "must not exceed plant.step_rate" in too_fast.reason
         together = node.set_parameters_atomically([
             Parameter("feedback_stream", value=True), Parameter("plant.actuator_time_constant", value=1e-3)])
         assert together.successful and node.config.mismatch.actuator_time_constant == 1e-3
-        assert node.stream_timer is not None and node.step_timer is None
+        assert node.sensor_timer is not None and node.sensor_timer.timer_period_ns == 10_000_000  # the stream's
 
 
 def test_the_shipped_realistic_plant_loads_with_every_mismatch_on() -> None:
@@ -342,7 +345,7 @@ def test_the_shipped_realistic_plant_loads_with_every_mismatch_on() -> None:
             **{name.replace(".", "__"): value for name, value in plant_values.items()})))
         mismatch = node.config.mismatch
         assert len(mismatch.active()) == 8 and node.config.stream
-        assert node.stream_timer is not None and node.step_timer is not None
+        assert node.sensor_timer is not None and node.sensor_timer.timer_period_ns == 1_000_000  # the step's
     assert all(0.9 <= scale <= 1.1 for scale in mismatch.stiffness_scale)
     assert mismatch.mass_offset == 10.0 and np.linalg.norm(mismatch.com_offset) == pytest.approx(0.005)
     assert mismatch.hysteresis.fraction == 0.12 and mismatch.actuator_time_constant == 1e-3

@@ -25,7 +25,9 @@ contracting by about ``δ / ℓ`` (~1e-7) per step: two or three steps from a wa
   hysteresis sees the lagging voltage, monotone between two commands, which its rate independence
   makes exact too. The legs start at the first command;
 - a sensor that adds Gaussian noise, quantises to its resolution and delivers after a latency
-  (:class:`DelayLine`).
+  (:class:`DelayLine`). Under such a sensor the equilibrium is solved to a thousandth of its noise
+  or quantum, which no reading can tell (one Newton step from the linear prediction, mostly);
+  with an ideal sensor to round-off.
 
 The motion is quasi-static: the platform is in elastic equilibrium with its load at every instant.
 With every mismatch at its default the plant is the model and :func:`reach` of ``L`` exactly.
@@ -52,6 +54,8 @@ from fsp_ros.core.rotations import FloatArray, rpy_rate_matrix, rpy_to_matrix
 MAX_PLANT_ITERATIONS = 8
 #: Residual (m) below which another step cannot improve a float64 leg length (~0.3 m) any more.
 ROUND_OFF = 2e-16
+#: The equilibrium under a noisy or quantising sensor is solved to this fraction of its noise or quantum.
+SENSOR_BLUR_FRACTION = 1e-3
 #: Prefix of the load simulator's mismatch parameters (``plant.stiffness_scale`` ...).
 PLANT_PREFIX = "plant."
 
@@ -80,6 +84,7 @@ def reach(
     compression: ArrayLike | None = None,
     tolerance: float = DEFAULT_TOLERANCE,
     stiffness: ArrayLike | None = None,
+    exact: bool = True,
 ) -> PlantState:
     """Reached poses for commanded lengths ``(N, 6)`` or ``(6,)`` (m) under a disturbance wrench.
 
@@ -88,7 +93,8 @@ def reach(
     reached) starts the iteration directly; without it a forward solve of the commanded lengths less
     ``compression`` (``(6,)`` or ``(N, 6)`` m, default 0) starts it. ``stiffness`` ``(6,)`` (N/m)
     is each stack's true stiffness, default the platform's ``k`` for all; the payload is the
-    platform's (pass the true one, :meth:`Platform.replace`).
+    platform's (pass the true one, :meth:`Platform.replace`). With ``exact`` the iteration goes on to
+    round-off; without, it stops as soon as the residual is within ``tolerance``.
     """
     commanded = np.atleast_2d(np.asarray(commanded_lengths, dtype=np.float64))
     count = commanded.shape[0]
@@ -108,7 +114,7 @@ def reach(
         error = lengths + squeezed - commanded
         residual = np.max(np.abs(error), axis=1)
         # beyond the tolerance, keep stepping while it still helps: the result is exact to round-off
-        active = np.isfinite(residual) & (residual > ROUND_OFF) & ((residual > tolerance) | (residual < previous))
+        active = np.isfinite(residual) & (residual > ROUND_OFF) & ((residual > tolerance) | (exact & (residual < previous)))
         previous = residual
         if not np.any(active):
             break
@@ -297,6 +303,10 @@ class Plant:
         self.stiffness = model.stiffness * np.asarray(mismatch.stiffness_scale)  # (6,) N/m
         # the model's own k where the scale is 1, so that the default plant is the model to the last bit
         self._stiffness = None if mismatch.stiffness_scale == (1.0,) * 6 else self.stiffness
+        # a sensor with noise or a quantum cannot tell the equilibrium closer than a fraction of it
+        blur = max(mismatch.noise_std, mismatch.sensor_resolution) * SENSOR_BLUR_FRACTION
+        self._exact = blur == 0.0
+        self._tolerance = DEFAULT_TOLERANCE if self._exact else min(blur, DEFAULT_TOLERANCE)  # m
         self.stack = StackHysteresis(mismatch.hysteresis, model.stroke_per_volt, model.min_voltage, model.max_voltage)
         self.time: float | None = None  # s, the instant the state below belongs to
         self.command_lengths: FloatArray | None = None  # (6,) L of the command in force, m
@@ -385,7 +395,10 @@ class Plant:
                 initial = self.reached.poses[0] + np.linalg.solve(self.reached.jacobian[0], moved)
             except np.linalg.LinAlgError:
                 initial = self.reached.poses[0]
-        state = reach(self.true_platform, free, disturbance, initial=initial, stiffness=self._stiffness)
+        state = reach(
+            self.true_platform, free, disturbance, initial=initial, stiffness=self._stiffness,
+            tolerance=self._tolerance, exact=self._exact,
+        )
         if state.converged[0]:
             self.reached = state
             self._reached_free = free

@@ -22,8 +22,9 @@ Feedback timing:
   (stamped with the current time) on a ``load_wrench`` tick, at most at ``feedback_rate``.
 - ``feedback_stream: true``: the sensor samples at ``feedback_rate`` whether or not anything
   changes, as a real one does; a new command shows in the next sample. Every sample is stamped with
-  the instant it was taken (look up the command in force then by it) and delivered
-  ``plant.feedback_latency`` later, to within one step of ``plant.step_rate``. An actuator lag or a
+  the instant it was taken (look up the command in force then by it). With a latency the simulator
+  steps at ``plant.step_rate``: a step takes the stream's sample when it is due and delivers each
+  sample ``plant.feedback_latency`` after it was taken, to within one step. An actuator lag or a
   latency needs the stream: there is no reading at the instant of a command then.
 
 Commands that queued up while the node was busy are superseded by the newest. The profile clock
@@ -154,7 +155,8 @@ SPECS = (
     ),
     ParameterSpec(
         PLANT + "step_rate", 1000.0,
-        "rate of the simulator's step that delivers delayed samples (Hz); runs only with a latency",
+        "rate of the simulator's step, which with a latency takes the stream's samples and delivers them "
+        "(Hz); at least feedback_rate",
         bounds=(1.0, 100000.0),
     ),
     *(
@@ -223,8 +225,8 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             Float64MultiArray, "pzt_voltage", self.on_voltage, QoSProfile(depth=10)
         )
         self.timer: Timer = self.create_timer(1.0 / self.config.publish_rate, self.on_tick)
-        self.stream_timer: Timer | None = None
-        self.step_timer: Timer | None = None
+        self.sensor_timer: Timer | None = None  # the stream's, or the step's with a latency
+        self.next_sample = self.seconds_now()  # node clock of the stream's next sample, s
         self.arrange_timers(None)
 
     def build_config(self, values: dict[str, Any]) -> SimulatorConfig:
@@ -235,6 +237,11 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             raise ConfigError(
                 f"{PLANT}mass_offset {mismatch.mass_offset:g} kg leaves a negative true payload "
                 f"(load.mass is {platform.mass:g} kg)"
+            )
+        if mismatch.feedback_latency > 0.0 and values["feedback_rate"] > values[PLANT + "step_rate"]:
+            raise ConfigError(
+                f"feedback_rate ({values['feedback_rate']:g} Hz) must not exceed {PLANT}step_rate "
+                f"({values[PLANT + 'step_rate']:g} Hz): with a latency the step takes the samples"
             )
         if mismatch.dynamic and not values["feedback_stream"]:
             raise ConfigError(
@@ -272,24 +279,23 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.arrange_timers(old)
 
     def arrange_timers(self, old: SimulatorConfig | None) -> None:
-        """The stream timer while streaming, the step timer while samples are delayed."""
+        """One sensor timer: the stream's at feedback_rate, or with a latency the step's at plant.step_rate,
+        which takes the stream's samples when they are due and delivers the delayed ones."""
+        if old is not None and _timing(self.config) == _timing(old):
+            return
+        if self.sensor_timer is not None:
+            self.sensor_timer.cancel()
+            self.destroy_timer(self.sensor_timer)
+            self.sensor_timer = None
         config = self.config
-        if old is None or (config.stream, config.feedback_rate) != (old.stream, old.feedback_rate):
-            self.stream_timer = self._replace_timer(
-                self.stream_timer, config.feedback_rate if config.stream else None, self.on_sample
-            )
-        delayed = config.mismatch.feedback_latency > 0.0
-        if old is None or (delayed, config.step_rate) != (old.mismatch.feedback_latency > 0.0, old.step_rate):
-            self.step_timer = self._replace_timer(self.step_timer, config.step_rate if delayed else None, self.on_step)
-            if not delayed:  # nothing stays held once the latency is gone
-                for _, sample in self.delay.due(np.inf):
-                    self.publish_feedback(*sample)
-
-    def _replace_timer(self, timer: Timer | None, rate: float | None, callback: Any) -> Timer | None:
-        if timer is not None:
-            timer.cancel()
-            self.destroy_timer(timer)
-        return None if rate is None else self.create_timer(1.0 / rate, callback)
+        if config.mismatch.feedback_latency > 0.0:
+            self.next_sample = self.seconds_now()
+            self.sensor_timer = self.create_timer(1.0 / config.step_rate, self.on_step)
+        else:
+            for _, sample in self.delay.due(np.inf):  # nothing stays held once the latency is gone
+                self.publish_feedback(*sample)
+            if config.stream:
+                self.sensor_timer = self.create_timer(1.0 / config.feedback_rate, self.on_sample)
 
     def profile_time(self) -> float:
         """Seconds since the profile started (node clock)."""
@@ -406,29 +412,37 @@ class LoadSimulator(FspNode[SimulatorConfig]):
                 self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
 
     def on_sample(self) -> None:
-        """One sample of the sensor stream: the legs now under the load now, stamped now, sent after the latency."""
+        """One sample of the sensor stream, published at once."""
+        sample = self.sample()
+        if sample is not None:
+            self.publish_feedback(*sample)
+
+    def on_step(self) -> None:
+        """The simulator's step with a latency: the stream's sample when it is due, the delayed ones delivered."""
+        now = self.seconds_now()
+        period = 1.0 / self.config.feedback_rate
+        if now >= self.next_sample - 0.5 / self.config.step_rate:
+            self.next_sample = max(self.next_sample + period, now + 0.5 / self.config.step_rate)
+            sample = self.sample()
+            if sample is not None:
+                self.delay.push(now, sample)
+        for _, delivered in self.delay.due(now):
+            self.publish_feedback(*delivered)
+
+    def sample(self) -> tuple[Time, FloatArray, FloatArray] | None:
+        """What the sensor reads now of the legs now under the load now, stamped now; None without a reading."""
         if self.plant.command_lengths is None:
-            return
+            return None
         now = self.get_clock().now()
-        seconds = now.nanoseconds * 1e-9
-        self.plant.advance(seconds)
+        self.plant.advance(now.nanoseconds * 1e-9)
         state = self.plant.settle(self.true_wrench())
         if not state.converged[0]:
             if not self.sampled_command:  # counted once per command, not once per sample
                 self.reject("leg_lengths", Rejected("unreachable", f"command not reachable: {state.reasons[0]}"))
             self.sampled_command = True
-            return
+            return None
         self.sampled_command = True
-        sample = (now.to_msg(), self.plant.measure(state, self.rng), state.forces[0])
-        if self.config.mismatch.feedback_latency > 0.0:
-            self.delay.push(seconds, sample)
-        else:
-            self.publish_feedback(*sample)
-
-    def on_step(self) -> None:
-        """Deliver the delayed samples whose time has come."""
-        for _, sample in self.delay.due(self.seconds_now()):
-            self.publish_feedback(*sample)
+        return now.to_msg(), self.plant.measure(state, self.rng), state.forces[0]
 
     # -- diagnostics ------------------------------------------------------------------------------
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
@@ -463,6 +477,11 @@ class LoadSimulator(FspNode[SimulatorConfig]):
                 values["reached - intended position error (nm)"] = position * 1e9
                 values["reached - intended orientation error (nrad)"] = angle * 1e9
         return Level.OK, f"profile {config.profile.kind}", values
+
+
+def _timing(config: SimulatorConfig) -> tuple[bool, float, float, bool]:
+    """What the sensor timer depends on."""
+    return config.stream, config.feedback_rate, config.step_rate, config.mismatch.feedback_latency > 0.0
 
 
 def main(args: list[str] | None = None) -> int:

@@ -324,6 +324,11 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
     }]
 
 
+#: load_simulator's /diagnostics counters the realistic-plant row reads.
+RECEIVED = "commands received"
+UNPAIRED = "commands acting without their own voltage (it was late)"
+
+
 def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
     """load_simulator with config/realistic_plant.yaml under 1 kHz commands, each with its pzt_voltage.
 
@@ -367,6 +372,9 @@ def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> l
                 voltages.publish(leg_array_message(solution.voltages[0]))
                 if probe.spin_until(lambda: len(probe.arrivals) > 10, 0.5):
                     break
+            counters.clear()
+            probe.spin_until(lambda: bool(counters), 5.0)
+            before = {key: int(counters[key]) for key in (RECEIVED, UNPAIRED)}  # the warm-up's
             thread = threading.Thread(target=sender)
             probe.arrivals.clear()
             begin = time.monotonic()
@@ -380,7 +388,7 @@ def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> l
             counters.clear()
             probe.spin_until(lambda: bool(counters), 5.0)  # one published after the commands ended
             probe.close()
-    received = int(counters["commands received"])
+    received = int(counters[RECEIVED]) - before[RECEIVED]
     return [{
         "case": "load_simulator process, config/realistic_plant.yaml, 1 kHz commands + pzt_voltage",
         "sent": count,
@@ -388,7 +396,7 @@ def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> l
         "drops": count - received,
         "sender max lag (ms)": lag[0] * 1e3,
         "feedback stream (Hz)": samples / elapsed,
-        "commands without their own voltage": int(counters["commands acting without their own voltage (it was late)"]),
+        "commands without their own voltage": int(counters[UNPAIRED]) - before[UNPAIRED],
     }]
 
 
