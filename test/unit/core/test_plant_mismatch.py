@@ -229,3 +229,16 @@ def test_active_lists_every_mismatch_and_nothing_by_default() -> None:
     assert not PlantMismatch().dynamic
     every = PlantMismatch(SCALE, 10.0, (0.005, 0.0, 0.0), HysteresisShape(0.12), 1e-3, 1e-3, 5e-10, 1e-10)
     assert len(every.active()) == 8 and every.dynamic
+
+
+def test_under_a_noisy_sensor_the_equilibrium_is_solved_to_a_thousandth_of_the_noise(platform) -> None:
+    command = solve_inverse(platform, POSE[:3], rpy_to_matrix(POSE[3:])).commanded_lengths
+    exact = Plant(platform, PlantMismatch())
+    blurred = Plant(platform, PlantMismatch(noise_std=5e-10, sensor_resolution=1e-10))
+    for plant in (exact, blurred):
+        plant.command(command, None, 0.0)
+        plant.settle(np.zeros(6))
+        plant.command(command + 3e-8, None, 0.001)  # a step that the linear prediction almost solves
+    coarse, fine = blurred.settle(np.zeros(6)), exact.settle(np.zeros(6))
+    assert coarse.residual[0] <= 5e-13 and fine.residual[0] <= 4e-16
+    np.testing.assert_allclose(coarse.lengths, fine.lengths, rtol=0, atol=1e-12)
