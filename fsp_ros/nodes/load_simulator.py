@@ -22,10 +22,11 @@ Feedback timing:
   (stamped with the current time) on a ``load_wrench`` tick, at most at ``feedback_rate``.
 - ``feedback_stream: true``: the sensor samples at ``feedback_rate`` whether or not anything
   changes, as a real one does; a new command shows in the next sample. Every sample is stamped with
-  the instant it was taken (look up the command in force then by it). With a latency the simulator
-  steps at ``plant.step_rate``: a step takes the stream's sample when it is due and delivers each
-  sample ``plant.feedback_latency`` after it was taken, to within one step. An actuator lag or a
-  latency needs the stream: there is no reading at the instant of a command then.
+  the instant it was taken (look up the command in force then by it). The simulator steps at
+  ``feedback_rate``, with a latency at ``plant.step_rate``, and after every input message: a step
+  takes the stream's sample when it is due and delivers each sample ``plant.feedback_latency``
+  after it was taken, to within one step. An actuator lag or a latency needs the stream: there is
+  no reading at the instant of a command then.
 
 Commands that queued up while the node was busy are superseded by the newest. The profile clock
 restarts whenever a profile parameter changes; a change of a ``plant.`` or platform parameter
@@ -63,6 +64,8 @@ from fsp_ros.nodes.messages import (
 )
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
+#: History depth of the reliable inputs: 0.1 s of a 1 kHz command stream may wait (the newest acts).
+INPUT_DEPTH = 100
 #: Longest wait of a command for its pzt_voltage before it acts with the latest voltage (s).
 VOLTAGE_WAIT = 0.02
 
@@ -155,7 +158,7 @@ SPECS = (
     ),
     ParameterSpec(
         PLANT + "step_rate", 1000.0,
-        "rate of the simulator's step, which with a latency takes the stream's samples and delivers them "
+        "rate of the simulator's step with a latency: it takes the stream's samples and delivers them "
         "(Hz); at least feedback_rate",
         bounds=(1.0, 100000.0),
     ),
@@ -219,13 +222,13 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             JointState, "leg_length_feedback", qos_profile_sensor_data
         )
         self.command_subscription = self.create_subscription(
-            JointState, "leg_lengths", self.on_command, QoSProfile(depth=10)
+            JointState, "leg_lengths", self.on_command, QoSProfile(depth=INPUT_DEPTH)
         )
         self.voltage_subscription = self.create_subscription(
-            Float64MultiArray, "pzt_voltage", self.on_voltage, QoSProfile(depth=10)
+            Float64MultiArray, "pzt_voltage", self.on_voltage, QoSProfile(depth=INPUT_DEPTH)
         )
         self.timer: Timer = self.create_timer(1.0 / self.config.publish_rate, self.on_tick)
-        self.sensor_timer: Timer | None = None  # the stream's, or the step's with a latency
+        self.sensor_timer: Timer | None = None  # the simulator's step, while streaming
         self.next_sample = self.seconds_now()  # node clock of the stream's next sample, s
         self.arrange_timers(None)
 
@@ -279,8 +282,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.arrange_timers(old)
 
     def arrange_timers(self, old: SimulatorConfig | None) -> None:
-        """One sensor timer: the stream's at feedback_rate, or with a latency the step's at plant.step_rate,
-        which takes the stream's samples when they are due and delivers the delayed ones."""
+        """The sensor timer while streaming: at feedback_rate, or with a latency at plant.step_rate."""
         if old is not None and _timing(self.config) == _timing(old):
             return
         if self.sensor_timer is not None:
@@ -288,14 +290,17 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.destroy_timer(self.sensor_timer)
             self.sensor_timer = None
         config = self.config
-        if config.mismatch.feedback_latency > 0.0:
-            self.next_sample = self.seconds_now()
-            self.sensor_timer = self.create_timer(1.0 / config.step_rate, self.on_step)
-        else:
+        if config.mismatch.feedback_latency == 0.0:
             for _, sample in self.delay.due(np.inf):  # nothing stays held once the latency is gone
                 self.publish_feedback(*sample)
-            if config.stream:
-                self.sensor_timer = self.create_timer(1.0 / config.feedback_rate, self.on_sample)
+        if config.stream:
+            self.next_sample = self.seconds_now()
+            self.sensor_timer = self.create_timer(self.step_period(), self.on_step)
+
+    def step_period(self) -> float:
+        """Period of the simulator's step (s): the stream's, or with a latency plant.step_rate's."""
+        config = self.config
+        return 1.0 / (config.step_rate if config.mismatch.feedback_latency > 0.0 else config.feedback_rate)
 
     def profile_time(self) -> float:
         """Seconds since the profile started (node clock)."""
@@ -309,11 +314,17 @@ class LoadSimulator(FspNode[SimulatorConfig]):
 
     # -- input ------------------------------------------------------------------------------------
     def on_command(self, message: JointState) -> None:
-        """Take the newest valid command of this one and those queued behind it.
+        """Take the newest valid command of this one and those queued behind it; then a step if streaming.
 
         The platform goes straight to the newest command: older ones still queued are checked and
         counted as superseded, not simulated.
         """
+        self.take_commands(message)
+        if self.config.stream:
+            self.on_step()
+
+    def take_commands(self, message: JointState) -> None:
+        """The newest valid command of ``message`` and those queued behind it acts, or waits for its voltage."""
         newest: tuple[JointState, np.ndarray] | None = None
         for item in [message, *self.take_waiting(self.command_subscription)]:
             arrays = parse_joint_state(item, ("position",))
@@ -337,7 +348,14 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.act(lengths, command_message.header.stamp)
 
     def on_voltage(self, message: Float64MultiArray) -> None:
-        """Take the newest valid drive voltages; a command waiting for them acts once they are all in."""
+        """Take the newest valid drive voltages; then a step if streaming."""
+        self.take_voltages(message)
+        if self.config.stream:
+            self.on_step()
+
+    def take_voltages(self, message: Float64MultiArray) -> None:
+        """The newest valid drive voltages of ``message`` and those queued behind it; a command waiting
+        for them acts once they are all in."""
         newest: np.ndarray | None = None
         for item in [message, *self.take_waiting(self.voltage_subscription)]:
             voltages = parse_leg_array(item, "pzt_voltage")
@@ -411,21 +429,22 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             if state is not None:
                 self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
 
-    def on_sample(self) -> None:
-        """One sample of the sensor stream, published at once."""
-        sample = self.sample()
-        if sample is not None:
-            self.publish_feedback(*sample)
-
     def on_step(self) -> None:
-        """The simulator's step with a latency: the stream's sample when it is due, the delayed ones delivered."""
+        """The simulator's step: the stream's sample when it is due, and the delayed samples whose time has come.
+
+        Also run after each input message, so that a timer period the process was late for costs no
+        sample while messages keep it busy.
+        """
         now = self.seconds_now()
-        period = 1.0 / self.config.feedback_rate
-        if now >= self.next_sample - 0.5 / self.config.step_rate:
-            self.next_sample = max(self.next_sample + period, now + 0.5 / self.config.step_rate)
+        half_step = 0.5 * self.step_period()
+        if now >= self.next_sample - half_step:
+            self.next_sample = max(self.next_sample + 1.0 / self.config.feedback_rate, now + half_step)
             sample = self.sample()
             if sample is not None:
-                self.delay.push(now, sample)
+                if self.config.mismatch.feedback_latency > 0.0:
+                    self.delay.push(now, sample)
+                else:
+                    self.publish_feedback(*sample)
         for _, delivered in self.delay.due(now):
             self.publish_feedback(*delivered)
 

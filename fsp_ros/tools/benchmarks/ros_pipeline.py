@@ -222,6 +222,7 @@ def _node_counters(probe: Probe, name: str) -> dict[str, str]:
         for status in array.status:
             if status.name == name:
                 latest.update({item.key: item.value for item in status.values})
+                latest[STATUS_TIME] = str(stamp_seconds(array.header.stamp))
 
     probe.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     return latest
@@ -327,6 +328,9 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
 #: load_simulator's /diagnostics counters the realistic-plant row reads.
 RECEIVED = "commands received"
 UNPAIRED = "commands acting without their own voltage (it was late)"
+PUBLISHED = "feedback published"
+#: Key under which :func:`_node_counters` keeps the status's stamp (s).
+STATUS_TIME = "status stamp (s)"
 
 
 def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
@@ -374,7 +378,7 @@ def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> l
                     break
             counters.clear()
             probe.spin_until(lambda: bool(counters), 5.0)
-            before = {key: int(counters[key]) for key in (RECEIVED, UNPAIRED)}  # the warm-up's
+            before = {key: float(counters[key]) for key in (RECEIVED, UNPAIRED, PUBLISHED, STATUS_TIME)}
             thread = threading.Thread(target=sender)
             probe.arrivals.clear()
             begin = time.monotonic()
@@ -385,18 +389,22 @@ def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> l
             samples = len(probe.arrivals)
             counters.clear()
             probe.spin_until(lambda: bool(counters), 5.0)
+            # the node's own rate, between its statuses before and after the commands (streaming throughout)
+            span = float(counters[STATUS_TIME]) - before[STATUS_TIME]
+            published = (float(counters[PUBLISHED]) - before[PUBLISHED]) / span
             counters.clear()
             probe.spin_until(lambda: bool(counters), 5.0)  # one published after the commands ended
             probe.close()
-    received = int(counters[RECEIVED]) - before[RECEIVED]
+    received = int(float(counters[RECEIVED]) - before[RECEIVED])
     return [{
         "case": "load_simulator process, config/realistic_plant.yaml, 1 kHz commands + pzt_voltage",
         "sent": count,
         "received": received,
         "drops": count - received,
         "sender max lag (ms)": lag[0] * 1e3,
-        "feedback stream (Hz)": samples / elapsed,
-        "commands without their own voltage": int(counters[UNPAIRED]) - before[UNPAIRED],
+        "feedback stream received (Hz)": samples / elapsed,
+        "feedback published by the node (Hz)": published,
+        "commands without their own voltage": int(float(counters[UNPAIRED]) - before[UNPAIRED]),
     }]
 
 
