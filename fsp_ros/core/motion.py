@@ -243,15 +243,19 @@ class Trajectory:
         else:
             h = h_rate = np.zeros_like(t)
         path_rotation = rotations_about(self.rotation_vector, s) @ self.start_rotation
-        blend_rotation = rotations_about(self.blend_angular, h)
         positions = self.start_position + s[:, None] * self.displacement + h[:, None] * self.blend_linear
-        turned = np.einsum("nij,j->ni", blend_rotation, self.rotation_vector)
-        angular = h_rate[:, None] * self.blend_angular + turned * speed[:, None]
         linear = speed[:, None] * self.displacement + h_rate[:, None] * self.blend_linear
+        if self.blend_time > 0.0:
+            blend_rotation = rotations_about(self.blend_angular, h)
+            turned = np.einsum("nij,j->ni", blend_rotation, self.rotation_vector)
+            angular = h_rate[:, None] * self.blend_angular + turned * speed[:, None]
+            rotations = blend_rotation @ path_rotation
+        else:
+            angular, rotations = speed[:, None] * self.rotation_vector, path_rotation
         return Samples(
             times=t,
             positions=np.asarray(positions, dtype=np.float64),
-            rotations=np.asarray(blend_rotation @ path_rotation, dtype=np.float64),
+            rotations=np.asarray(rotations, dtype=np.float64),
             linear_velocities=np.asarray(linear, dtype=np.float64),
             angular_velocities=np.asarray(angular, dtype=np.float64),
         )
