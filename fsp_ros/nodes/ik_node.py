@@ -313,7 +313,7 @@ class IkNode(FspNode[IkConfig]):
         changed = previous is None or float(np.max(np.abs(command.lengths - previous.lengths))) > deadband
         if not changed and now - self.last_publish_time < 1.0 / self.config.hold_rate:
             return
-        if command.clamped and command is not previous:
+        if command.clamped:  # every clamped command published, a held one each time it is
             self.clamped += 1
             self.warn_throttled("saturation/clamp", f"clamped command published: {command.clamped}", error=True)
         self.leg_publisher.publish(joint_state_message(stamp, command.lengths, command.forces))
