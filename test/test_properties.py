@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
-from fsp_ros import rotations
+from fsp_ros.core import rotations
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.forward import FkStatus, solve_forward
 from fsp_ros.core.kinematics import check_limits, condition_number, leg_lengths, solve_inverse

@@ -19,3 +19,21 @@ class LegLengthError(FspError, ValueError):
 
 class ModelFileError(FspError, ValueError):
     """A saved forward-kinematics model is missing, corrupt, unsafe or for another platform."""
+
+
+#: Longest text of a value echoed in a message (characters), however long the value is.
+MAX_ECHO = 80
+
+
+def echo(value: object, limit: int = MAX_ECHO) -> str:
+    """``repr(value)`` cut to about ``limit`` characters, saying how long the value was.
+
+    Strings and sequences are cut before ``repr`` runs, so a 10 MB input costs no 10 MB copy.
+    """
+    if isinstance(value, (str, bytes)) and len(value) > limit:
+        return f"{value[:limit]!r}... ({len(value)} characters)"
+    if isinstance(value, (list, tuple)) and len(value) > 8:
+        head = ", ".join(echo(item, limit // 4) for item in value[:4])
+        return f"[{head}, ...] ({len(value)} items)"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import stat
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.errors import ConfigError, echo
 from fsp_ros.core.rotations import FloatArray
 
 #: Parameters file section every node reads (the ROS 2 wildcard node name).
@@ -45,6 +48,8 @@ PLATFORM_PARAMETERS: dict[str, str] = {
 MIN_HINGE_SEPARATION = 1e-4
 #: Largest condition number of the statics Jacobian accepted at the home pose.
 MAX_HOME_CONDITION = 1e6
+#: Largest parameters file read (bytes); a real one is a few kB.
+MAX_PARAMETERS_FILE_BYTES = 1 << 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,19 +192,69 @@ def default_config_path() -> Path:
 def load_parameters_file(path: str | Path, section: str = SHARED_SECTION) -> dict[str, Any]:
     """Flat dotted parameters of one node section (default ``/**``) of a ROS 2 parameters YAML."""
     file_path = Path(path)
+    text = read_parameters_text(file_path)
     try:
-        document = yaml.safe_load(file_path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise ConfigError(f"cannot read parameters file {file_path}: {error.strerror}") from error
+        document = _strict_load(text)
     except yaml.YAMLError as error:
         reason = " ".join(str(error).split())  # PyYAML spreads its message over several lines
-        raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason}") from error
+        raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason[:300]}") from error
     if not isinstance(document, dict) or section not in document:
         raise ConfigError(f"parameters file {file_path} has no '{section}' section")
     body = document[section]
     if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
         raise ConfigError(f"parameters file {file_path}: '{section}' has no 'ros__parameters'")
     return flatten_parameters(body["ros__parameters"])
+
+
+def read_parameters_text(path: Path) -> str:
+    """The text of a parameters file: a regular file of at most :data:`MAX_PARAMETERS_FILE_BYTES`
+    in UTF-8, else :class:`ConfigError`. A FIFO or a device is refused before it is read (opening
+    is non-blocking, so a FIFO without a writer does not hang)."""
+    try:
+        descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as error:
+        raise ConfigError(f"cannot read parameters file {path}: {error.strerror}") from error
+    if not stat.S_ISREG(os.fstat(descriptor).st_mode):
+        os.close(descriptor)
+        raise ConfigError(f"parameters file {path} is not a regular file")
+    with os.fdopen(descriptor, "rb") as handle:
+        try:
+            data = handle.read(MAX_PARAMETERS_FILE_BYTES + 1)
+        except OSError as error:
+            raise ConfigError(f"cannot read parameters file {path}: {error.strerror}") from error
+    if len(data) > MAX_PARAMETERS_FILE_BYTES:
+        raise ConfigError(f"parameters file {path} is larger than {MAX_PARAMETERS_FILE_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ConfigError(f"parameters file {path} is not UTF-8 text (byte {error.start})") from error
+
+
+def _strict_load(text: str) -> Any:
+    loader = _StrictLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that refuses a key given twice in one mapping (instead of last-wins)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:  # an unhashable key: SafeLoader's own error below says so
+                break
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {echo(key)}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 def flatten_parameters(nested: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -246,7 +301,7 @@ def hinges_from_radii(
 
 def _real(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
+        raise ConfigError(f"{name} must be a number, got {echo(value)}")
     number = float(value)
     if not math.isfinite(number):
         raise ConfigError(f"{name} must be finite, got {number!r}")
@@ -255,13 +310,15 @@ def _real(name: str, value: Any) -> float:
 
 def _integer(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ConfigError(f"{name} must be an integer, got {value!r}")
+        raise ConfigError(f"{name} must be an integer, got {echo(value)}")
+    if not -(2**63) <= value < 2**63:  # what a ROS integer parameter holds
+        raise ConfigError(f"{name} must fit in 64 bits, got an integer of {len(str(abs(int(value))))} digits")
     return int(value)
 
 
 def _vector(name: str, value: Any, size: int) -> FloatArray:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise ConfigError(f"{name} must be a list of {size} numbers, got {value!r}")
+        raise ConfigError(f"{name} must be a list of {size} numbers, got {echo(value)}")
     if len(value) != size:
         raise ConfigError(f"{name} must have {size} values, got {len(value)}")
     return np.array([_real(f"{name}[{i}]", item) for i, item in enumerate(value)])
@@ -276,7 +333,7 @@ def _validate(platform: Platform) -> None:
         array = getattr(platform, name)
         expected = (3,) if name == "com" else (6, 3)
         if array.shape != expected or not np.all(np.isfinite(array)):
-            raise ConfigError(f"{name} must be finite with shape {expected}, got {array!r}")
+            raise ConfigError(f"{name} must be finite with shape {expected}, got shape {array.shape}")
     positive = {
         "geometry.home_height": platform.home_height,
         "leg.min_length": platform.min_length,
@@ -314,22 +371,81 @@ def _validate(platform: Platform) -> None:
                 f"{name}: hinges {i + 1} and {j + 1} coincide ({gaps[i, j]:.3g} m apart, "
                 f"minimum {MIN_HINGE_SEPARATION} m)"
             )
-    legs = platform.home_position + platform.platform_hinges - platform.base_hinges
-    lengths = np.linalg.norm(legs, axis=1)
-    for i, length in enumerate(lengths):
+    lengths = np.linalg.norm(platform.home_position + platform.platform_hinges - platform.base_hinges, axis=1)
+    for leg, length in enumerate(lengths):
         if not platform.min_length <= length <= platform.max_length:
             raise ConfigError(
-                f"leg {i + 1} is {length:.6g} m long at home, outside the stroke "
+                f"leg {leg + 1} is {length:.6g} m long at home, outside the stroke "
                 f"[{platform.min_length!r}, {platform.max_length!r}] (leg.min_length, leg.max_length)"
             )
-    units = legs / lengths[:, None]
-    jacobian = np.hstack([units, np.cross(platform.platform_hinges, units)])
-    singular_values = np.linalg.svd(jacobian, compute_uv=False)
-    condition = singular_values[0] / singular_values[-1] if singular_values[-1] > 0 else np.inf
+    condition = home_condition_number(platform)
     if not condition < MAX_HOME_CONDITION:
         raise ConfigError(
             f"geometry: the statics Jacobian is degenerate at home (condition number "
             f"{condition:.3g}, limit {MAX_HOME_CONDITION:.0e}); check the hinge coordinates"
+        )
+    _check_derived(platform, _home_jacobian(platform), lengths)
+
+
+def _is_normal(value: float) -> bool:
+    """Finite, non-zero and not subnormal."""
+    return math.isfinite(value) and abs(value) >= sys.float_info.min
+
+
+def _check_derived(platform: Platform, jacobian: FloatArray, lengths: FloatArray) -> None:
+    """The quantities the model computes from the parameters: each valid input can still make them
+    zero, subnormal or infinite (E A overflowing, n d33 underflowing, m g ...)."""
+    derived = {
+        "PZT stiffness k = E A / t (pzt.elastic_modulus, pzt.area, pzt.thickness)": platform.stiffness,
+        "PZT stroke per volt n d33 (pzt.layers, pzt.d33)": platform.stroke_per_volt,
+        "PZT force per volt k n d33": platform.stiffness * platform.stroke_per_volt,
+    }
+    if platform.mass > 0.0:
+        derived["weight m g (load.mass, load.gravity)"] = platform.weight
+    for name, value in derived.items():
+        if not _is_normal(value):
+            raise ConfigError(f"the {name} is {value:.3g}: it must be finite, non-zero and not subnormal")
+    for name, value in (("F_max = k n d33 V_max", platform.max_force), ("k n d33 V_min", platform.min_force)):
+        if not math.isfinite(value):
+            raise ConfigError(f"the PZT force limit {name} is {value:.3g}: it must be finite")
+    weight = platform.weight
+    gravity = np.array([0.0, 0.0, -weight, -weight * platform.com[1], weight * platform.com[0], 0.0])
+    with np.errstate(all="ignore"):
+        forces = np.linalg.solve(jacobian.T, -gravity)
+        compression = forces / platform.stiffness
+        voltages = compression / platform.stroke_per_volt
+        commanded = lengths + compression
+    if not all(np.all(np.isfinite(values)) for values in (forces, compression, voltages, commanded)):
+        raise ConfigError(
+            "the load at home gives non-finite leg forces, compression or voltages "
+            f"(weight {weight:.3g} N, stiffness {platform.stiffness:.3g} N/m, "
+            f"stroke per volt {platform.stroke_per_volt:.3g} m/V)"
+        )
+
+
+def _home_jacobian(platform: Platform) -> FloatArray:
+    legs = platform.home_position + platform.platform_hinges - platform.base_hinges
+    units = legs / np.linalg.norm(legs, axis=1)[:, None]
+    return np.asarray(np.hstack([units, np.cross(platform.platform_hinges, units)]), dtype=np.float64)
+
+
+def home_condition_number(platform: Platform) -> float:
+    """Condition number of the statics Jacobian at the home pose (inf where singular)."""
+    singular_values = np.linalg.svd(_home_jacobian(platform), compute_uv=False)
+    return float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0 else math.inf
+
+
+def check_home_condition(platform: Platform, limit: float, parameter: str = "max_condition_number") -> None:
+    """Refuse a geometry whose home pose is already beyond a node's condition-number limit.
+
+    Such a platform validates, but a node judging targets against ``limit`` would refuse every
+    pose near home. Raises :class:`ConfigError` naming ``parameter``.
+    """
+    condition = home_condition_number(platform)
+    if not condition <= limit:
+        raise ConfigError(
+            f"geometry: the statics Jacobian's condition number at home is {condition:.4g}, above "
+            f"{parameter} {limit:g}; every target near home would be refused"
         )
 
 
