@@ -112,6 +112,11 @@ class Platform:
         return np.array([0.0, 0.0, self.home_height])
 
     @property
+    def home_pose(self) -> FloatArray:
+        """The home pose ``[0, 0, home_height, 0, 0, 0]`` (m, rad)."""
+        return np.array([0.0, 0.0, self.home_height, 0.0, 0.0, 0.0])
+
+    @property
     def digest(self) -> str:
         """SHA-256 of the geometry and stroke (what a trained FK model depends on)."""
         return self._digest
