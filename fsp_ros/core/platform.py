@@ -197,13 +197,8 @@ def default_config_path() -> Path:
 def load_parameters_file(path: str | Path, section: str = SHARED_SECTION) -> dict[str, Any]:
     """Flat dotted parameters of one node section (default ``/**``) of a ROS 2 parameters YAML."""
     file_path = Path(path)
-    text = read_parameters_text(file_path)
-    try:
-        document = _strict_load(text)
-    except yaml.YAMLError as error:
-        reason = " ".join(str(error).split())  # PyYAML spreads its message over several lines
-        raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason[:300]}") from error
-    if not isinstance(document, dict) or section not in document:
+    document = check_parameters_file(file_path)
+    if section not in document:
         raise ConfigError(f"parameters file {file_path} has no '{section}' section")
     body = document[section]
     if not isinstance(body, dict) or not isinstance(body.get("ros__parameters"), dict):
@@ -233,6 +228,21 @@ def read_parameters_text(path: Path) -> str:
         return data.decode("utf-8")
     except UnicodeDecodeError as error:
         raise ConfigError(f"parameters file {path} is not UTF-8 text (byte {error.start})") from error
+
+
+def check_parameters_file(path: str | Path) -> Any:
+    """The document of any ROS 2 parameters file, checked as :func:`load_parameters_file` checks
+    one (regular file, bounded size, UTF-8, YAML without duplicate keys or tags); it must be a
+    mapping. Raises :class:`ConfigError`."""
+    file_path = Path(path)
+    try:
+        document = _strict_load(read_parameters_text(file_path))
+    except yaml.YAMLError as error:
+        reason = " ".join(str(error).split())
+        raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason[:300]}") from error
+    if not isinstance(document, dict):
+        raise ConfigError(f"parameters file {file_path} is not a mapping of node names to parameters")
+    return document
 
 
 def _strict_load(text: str) -> Any:

@@ -6,19 +6,28 @@
 - Rejected input messages: counted per category, a throttled warning with the reason.
 - A ``diagnostic_msgs/DiagnosticStatus`` of the node on ``/diagnostics`` every
   ``diagnostics_period`` seconds (plus whatever statuses the node adds).
-- :func:`run`: the body of every node's ``main()``; :func:`spin` with the executor the
-  ``executor`` parameter names.
+- Outputs: :meth:`FspNode.publish_checked` publishes only messages whose every number is finite;
+  one that is not is withheld, counted, logged and makes the status ERROR from then on.
+- Time: ages of inputs come from :meth:`FspNode.age`; a clock that jumps back (``/clock`` under
+  ``use_sim_time``) or changes its source makes every earlier input stale, as does a negative age.
+- Text: every echoed string is bounded (:data:`MAX_TEXT`).
+- :func:`run`: the body of every node's ``main()``: ``--help``, the parameters files checked before
+  rcl reads them, start-up failures as one line and exit code 2, one ready line, :func:`spin` with
+  the executor the ``executor`` parameter names, a background thread that fails stops the node.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 import numpy as np
@@ -30,18 +39,30 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.clock import JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError, FspError
 from fsp_ros.core.monitor import Level
-from fsp_ros.nodes.messages import Rejected
-from fsp_ros.nodes.parameters import Accepted, ParameterSpec, first_problem, validate_changes
+from fsp_ros.core.platform import check_parameters_file
+from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
+from fsp_ros.nodes.parameters import (
+    NUMERIC_TEXT_NOTE,
+    Accepted,
+    ParameterSpec,
+    accepts_numeric_text,
+    first_problem,
+    numeric_text_value,
+    validate_changes,
+)
 
 Config = TypeVar("Config")
 
@@ -73,8 +94,22 @@ HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those
 #: already queued behind it (see :meth:`FspNode.take_waiting`).
 MAX_BATCH = 64
-#: Exit code of a node that could not start (bad parameters).
+#: Exit code of a node that could not start (bad parameters), or that stopped on a fatal error.
 START_FAILURE = 2
+#: Longest text the nodes copy into a log line, a rejection reason or a status value (characters).
+MAX_TEXT = 300
+#: Topics every rclpy node has; not listed in the ready line.
+_INFRASTRUCTURE_TOPICS = ("/rosout", "/parameter_events")
+#: Parameters files of this process (``--params-file``), for the ready line; set by :func:`run`.
+_PARAMETER_FILES: list[str] = []
+
+
+@dataclass(frozen=True)
+class Reception:
+    """When an input arrived: node clock (s) and the clock epoch (jumps seen before it)."""
+
+    seconds: float
+    epoch: int
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -82,6 +117,8 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     result = ParameterDescriptor(name=spec.name, description=spec.description, read_only=spec.read_only)
     if spec.choices is not None:
         result.additional_constraints = f"one of: {', '.join(spec.choices)}"
+    elif accepts_numeric_text(spec):
+        result.additional_constraints = NUMERIC_TEXT_NOTE
     if spec.bounds is not None:
         low, high = spec.bounds
         if isinstance(spec.default, int) and not isinstance(spec.default, bool):
@@ -92,9 +129,12 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
 
 
 def key_values(values: dict[str, Any]) -> list[KeyValue]:
-    """``KeyValue`` list of a dict; floats printed with 6 significant digits."""
+    """``KeyValue`` list of a dict; floats printed with 6 significant digits, text bounded."""
     return [
-        KeyValue(key=key, value=f"{value:.6g}" if isinstance(value, float) else str(value))
+        KeyValue(
+            key=bounded(key, MAX_TEXT),
+            value=f"{value:.6g}" if isinstance(value, float) else bounded(str(value), MAX_TEXT),
+        )
         for key, value in values.items()
     ]
 
@@ -102,9 +142,13 @@ def key_values(values: dict[str, Any]) -> list[KeyValue]:
 class FspNode(Node, Generic[Config]):
     """A node with validated parameters, counted rejections and its own diagnostics status."""
 
+    #: Whether :func:`run` announces the node ready once it is built (fk_node waits for its network).
+    ready_when_built = True
+
     def __init__(self, name: str, specs: Sequence[ParameterSpec], **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
         self._specs = {spec.name: spec for spec in (*specs, *COMMON_SPECS)}
+        self._coerce_overrides()
         for spec in self._specs.values():
             self.declare_parameter(spec.name, spec.default, descriptor(spec))
         values = self.parameter_values()
@@ -112,6 +156,7 @@ class FspNode(Node, Generic[Config]):
         if problem:
             raise ConfigError(problem)
         self.config: Config = self.build_config(values)
+        self.add_pre_set_parameters_callback(self._coerce_numeric_text)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.fatal_error: str | None = None
         self.rejections: Counter[str] = Counter()
@@ -119,6 +164,13 @@ class FspNode(Node, Generic[Config]):
         self._reported_rejections = 0
         self._last_warned: dict[str, float] = {}
         self._suppressed: Counter[str] = Counter()
+        self.withheld = 0  # outputs not published because a value was not finite
+        self.last_withheld = ""
+        self.clock_epoch = 0  # backward jumps and time-source changes of the node clock so far
+        self._jump_handle = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=self._on_clock_jump,
+        )
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(values["diagnostics_period"]), self.publish_diagnostics)
 
@@ -135,21 +187,99 @@ class FspNode(Node, Generic[Config]):
         """Switch to a configuration that passed validation."""
         self.config = config
 
+    def _coerce_overrides(self) -> None:
+        """Numeric text given at start-up for a double parameter (``-p`` or a file) becomes the double."""
+        overrides = self._parameter_overrides  # rclpy's own: the values rcl parsed for this node
+        for name, parameter in list(overrides.items()):
+            spec = self._specs.get(name)
+            if spec is not None:
+                value = numeric_text_value(spec, parameter.value)
+                if value is not None:
+                    overrides[name] = Parameter(name, value=value)
+
+    def _coerce_numeric_text(self, parameters: list[Parameter]) -> list[Parameter]:
+        """Before rclpy checks types: numeric text for a double parameter becomes the double (the text
+        ``ros2 param load`` sends for a double written with an exponent, ros2/rclpy issue 1672)."""
+        result = []
+        for parameter in parameters:
+            spec = self._specs.get(parameter.name)
+            value = None if spec is None else numeric_text_value(spec, parameter.value)
+            result.append(parameter if value is None else Parameter(parameter.name, value=value))
+        return result
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         changes = {parameter.name: _plain(parameter.value) for parameter in parameters}
+        names = bounded(", ".join(sorted(changes)), MAX_TEXT)
         verdict = validate_changes(self._specs, self.parameter_values(), changes, self.build_config)
         if isinstance(verdict, Accepted):
             self.apply_config(verdict.config)
-            self.get_logger().info(f"parameters changed: {', '.join(sorted(changes))}")
+            self.get_logger().info(f"parameters changed: {names}")
             return SetParametersResult(successful=True)
-        self.get_logger().warning(f"parameter change rejected ({', '.join(sorted(changes))}): {verdict}")
-        return SetParametersResult(successful=False, reason=verdict)
+        reason = bounded(verdict, MAX_TEXT)
+        self.get_logger().warning(f"parameter change rejected ({names}): {reason}")
+        return SetParametersResult(successful=False, reason=reason)
 
     def fail(self, reason: str) -> None:
-        """Stop the node from any thread: log ``reason``; :func:`run` then exits with code 2."""
-        self.fatal_error = reason
-        self.get_logger().error(reason)
+        """Stop the node from any thread: log ``reason``, publish an ERROR status with it; :func:`run`
+        then exits with code 2."""
+        self.fatal_error = bounded(reason, MAX_TEXT)
+        self.get_logger().error(self.fatal_error)
+        with contextlib.suppress(Exception):  # the context may be going already; the exit code still tells
+            self.publish_diagnostics()
         self.context.try_shutdown()
+
+    # -- ready line -------------------------------------------------------------------------------
+    def announce_ready(self, detail: str = "") -> None:
+        """Log the one ready line: ``detail``, the topics served and the parameters files used."""
+        def topics(endpoints: Iterable[Any]) -> str:
+            names = sorted({e.topic_name for e in endpoints if e.topic_name not in _INFRASTRUCTURE_TOPICS})
+            return ", ".join(names) or "nothing"
+
+        files = ", ".join(_PARAMETER_FILES) or "none (declared defaults and overrides)"
+        prefix = f"ready: {detail}; " if detail else "ready: "
+        self.get_logger().info(
+            f"{prefix}subscribes {topics(self.subscriptions)}; publishes {topics(self.publishers)}; "
+            f"parameters files: {files}"
+        )
+
+    # -- time -------------------------------------------------------------------------------------
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        self.clock_epoch += 1
+        self.get_logger().warning(
+            f"node clock jumped by {jump.delta.nanoseconds * 1e-9:.6g} s"
+            + (" (time source changed)" if jump.clock_change != 0 else "")
+            + ": every input received before is stale"
+        )
+
+    def received_now(self) -> Reception:
+        """A reception mark for an input arriving now (for :meth:`age`)."""
+        return Reception(self.seconds_now(), self.clock_epoch)
+
+    def age(self, received: Reception | None) -> float | None:
+        """Seconds since ``received`` (node clock); None if nothing was received; ``inf`` (stale) if the
+        clock jumped back or changed source since, or the age would be negative."""
+        if received is None:
+            return None
+        age = self.seconds_now() - received.seconds
+        return age if received.epoch == self.clock_epoch and age >= 0.0 else math.inf
+
+    # -- output -----------------------------------------------------------------------------------
+    def publish_checked(self, *outputs: tuple[Publisher, Any]) -> bool:
+        """Publish every ``(publisher, message)`` pair, or none if any number in them is not finite.
+
+        The last line of defence: a withheld output is counted, logged (throttled) as an error, and
+        the status is ERROR from then on. Returns whether the messages were published.
+        """
+        for publisher, message in outputs:
+            field = non_finite_field(message)
+            if field is not None:
+                self.withheld += 1
+                self.last_withheld = f"{publisher.topic_name}: {field} is not finite"
+                self.warn_throttled("output/non_finite", f"output withheld: {self.last_withheld}", error=True)
+                return False
+        for publisher, message in outputs:
+            publisher.publish(message)
+        return True
 
     # -- input ------------------------------------------------------------------------------------
     def take_waiting(self, subscription: Subscription, limit: int = MAX_BATCH - 1) -> list[Any]:
@@ -172,8 +302,9 @@ class FspNode(Node, Generic[Config]):
     def reject(self, topic: str, rejected: Rejected) -> None:
         """Count a message that is not used and log a throttled warning with the reason."""
         self.rejections[rejected.category] += 1
-        self.last_rejection = f"{topic}: {rejected.reason}"
-        self.warn_throttled(f"{topic}/{rejected.category}", f"ignored {topic} message: {rejected.reason}")
+        reason = bounded(rejected.reason, MAX_TEXT)
+        self.last_rejection = f"{topic}: {reason}"
+        self.warn_throttled(f"{topic}/{rejected.category}", f"ignored {topic} message: {reason}")
 
     def warn_throttled(self, kind: str, text: str, error: bool = False) -> None:
         """Log ``text`` unless a warning of the same ``kind`` was logged within ``warn_throttle`` s."""
@@ -209,14 +340,19 @@ class FspNode(Node, Generic[Config]):
         self._reported_rejections = total
         if fresh and level == Level.OK:
             level, message = Level.WARN, f"{fresh} message(s) rejected since the last report"
-        values = {**values, "rejected (total)": total}
+        if self.withheld:
+            level = Level.ERROR
+            message = f"{self.withheld} output(s) withheld: a value was not finite (last {self.last_withheld})"
+        if self.fatal_error:
+            level, message = Level.ERROR, f"stopping: {self.fatal_error}"
+        values = {**values, "rejected (total)": total, "outputs withheld, not finite (total)": self.withheld}
         values.update({f"rejected: {category}": count for category, count in sorted(self.rejections.items())})
         if self.last_rejection:
             values["last rejection"] = self.last_rejection
         status = DiagnosticStatus(
             level=bytes([int(level)]),
             name=self.get_fully_qualified_name(),
-            message=message,
+            message=bounded(message, MAX_TEXT),
             hardware_id=HARDWARE_ID,
             values=key_values(values),
         )
@@ -258,20 +394,58 @@ def spin(node: Node, executor: str = "events", stop: threading.Event | None = No
 def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin until SIGINT / SIGTERM / external shutdown, clean up; the exit code.
 
-    SIGINT and SIGTERM only ask the spin loop to stop (rclpy's own handlers are not installed):
-    the node is then destroyed and the context shut down from the main thread, never from a
-    signal while a callback runs.
+    ``--help`` (also after ``--ros-args``) prints the usage, topics and parameters and returns 0.
+    Every ``--params-file`` is checked first (a regular UTF-8 file of bounded size, valid YAML
+    without duplicate keys), so rcl never blocks on a FIFO or reads a device. Whatever stops the
+    start-up (a bad file, a malformed ``-p``, an unwritable log directory, invalid parameters) is
+    one line on stderr and exit code 2; so is a fatal error later, also one raised in a background
+    thread. SIGINT and SIGTERM only ask the spin loop to stop (rclpy's own handlers are not
+    installed): the node is then destroyed and the context shut down from the main thread.
     """
+    arguments = list(sys.argv[1:] if args is None else args)
+    if "--help" in arguments or "-h" in arguments:
+        print(usage(factory))
+        return 0
     # Every output is checked for finiteness and refused with a reason; numpy's own warnings about
     # overflow in garbage input would only add noise to the log.
     np.seterr(all="ignore")
+    try:
+        files = parameter_files(arguments)
+        for path in files:
+            check_parameters_file(path)
+    except ConfigError as error:
+        print(f"error: {bounded(str(error), MAX_TEXT)}", file=sys.stderr)
+        return START_FAILURE
+    _PARAMETER_FILES[:] = files
     stop = threading.Event()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: stop.set())
-    rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
-    node: Node | None = None
     try:
-        node = factory()
+        rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:  # rcl's errors (RCLError and friends) share no base but Exception
+        print(f"error: cannot start: {_first_line(error)}", file=sys.stderr)
+        return START_FAILURE
+    node: Node | None = None
+    previous_hook = threading.excepthook
+    try:
+        try:
+            node = factory()
+        except InvalidParameterTypeException as error:
+            print(
+                f"error: {bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
+                "50.0, not 50)",
+                file=sys.stderr,
+            )
+            return START_FAILURE
+        except (FspError, ParameterException) as error:
+            print(f"error: {bounded(str(error), MAX_TEXT)}", file=sys.stderr)
+            return START_FAILURE
+        except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
+            print(f"error: cannot start: {_first_line(error)}", file=sys.stderr)
+            return START_FAILURE
+        threading.excepthook = _thread_failure_hook(node)
+        if getattr(node, "ready_when_built", False) and isinstance(node, FspNode):
+            node.announce_ready()
         executor = node.get_parameter("executor").value if node.has_parameter("executor") else EXECUTORS[0]
         spin(node, executor, stop)
     except RuntimeError:
@@ -279,13 +453,8 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
         # then fails with RCLError. The node stops with its fatal error, below.
         if rclpy.ok():
             raise
-    except InvalidParameterTypeException as error:
-        print(f"error: {error} (a double needs a decimal point in YAML and on -p: 50.0, not 50)", file=sys.stderr)
-        return START_FAILURE
-    except (FspError, ParameterException) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return START_FAILURE
     finally:
+        threading.excepthook = previous_hook
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -294,3 +463,67 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
         print(f"error: {failure}", file=sys.stderr)
         return START_FAILURE
     return 0
+
+
+def _first_line(error: BaseException | str) -> str:
+    """The first non-empty line of an error, bounded (rcl appends its file and line, a backtrace)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    default = error if isinstance(error, str) else type(error).__name__
+    return bounded(lines[0] if lines else default, MAX_TEXT)
+
+
+def _thread_failure_hook(node: Node) -> Callable[[threading.ExceptHookArgs], None]:
+    """A ``threading.excepthook`` that turns an exception escaping any thread into a fatal error."""
+    def hook(failure: threading.ExceptHookArgs) -> None:
+        if failure.exc_type is SystemExit:
+            return
+        detail = f"{failure.exc_type.__name__}: {failure.exc_value}" if failure.exc_value else failure.exc_type.__name__
+        name = failure.thread.name if failure.thread is not None else "a background thread"
+        reason = f"thread {name} failed: {_first_line(detail)}"
+        if isinstance(node, FspNode):
+            node.fail(reason)
+        else:
+            print(f"error: {reason}", file=sys.stderr)
+            node.context.try_shutdown()
+
+    return hook
+
+
+def parameter_files(arguments: Sequence[str]) -> list[str]:
+    """The files given with ``--params-file`` in the ROS arguments of a command line."""
+    files: list[str] = []
+    in_ros_arguments = False
+    for index, argument in enumerate(arguments):
+        if argument == "--ros-args":
+            in_ros_arguments = True
+        elif argument == "--":
+            in_ros_arguments = False
+        elif in_ros_arguments and argument == "--params-file":
+            if index + 1 >= len(arguments):
+                raise ConfigError("--params-file needs a file name")
+            files.append(arguments[index + 1])
+    return files
+
+
+def usage(factory: Callable[[], Node]) -> str:
+    """The ``--help`` text of a node executable: usage, what the node does (its topics), parameters."""
+    module = sys.modules.get(getattr(factory, "__module__", ""), None)
+    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+    name = getattr(module, "__name__", name).rsplit(".", 1)[-1] if module is not None else name
+    about = (getattr(module, "__doc__", None) or "").strip()
+    specs = [*getattr(module, "SPECS", ()), *COMMON_SPECS]
+    lines = [
+        f"usage: ros2 run fsp_ros {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]",
+        "",
+        about,
+        "",
+        "Exit codes: 0 after SIGINT / SIGTERM; 2 when it cannot start (bad parameters or files) or stops on",
+        "a fatal error, with the reason on one line.",
+        "",
+        "parameters (name = default: meaning; `ros2 param describe` gives ranges and choices):",
+    ]
+    for spec in specs:
+        default = spec.default if not isinstance(spec.default, list) or len(spec.default) <= 6 else "[...]"
+        flag = " [read-only]" if spec.read_only else ""
+        lines.append(f"  {spec.name} = {default!r}: {spec.description}{flag}")
+    return "\n".join(lines)

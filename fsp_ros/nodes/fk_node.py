@@ -9,7 +9,9 @@ nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.learning.model
 loaded or trained in the background, so the node answers from its first second: until the network
 is ready, ``hybrid`` starts Newton from the last estimate (or home), ``lm`` and ``bp`` answer
 nothing. A solve that does not converge gives no output; its reason is logged (throttled) and
-counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``.
+counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``
+(or the node clock jumped back since). A model file that cannot be used, or any failure while the
+network is prepared, stops the node: status ERROR, one line on stderr, exit code 2.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METH
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.learning.dataset import workspaces_from_parameters
-from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
 
@@ -97,13 +99,15 @@ class FkConfig:
 class FkNode(FspNode[FkConfig]):
     """Forward kinematics of each leg-length measurement."""
 
+    ready_when_built = False  # ready once the network the method needs is (see ready())
+
     def __init__(self, **kwargs: Any) -> None:
         self.network: FkNetwork | None = None
         self.model_origin = "none (method newton)"
         self.started = False  # True once the network the method needs is ready
         super().__init__("fk_node", SPECS, **kwargs)
         self.last_pose: np.ndarray | None = None
-        self.last_feedback: float | None = None  # node clock, s
+        self.last_feedback: Reception | None = None
         self.solves = 0
         self.published = 0
         self.last_iterations = 0
@@ -132,7 +136,7 @@ class FkNode(FspNode[FkConfig]):
 
     def ready(self) -> None:
         self.started = True
-        self.get_logger().info(f"ready: method {self.config.method}, network {self.model_origin}")
+        self.announce_ready(f"method {self.config.method}, network {self.model_origin}")
 
     def prepare_network(self, values: dict[str, Any]) -> None:
         """Load or train the network the configured method needs (in the background thread)."""
@@ -154,6 +158,9 @@ class FkNode(FspNode[FkConfig]):
             return  # shut down while training
         except FspError as error:
             self.fail(str(error))
+            return
+        except Exception as error:  # never silent: a dead thread would leave "being prepared" (MemoryError too)
+            self.fail(f"the network could not be prepared: {type(error).__name__}: {error}")
             return
         self.model_origin = prepared.origin
         self.network = prepared.network
@@ -207,7 +214,7 @@ class FkNode(FspNode[FkConfig]):
                 accepted.append((item, arrays["position"]))
         if not accepted:
             return
-        self.last_feedback = self.seconds_now()
+        self.last_feedback = self.received_now()
         config = self.config
         network = self.network
         if network is None and config.method in ("lm", "bp"):
@@ -228,11 +235,10 @@ class FkNode(FspNode[FkConfig]):
                 status = FkStatus(int(solution.status[index]))
                 self.reject("leg_length_feedback", Rejected(status.name.lower(), solution.reason(index)))
                 continue
-            self.last_pose = solution.poses[index]
-            self.publisher.publish(
-                pose_message(item.header.stamp, config.frame_id, positions[index], quaternions[index])
-            )
-            self.published += 1
+            message = pose_message(item.header.stamp, config.frame_id, positions[index], quaternions[index])
+            if self.publish_checked((self.publisher, message)):
+                self.last_pose = solution.poses[index]
+                self.published += 1
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         values: dict[str, Any] = {
@@ -243,9 +249,9 @@ class FkNode(FspNode[FkConfig]):
             "last iterations": self.last_iterations,
             "last residual (m)": self.last_residual,
         }
-        if self.last_feedback is None:
+        age = self.age(self.last_feedback)
+        if age is None:
             return Level.STALE, "no leg_length_feedback received yet", values
-        age = self.seconds_now() - self.last_feedback
         values["feedback age (s)"] = age
         if age > self.config.stale_timeout:
             return Level.STALE, f"no leg_length_feedback for {age:.2f} s", values

@@ -25,8 +25,8 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.command import SATURATION_POLICIES, CommandPolicy, Refusal, judge
 from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, solve_inverse
 from fsp_ros.core.monitor import Level
-from fsp_ros.core.platform import Platform
-from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.core.platform import Platform, check_home_condition
+from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
     Pose,
@@ -98,7 +98,7 @@ class IkNode(FspNode[IkConfig]):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("ik_node", SPECS, **kwargs)
         self.wrench = np.zeros(6)
-        self.wrench_received: float | None = None  # node clock, s
+        self.wrench_received: Reception | None = None
         self.targets = 0
         self.published = 0
         self.clamped = 0
@@ -114,8 +114,10 @@ class IkNode(FspNode[IkConfig]):
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
 
     def build_config(self, values: dict[str, Any]) -> IkConfig:
+        platform = Platform.from_parameters(values)
+        check_home_condition(platform, values["max_condition_number"])
         return IkConfig(
-            platform=Platform.from_parameters(values),
+            platform=platform,
             frame_id=values["frame_id"],
             policy=CommandPolicy(
                 compensate=values["compensate"],
@@ -132,11 +134,11 @@ class IkNode(FspNode[IkConfig]):
             self.reject("load_wrench", wrench)
             return
         self.wrench = wrench
-        self.wrench_received = self.seconds_now()
+        self.wrench_received = self.received_now()
 
     def wrench_age(self) -> float | None:
         """Seconds since the last valid load_wrench (node clock), None if there was none."""
-        return None if self.wrench_received is None else self.seconds_now() - self.wrench_received
+        return self.age(self.wrench_received)
 
     def current_disturbance(self) -> np.ndarray:
         """The latest load wrench; zero (nominal) if none arrived or it is older than the timeout."""
@@ -182,10 +184,11 @@ class IkNode(FspNode[IkConfig]):
             if verdict.clamped:
                 self.clamped += 1
                 self.warn_throttled("saturation/clamp", f"clamped command published: {verdict.clamped}", error=True)
-            self.leg_publisher.publish(joint_state_message(message.header.stamp, verdict.lengths, verdict.forces))
-            self.voltage_publisher.publish(leg_array_message(verdict.voltages))
-            self.compensation_publisher.publish(leg_array_message(verdict.compression))
-            self.published += 1
+            self.published += self.publish_checked(
+                (self.leg_publisher, joint_state_message(message.header.stamp, verdict.lengths, verdict.forces)),
+                (self.voltage_publisher, leg_array_message(verdict.voltages)),
+                (self.compensation_publisher, leg_array_message(verdict.compression)),
+            )
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         values: dict[str, Any] = {

@@ -159,7 +159,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         wrench = self.true_wrench()
         now = self.get_clock().now()
         stamp = now.to_msg()
-        self.wrench_publisher.publish(wrench_message(stamp, self.config.frame_id, wrench))
+        self.publish_checked((self.wrench_publisher, wrench_message(stamp, self.config.frame_id, wrench)))
         seconds = now.nanoseconds * 1e-9
         due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
         if self.command is not None and due and not np.array_equal(wrench, self.reached_wrench):
@@ -197,8 +197,9 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             return
         self.reached = state
         measured = feedback_lengths(state, self.config.noise_std, self.rng)[0]
-        self.feedback_publisher.publish(joint_state_message(stamp, measured, state.forces[0]))
-        self.feedbacks += 1
+        self.feedbacks += self.publish_checked(
+            (self.feedback_publisher, joint_state_message(stamp, measured, state.forces[0]))
+        )
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         wrench = self.true_wrench()

@@ -1,8 +1,10 @@
 """Conversions between ROS messages and numpy arrays, with validation that never raises.
 
 Every ``parse_*`` function returns either the converted values or a :class:`Rejected` with a
-one-line reason and a short category (used to count rejections in diagnostics). The ``*_message``
-builders take numpy values and return the message objects the nodes publish.
+one-line reason and a short category (used to count rejections in diagnostics). A reason quotes
+at most :data:`MAX_ECHO` characters of what it was given, and a message is judged by its sizes
+before its contents, so a huge one costs no more than a small one. The ``*_message`` builders
+take numpy values and return the message objects the nodes publish.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -17,6 +20,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from fsp_ros.core.errors import MAX_ECHO, echo
 from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix
 
 #: Joint names of the six legs, in leg order.
@@ -25,6 +29,33 @@ LEG_NAMES = tuple(f"leg_{i}" for i in range(1, 7))
 LEG_DIMENSION = "leg"
 #: Accepted deviation of a quaternion's norm from 1 (normalised within it, rejected beyond).
 DEFAULT_QUATERNION_TOLERANCE = 1e-3
+#: Field types of a ROS message whose values are floating point (scalars, arrays, sequences).
+_FLOAT_TYPES = ("double", "float")
+
+
+def bounded(text: str, limit: int = MAX_ECHO) -> str:
+    """``text`` itself if at most ``limit`` characters, else its start and how long it was."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def non_finite_field(message: Any) -> str | None:
+    """The first field (dotted path) of a ROS message holding a NaN or an infinity, or None."""
+    for name, kind in message.get_fields_and_field_types().items():
+        value = getattr(message, name)
+        base = kind.split("<", 1)[-1].split("[", 1)[0].rstrip(">").split(",", 1)[0]
+        if base in _FLOAT_TYPES:
+            if kind in _FLOAT_TYPES:
+                if not math.isfinite(value):
+                    return name
+            elif len(value) and not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
+                return name
+        elif "/" in base:  # a nested message, or a sequence / array of them
+            items = value if (kind.startswith("sequence<") or kind.endswith("]")) else [value]
+            for index, item in enumerate(items):
+                inner = non_finite_field(item)
+                if inner is not None:
+                    return f"{name}[{index}].{inner}" if item is not value else f"{name}.{inner}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -52,7 +83,7 @@ def stamp_seconds(stamp: Time) -> float:
 def parse_pose(message: PoseStamped, frame_id: str, quaternion_tolerance: float) -> Pose | Rejected:
     """Position and rotation of a PoseStamped in ``frame_id``; quaternion normalised within tolerance."""
     if message.header.frame_id != frame_id:
-        return Rejected("frame_id", f"frame_id is {message.header.frame_id!r}, expected {frame_id!r}")
+        return Rejected("frame_id", f"frame_id is {echo(message.header.frame_id)}, expected {frame_id!r}")
     point, orientation = message.pose.position, message.pose.orientation
     position = (point.x, point.y, point.z)
     quaternion = (orientation.x, orientation.y, orientation.z, orientation.w)
@@ -76,33 +107,48 @@ def parse_joint_state(
     """The arrays ``fields`` (e.g. ``("position",)``) of a JointState, reordered to ``names``.
 
     The message must name every leg exactly once (any order) and nothing else; each requested
-    array must have one finite value per name.
+    array must have one finite value per name. Any other number of names, or of values, is
+    refused from the lengths alone, before a name or a value is looked at.
     """
+    count = len(message.name)
+    if count != len(names):
+        reason = f"{count} joint names, expected {len(names)}"
+        if count > 2 * len(names):  # refused from the count alone: the names are not read
+            return Rejected("names", reason)
+        return Rejected("names", f"{reason}: {_name_problems(list(message.name), names)}")
     given = list(message.name)
-    if len(set(given)) != len(given):
-        duplicates = sorted({name for name in given if given.count(name) > 1})
-        return Rejected("names", f"duplicate joint names {duplicates}")
-    missing = [name for name in names if name not in given]
-    extra = [name for name in given if name not in names]
-    if missing or extra:
-        parts = ([f"missing {missing}"] if missing else []) + ([f"unexpected {extra}"] if extra else [])
-        return Rejected("names", "joint names: " + ", ".join(parts))
+    problems = _name_problems(given, names)
+    if problems:
+        return Rejected("names", problems)
     order = [given.index(name) for name in names]
     arrays: dict[str, FloatArray] = {}
     for field in fields:
-        values = np.asarray(getattr(message, field), dtype=np.float64)
-        if values.shape != (len(given),):
-            return Rejected("size", f"{field} has {values.size} values for {len(given)} names")
+        raw = getattr(message, field)
+        if len(raw) != len(given):
+            return Rejected("size", f"{field} has {len(raw)} values for {len(given)} names")
+        values = np.asarray(raw, dtype=np.float64)
         if not np.all(np.isfinite(values)):
             return Rejected("non_finite", f"{field} is not finite: {values.tolist()}")
         arrays[field] = values[order]
     return arrays
 
 
+def _name_problems(given: list[str], names: Sequence[str]) -> str:
+    """What is wrong with a short list of joint names ("" if nothing): duplicates, missing, unexpected."""
+    if len(set(given)) != len(given):
+        duplicates = sorted({name for name in given if given.count(name) > 1})
+        return f"duplicate joint names [{', '.join(echo(name) for name in duplicates)}]"
+    missing = [name for name in names if name not in given]
+    extra = [name for name in given if name not in names]
+    parts = [f"missing {missing}"] if missing else []
+    parts += [f"unexpected [{', '.join(echo(name) for name in extra)}]"] if extra else []
+    return "joint names: " + ", ".join(parts) if parts else ""
+
+
 def parse_wrench(message: WrenchStamped, frame_id: str) -> FloatArray | Rejected:
     """``[Fx, Fy, Fz, Mx, My, Mz]`` (N, N·m) of a WrenchStamped in ``frame_id``."""
     if message.header.frame_id != frame_id:
-        return Rejected("frame_id", f"frame_id is {message.header.frame_id!r}, expected {frame_id!r}")
+        return Rejected("frame_id", f"frame_id is {echo(message.header.frame_id)}, expected {frame_id!r}")
     force, torque = message.wrench.force, message.wrench.torque
     wrench = np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z])
     if not np.all(np.isfinite(wrench)):
@@ -112,13 +158,14 @@ def parse_wrench(message: WrenchStamped, frame_id: str) -> FloatArray | Rejected
 
 def parse_leg_array(message: Float64MultiArray, quantity: str) -> FloatArray | Rejected:
     """The six finite per-leg values of a Float64MultiArray (layout, if given, must be ``leg`` × 6)."""
-    values = np.asarray(message.data, dtype=np.float64)
-    if values.shape != (6,):
-        return Rejected("size", f"{quantity} has {values.size} values, expected 6 (one per leg)")
+    if len(message.data) != 6:
+        return Rejected("size", f"{quantity} has {len(message.data)} values, expected 6 (one per leg)")
     dims = message.layout.dim
     if dims and (len(dims) != 1 or dims[0].label != LEG_DIMENSION or dims[0].size != 6):
-        layout = [(dim.label, dim.size) for dim in dims]
+        layout = "[" + ", ".join(f"({echo(dim.label, 20)}, {dim.size})" for dim in dims[:4])
+        layout += f", ...] ({len(dims)} dimensions)" if len(dims) > 4 else "]"
         return Rejected("size", f"{quantity} layout is {layout}, expected [({LEG_DIMENSION!r}, 6)]")
+    values = np.asarray(message.data, dtype=np.float64)
     if not np.all(np.isfinite(values)):
         return Rejected("non_finite", f"{quantity} is not finite: {values.tolist()}")
     return values

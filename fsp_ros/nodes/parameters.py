@@ -5,21 +5,37 @@ of the parameters file, defaults from the shipped file), and its own settings. A
 is judged on the complete new set: the node's ``build`` function (e.g. one that calls
 :meth:`Platform.from_parameters`) must accept the current values with the changes applied, so a new
 geometry must still pass the platform's checks. A rejected change leaves every value as it was.
+
+A double parameter also takes its value as numeric text (``"4e-05"``), kept as the double. That is
+what ``ros2 param load`` sends for every double whose ``str()`` has an exponent and no point: rclpy's
+``parameter_dict_from_yaml_file`` re-reads each value through ``str()`` and PyYAML, which reads
+``4e-05`` as a string (YAML 1.1; ros2/rclpy issue 1672, open upstream).
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
-from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.errors import ConfigError, echo
 from fsp_ros.core.platform import PLATFORM_PARAMETERS, default_config_path, load_parameters_file
 
 ParameterValue = bool | int | float | str | list[float] | list[int] | list[str]
 Config = TypeVar("Config")
+
+#: A decimal number as text: digits, an optional point and fraction, an optional exponent.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+#: Longest numeric text converted (characters; a double needs at most about 25).
+_MAX_NUMBER_TEXT = 64
+#: What the descriptor of a double parameter says about numeric text.
+NUMERIC_TEXT_NOTE = (
+    "numeric text such as '4e-05' is accepted and kept as the double (what `ros2 param load` sends "
+    "for a double written with an exponent, ros2/rclpy issue 1672)"
+)
 
 #: Descriptions (with units) of the workspace boxes the forward-kinematics network is trained in.
 WORKSPACE_PARAMETERS: dict[str, str] = {
@@ -46,13 +62,13 @@ class ParameterSpec:
     def check(self, value: Any) -> str | None:
         """Why ``value`` is not acceptable for this parameter, or None."""
         if self.choices is not None and value not in self.choices:
-            return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+            return f"{self.name} must be one of {', '.join(self.choices)}, got {echo(value)}"
         if self.bounds is not None:
             low, high = self.bounds
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                return f"{self.name} must be a number, got {value!r}"
+                return f"{self.name} must be a number, got {echo(value)}"
             if not (math.isfinite(value) and low <= value <= high):
-                return f"{self.name} must be in [{low:g}, {high:g}], got {value!r}"
+                return f"{self.name} must be in [{low:g}, {high:g}], got {echo(value)}"
         return None
 
 
@@ -61,6 +77,52 @@ class Accepted(Generic[Config]):
     """A change that passed validation, with the configuration built from the new set."""
 
     config: Config
+
+
+def accepts_numeric_text(spec: ParameterSpec) -> bool:
+    """Whether ``spec`` is a double or a double array (the parameters that take numeric text)."""
+    default = spec.default
+    if isinstance(default, list):
+        return bool(default) and all(isinstance(item, float) for item in default)
+    return isinstance(default, float)
+
+
+def _number(text: str) -> float | None:
+    text = text.strip().strip("'\"")
+    if len(text) > _MAX_NUMBER_TEXT or not _NUMBER.fullmatch(text):
+        return None
+    number = float(text)
+    return number if math.isfinite(number) else None
+
+
+def numeric_text_value(spec: ParameterSpec, value: Any) -> float | list[float] | None:
+    """The double (or double list) that numeric text for ``spec`` stands for; None when ``value`` is
+    not such text (it is then judged as it is, and a string for a double is refused by its type).
+
+    Text comes as rclpy's loader leaves it: ``"4e-05"``; a list as one string ``"[4e-05, 0.1]"``
+    (items mixed) or a list of strings (items all text).
+    """
+    if not accepts_numeric_text(spec) or isinstance(value, bool):
+        return None
+    if isinstance(spec.default, float):
+        return _number(value) if isinstance(value, str) else None
+    if isinstance(value, str):
+        inner = value.strip()
+        if len(inner) > _MAX_NUMBER_TEXT * 1000 or not (inner.startswith("[") and inner.endswith("]")):
+            return None
+        items: list[Any] = inner[1:-1].split(",") if inner[1:-1].strip() else []
+    elif isinstance(value, (list, tuple)) and any(isinstance(item, str) for item in value):
+        items = list(value)
+    else:
+        return None
+    numbers = [_number(item) if isinstance(item, str) else _plain_number(item) for item in items]
+    return None if not numbers or any(number is None for number in numbers) else [n for n in numbers if n is not None]
+
+
+def _plain_number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
 
 
 def shipped_parameters_file() -> Path:

@@ -5,7 +5,7 @@ Subscribes ``pzt_voltage`` (std_msgs/Float64MultiArray, V per leg) and ``leg_len
 Every ``diagnostics_period`` it publishes on ``/diagnostics`` one status per leg (values with
 headroom), a summary over the legs, and its own status (rejected messages). Levels are judged by
 :func:`fsp_ros.core.monitor.assess`: WARN at ``warn_fraction`` of a range, ERROR beyond a limit,
-STALE when an input has not arrived within ``stale_timeout``.
+STALE when an input has not arrived within ``stale_timeout`` (or the node clock jumped back since).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
 from fsp_ros.core.platform import Platform
-from fsp_ros.nodes.base import HARDWARE_ID, FspNode, key_values, run
+from fsp_ros.nodes.base import HARDWARE_ID, FspNode, Reception, key_values, run
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
@@ -53,9 +53,9 @@ class SaturationMonitor(FspNode[MonitorConfig]):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("saturation_monitor", SPECS, **kwargs)
         self.voltages: np.ndarray | None = None
-        self.voltages_received = 0.0
+        self.voltages_received: Reception | None = None
         self.legs: dict[str, np.ndarray] | None = None
-        self.legs_received = 0.0
+        self.legs_received: Reception | None = None
         reliable = QoSProfile(depth=10)
         self.create_subscription(Float64MultiArray, "pzt_voltage", self.on_voltage, reliable)
         self.create_subscription(JointState, "leg_lengths", self.on_leg_lengths, reliable)
@@ -72,7 +72,7 @@ class SaturationMonitor(FspNode[MonitorConfig]):
             self.reject("pzt_voltage", voltages)
             return
         self.voltages = voltages
-        self.voltages_received = self.seconds_now()
+        self.voltages_received = self.received_now()
 
     def on_leg_lengths(self, message: JointState) -> None:
         arrays = parse_joint_state(message, ("position", "effort"))
@@ -80,19 +80,15 @@ class SaturationMonitor(FspNode[MonitorConfig]):
             self.reject("leg_lengths", arrays)
             return
         self.legs = {"length": arrays["position"], "force": arrays["effort"]}
-        self.legs_received = self.seconds_now()
+        self.legs_received = self.received_now()
 
     def assess(self) -> MonitorReport:
         """The levels of the six legs now."""
-        now = self.seconds_now()
         inputs = {
             "pzt_voltage": Input(
-                {} if self.voltages is None else {"voltage": self.voltages},
-                None if self.voltages is None else now - self.voltages_received,
+                {} if self.voltages is None else {"voltage": self.voltages}, self.age(self.voltages_received)
             ),
-            "leg_lengths": Input(
-                self.legs or {}, None if self.legs is None else now - self.legs_received
-            ),
+            "leg_lengths": Input(self.legs or {}, self.age(self.legs_received)),
         }
         return assess(self.config.platform, inputs, self.config.settings)
 
