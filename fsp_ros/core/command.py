@@ -122,18 +122,28 @@ def judge(
                 "the leg forces are not finite under the external wrench (gravity plus load) "
                 f"[{_legs(wrenches[i])}]: the load is out of range",
             ))
+        elif not np.all(np.abs(share[i]) <= platform.max_length - platform.min_length):
+            # Absurd forces: the stacks would take up more than the whole stroke. The load is wrong,
+            # not the pose.
+            leg = int(np.argmax(np.abs(share[i])))
+            verdicts.append(Refusal(
+                "load",
+                f"the load makes leg {leg + 1}'s force {forces[i, leg]:.4g} N (PZT share {share[i, leg]:.4g} m, "
+                f"more than the whole stroke) under the external wrench [{_legs(wrenches[i])}]: the load is out of range",
+                leg,
+            ))
         elif not np.all(stroke_room[i] >= 0.0):
             leg = int(np.argmin(np.where(np.isnan(stroke_room[i]), -np.inf, stroke_room[i])))
             verdicts.append(Refusal(
                 "stroke",
-                f"leg {leg + 1} would need {commanded[i, leg]:.6f} m, outside the stroke "
+                f"leg {leg + 1} would need {commanded[i, leg]:.9g} m, outside the stroke "
                 f"[{platform.min_length}, {platform.max_length}] m",
                 leg,
             ))
         elif np.any(saturated[i]):
             leg = int(np.flatnonzero(saturated[i])[0])
             reason = (
-                f"leg {leg + 1} needs {voltages[i, leg]:.2f} V / {forces[i, leg]:.2f} N, "
+                f"leg {leg + 1} needs {voltages[i, leg]:.5g} V / {forces[i, leg]:.5g} N, "
                 f"limits [{platform.min_voltage}, {platform.max_voltage}] V / {platform.max_force:.2f} N"
             )
             if not policy.clamp:

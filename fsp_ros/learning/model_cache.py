@@ -16,10 +16,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from fsp_ros.core.errors import ConfigError, ModelFileError
+from fsp_ros.core.errors import ConfigError, ModelFileError, echo
 from fsp_ros.core.platform import Platform
 from fsp_ros.learning.dataset import Workspace
-from fsp_ros.learning.network import FkNetwork, Progress, TrainingHistory
+from fsp_ros.learning.network import MAX_HIDDEN, FkNetwork, Progress, TrainingHistory
+
+#: Inclusive range of each training setting: beyond these a run cannot be allocated (or a seed
+#: is not one numpy and torch take alike).
+TRAINING_BOUNDS: dict[str, tuple[int, int]] = {
+    "samples": (10, 10**7),
+    "hidden": (1, MAX_HIDDEN),
+    "epochs": (1, 10**6),
+    "seed": (0, 2**31 - 1),
+}
 
 
 @dataclass(frozen=True)
@@ -35,10 +44,34 @@ class TrainingSettings:
     def __post_init__(self) -> None:
         if self.method not in ("lm", "bp"):
             raise ConfigError(f"network training method must be lm or bp, got {self.method!r}")
-        for name, low in (("samples", 10), ("hidden", 1), ("epochs", 1), ("seed", 0)):
+        for name, (low, high) in TRAINING_BOUNDS.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(f"training.{name} must be an integer >= {low}, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                shown = echo(value, 24)
+                raise ConfigError(f"training.{name} must be an integer in [{low}, {high}], got {shown}")
+
+
+def training_memory(settings: TrainingSettings) -> int:
+    """Rough upper estimate of the memory a training run takes (bytes, float64): per-sample
+    activations and their gradients, plus the LM normal equations (square in the weight count)."""
+    weights = 7 * settings.hidden + 6 * (settings.hidden + 1)
+    per_sample = 4 * (settings.hidden + 13)
+    normal_equations = 3 * weights * weights if settings.method == "lm" else 4 * weights
+    return 8 * (settings.samples * per_sample + normal_equations)
+
+
+def check_fits_in_memory(settings: TrainingSettings) -> None:
+    """Refuse (:class:`ConfigError`) a run whose estimate exceeds half of this machine's memory."""
+    try:
+        physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):  # not known here: nothing to compare with
+        return
+    needed = training_memory(settings)
+    if needed > physical // 2:
+        raise ConfigError(
+            f"training {settings.samples} samples with {settings.hidden} hidden units ({settings.method}) needs "
+            f"about {needed / 1e9:.3g} GB, more than half of this machine's {physical / 1e9:.3g} GB"
+        )
 
 
 @dataclass(frozen=True)
@@ -69,7 +102,8 @@ def cached_model_path(platform: Platform, workspace: Workspace, settings: Traini
 def train(
     platform: Platform, workspace: Workspace, settings: TrainingSettings, progress: Progress | None = None
 ) -> tuple[FkNetwork, TrainingHistory]:
-    """Train a network as ``settings`` say (deterministic in the seed)."""
+    """Train a network as ``settings`` say (deterministic in the seed); refused if it cannot fit in memory."""
+    check_fits_in_memory(settings)
     from fsp_ros.learning.training import train_bp, train_lm  # torch (~2 s to import): only when training
 
     trainer = train_lm if settings.method == "lm" else train_bp

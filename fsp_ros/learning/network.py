@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,20 @@ from fsp_ros.learning.dataset import Workspace
 #: Identifies the ``.npz`` layout written by :meth:`FkNetwork.save`.
 MODEL_FORMAT = "fsp_ros.fk_network"
 MODEL_VERSION = 1
+#: Most hidden units of a network (trained or read from a file).
+MAX_HIDDEN = 1000
+#: Largest model file read (bytes); H = MAX_HIDDEN takes about 110 kB.
+MAX_MODEL_FILE_BYTES = 16 << 20
+#: Longest ``.npy`` header read (bytes); numpy writes 128.
+MAX_NPY_HEADER = 1024
+#: The members of a model file, in order: text scalars (with their longest length), the version,
+#: then the float arrays.
+_TEXT_MEMBERS = {"format": 64, "platform_digest": 64, "method": 8}
+_FLOAT_MEMBERS = (
+    "hidden_weights", "hidden_bias", "output_weights", "output_bias", "input_min", "input_max",
+    "output_min", "output_max", "workspace",
+)
+_REQUIRED = ("format", "version", *_FLOAT_MEMBERS, "platform_digest", "method")
 
 #: Called once per epoch with (epoch, mu or learning rate, train MSE, validation MSE).
 Progress = Callable[[int, float, float, float], None]
@@ -109,22 +124,23 @@ class FkNetwork:
         if not source.is_file():
             raise ModelFileError(f"model file {source} does not exist (or is not a file)")
         try:
+            size = source.stat().st_size
+            if size > MAX_MODEL_FILE_BYTES:
+                raise ModelFileError(f"model file {source} is {size} bytes, more than a model ({MAX_MODEL_FILE_BYTES})")
             if not zipfile.is_zipfile(source):
                 with open(source, "rb") as handle:
                     pickled = handle.read(1) == b"\x80"  # the pickle protocol marker
                 if pickled:
                     raise ModelFileError(f"model file {source} contains pickled data; refusing to load it")
                 raise ModelFileError(f"model file {source} is corrupt or not a model (not an .npz archive)")
-            with np.load(source, allow_pickle=False) as archive:
-                arrays = {name: archive[name] for name in archive.files}
+            arrays = _read_members(source)
         except ValueError as error:
-            if "pickle" in str(error).lower() or "object arrays" in str(error).lower():
-                raise ModelFileError(
-                    f"model file {source} contains pickled objects; refusing to load it"
-                ) from error
-            raise ModelFileError(f"model file {source} is corrupt: {error}") from error
-        except (OSError, EOFError, zipfile.BadZipFile) as error:
-            raise ModelFileError(f"model file {source} is corrupt or not a model: {error}") from error
+            if isinstance(error, ModelFileError):
+                raise
+            raise ModelFileError(f"model file {source} is corrupt: {str(error)[:200]}") from error
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError) as error:
+            # NotImplementedError: an unknown compression method; RuntimeError: an encrypted member
+            raise ModelFileError(f"model file {source} is corrupt or not a model: {str(error)[:200]}") from error
         network = _network_from_arrays(source, arrays)
         if network.platform_digest != platform.digest:
             raise ModelFileError(
@@ -135,19 +151,74 @@ class FkNetwork:
         return network
 
 
+def _read_members(source: Path) -> dict[str, np.ndarray]:
+    """The model's members of an ``.npz``, each checked from its ``.npy`` header (dtype, shape, size)
+    before its data is read; no other member is read at all."""
+    def corrupt(detail: str) -> ModelFileError:
+        return ModelFileError(f"model file {source} is corrupt: {detail}")
+
+    arrays: dict[str, np.ndarray] = {}
+    hidden = 0
+    with zipfile.ZipFile(source) as archive:
+        present = set(archive.namelist())
+        missing = [name for name in _REQUIRED if f"{name}.npy" not in present]
+        if missing:
+            raise corrupt(f"missing {', '.join(missing)}")
+        for name in _REQUIRED:
+            info = archive.getinfo(f"{name}.npy")
+            with archive.open(info) as handle:
+                version = np.lib.format.read_magic(handle)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(handle, max_header_size=MAX_NPY_HEADER)
+                elif version == (2, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(handle, max_header_size=MAX_NPY_HEADER)
+                else:
+                    raise corrupt(f"{name} has .npy format version {version}")
+                if dtype.hasobject:
+                    raise ModelFileError(f"model file {source} contains pickled objects ({name}); refusing to load it")
+                if name in _TEXT_MEMBERS:
+                    if dtype.kind != "U" or shape != () or dtype.itemsize > 4 * _TEXT_MEMBERS[name]:
+                        raise corrupt(f"{name} must be a text scalar of at most {_TEXT_MEMBERS[name]} characters")
+                elif name == "version":
+                    if dtype.kind not in "iu" or shape != () or dtype.itemsize > 8:
+                        raise corrupt(f"version must be an integer scalar (expected {MODEL_VERSION})")
+                else:
+                    if dtype.kind != "f":
+                        raise corrupt(f"{name} must be floats, got dtype {dtype.str}")
+                    if name == "hidden_weights":
+                        if len(shape) != 2 or shape[1] != 6 or not 1 <= shape[0] <= MAX_HIDDEN:
+                            raise corrupt(f"hidden_weights has shape {shape}, expected (H, 6) with 1 <= H <= {MAX_HIDDEN}")
+                        hidden = shape[0]
+                    expected = _member_shapes(hidden)[name]
+                    if shape != expected:
+                        raise corrupt(f"{name} has shape {shape}, expected {expected}")
+                count = int(np.prod(shape, dtype=np.int64))
+                nbytes = count * dtype.itemsize
+                if info.file_size != handle.tell() + nbytes:
+                    raise corrupt(f"{name} holds {info.file_size - handle.tell()} bytes of data, its header says {nbytes}")
+                data = handle.read(nbytes)
+            if len(data) != nbytes:
+                raise corrupt(f"{name} is truncated")
+            arrays[name] = np.frombuffer(data, dtype=dtype, count=count).reshape(shape, order="F" if fortran else "C")
+    return arrays
+
+
+def _member_shapes(hidden: int) -> dict[str, tuple[int, ...]]:
+    return {
+        "hidden_weights": (hidden, 6), "hidden_bias": (hidden,), "output_weights": (6, hidden),
+        "output_bias": (6,), "input_min": (6,), "input_max": (6,), "output_min": (6,),
+        "output_max": (6,), "workspace": (2,),
+    }
+
+
 def _network_from_arrays(source: Path, arrays: dict[str, np.ndarray]) -> FkNetwork:
     def corrupt(detail: str) -> ModelFileError:
         return ModelFileError(f"model file {source} is corrupt: {detail}")
 
-    required = (
-        "format", "version", "hidden_weights", "hidden_bias", "output_weights", "output_bias",
-        "input_min", "input_max", "output_min", "output_max", "workspace", "platform_digest",
-        "method",
-    )
-    missing = [name for name in required if name not in arrays]
+    missing = [name for name in _REQUIRED if name not in arrays]
     if missing:
         raise corrupt(f"missing {', '.join(missing)}")
-    raw = [name for name in required if not isinstance(arrays[name], np.ndarray)]
+    raw = [name for name in _REQUIRED if not isinstance(arrays[name], np.ndarray)]
     if raw:
         raise corrupt(f"{', '.join(raw)} not stored as arrays")
     for name in ("format", "platform_digest", "method"):
@@ -157,21 +228,20 @@ def _network_from_arrays(source: Path, arrays: dict[str, np.ndarray]) -> FkNetwo
         raise corrupt(f"not a {MODEL_FORMAT} file")
     version = arrays["version"]
     if version.dtype.kind not in "iu" or version.shape != () or int(version) != MODEL_VERSION:
-        raise corrupt(f"unsupported version {version!r} (expected integer {MODEL_VERSION})")
+        raise corrupt(f"unsupported version {str(version)[:20]} (expected integer {MODEL_VERSION})")
     numeric = {}
-    for name in required[2:11]:
+    for name in _FLOAT_MEMBERS:
         value = arrays[name]
-        if value.dtype.kind != "f" or not np.all(np.isfinite(value)):
+        if value.dtype.kind != "f":
             raise corrupt(f"{name} must be finite floats")
-        numeric[name] = np.array(value, dtype=np.float64)
+        with np.errstate(over="ignore"):
+            cast = np.array(value, dtype=np.float64)  # long doubles may overflow here: checked after
+        if not np.all(np.isfinite(cast)):
+            raise corrupt(f"{name} must be finite floats (as float64)")
+        numeric[name] = cast
     hidden = numeric["hidden_weights"].shape[0] if numeric["hidden_weights"].ndim == 2 else 0
-    shapes = {
-        "hidden_weights": (hidden, 6), "hidden_bias": (hidden,), "output_weights": (6, hidden),
-        "output_bias": (6,), "input_min": (6,), "input_max": (6,), "output_min": (6,),
-        "output_max": (6,), "workspace": (2,),
-    }
-    for name, shape in shapes.items():
-        if hidden < 1 or numeric[name].shape != shape:
+    for name, shape in _member_shapes(hidden).items():
+        if not 1 <= hidden <= MAX_HIDDEN or numeric[name].shape != shape:
             raise corrupt(f"{name} has shape {numeric[name].shape}, expected {shape}")
     if np.any(numeric["input_max"] <= numeric["input_min"]) or np.any(
         numeric["output_max"] <= numeric["output_min"]
@@ -183,7 +253,7 @@ def _network_from_arrays(source: Path, arrays: dict[str, np.ndarray]) -> FkNetwo
         raise corrupt(str(error)) from error
     method = str(arrays["method"])
     if method not in ("lm", "bp"):
-        raise corrupt(f"unknown training method {method!r}")
+        raise corrupt(f"unknown training method {method[:8]!r}")
     return FkNetwork(
         hidden_weights=numeric["hidden_weights"],
         hidden_bias=numeric["hidden_bias"],

@@ -11,6 +11,7 @@ import numpy as np
 from fsp_ros.core.errors import ConfigError, ModelFileError
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 from fsp_ros.learning.dataset import Workspace, make_test_sets, workspaces_from_parameters
+from fsp_ros.learning.model_cache import TrainingSettings, check_fits_in_memory
 from fsp_ros.learning.network import FkNetwork, TrainingHistory, pose_errors
 from fsp_ros.learning.training import EPOCHS, train_bp, train_lm
 
@@ -31,7 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.every < 1:
-        raise ConfigError(f"--every must be >= 1, got {args.every}")
+        raise ConfigError(f"--every must be >= 1, got {_short(args.every)}")
+    try:
+        settings = TrainingSettings(
+            samples=args.samples, hidden=args.hidden, epochs=args.epochs, seed=args.seed, method=args.method
+        )
+    except ConfigError as error:  # the same bounds as fk_node's training.* parameters
+        raise ConfigError(str(error).replace("training.", "--", 1)) from error
+    check_fits_in_memory(settings)
     out = Path(args.out)
     if not out.parent.is_dir():
         raise ModelFileError(f"cannot write {out}: directory {out.parent} does not exist")
@@ -52,6 +60,12 @@ def run(args: argparse.Namespace) -> int:
     network.save(out)
     print(summary(platform, workspaces, network, history, out))
     return 0
+
+
+def _short(number: int) -> str:
+    """An integer as text, at most about 20 characters."""
+    text = str(number)
+    return text if len(text) <= 20 else f"{text[:8]}... ({len(text)} digits)"
 
 
 def summary(
