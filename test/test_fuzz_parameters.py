@@ -12,6 +12,7 @@ the stroke at home, V_min < V_max, distinct hinges, ...), not by asking the node
 
 from __future__ import annotations
 
+import array
 import math
 import zlib
 from collections.abc import Callable
@@ -38,12 +39,23 @@ def random_string(rng: np.random.Generator) -> str:
     return "".join(rng.choice(alphabet, size=int(rng.integers(0, 24))))
 
 
+def numeric_text(text: str) -> bool:
+    """Whether ``text`` is a finite decimal number (a double parameter takes such text as the number)."""
+    try:
+        return math.isfinite(float(text)) and "_" not in text
+    except ValueError:
+        return False
+
+
 def wrong_types(value: Any, rng: np.random.Generator) -> list[Any]:
-    """Values of every other parameter type than ``value``'s."""
+    """Values of every other parameter type than ``value``'s (numeric text is no wrong type for a double)."""
+    text = random_string(rng) or "x"
+    if isinstance(value, float) and numeric_text(text):
+        text += "x"
     candidates: list[Any] = [
-        True, int(rng.integers(-10**6, 10**6)), float(rng.normal()), random_string(rng) or "x",
+        True, int(rng.integers(-10**6, 10**6)), float(rng.normal()), text,
         [True, False], [int(v) for v in rng.integers(-9, 9, size=3)], rng.normal(size=4).tolist(),
-        ["a", random_string(rng)],
+        ["a", random_string(rng) + "x"],
     ]
     kind = Parameter.Type.from_parameter_value(value)
     return [c for c in candidates if Parameter.Type.from_parameter_value(c) != kind]
@@ -218,6 +230,216 @@ def test_invalid_values_over_the_parameter_service_are_refused(node_name: str, f
                 (result,) = future.result().results
                 assert not result.successful and result.reason.strip(), f"{name} = {value!r}"
             assert snapshot(node) == before and node.config is config
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            caller.destroy_node()
+            node.destroy_node()
+
+
+# --- parameter sets that validate one by one but make the model degenerate --------------------------
+
+
+def is_normal(value: float) -> bool:
+    return math.isfinite(value) and abs(value) >= 2.2250738585072014e-308
+
+
+def extreme(rng: np.random.Generator) -> float:
+    """A positive double from anywhere in the range, subnormals included."""
+    return float(10.0 ** rng.uniform(-322.0, 308.0))
+
+
+def test_accepted_pzt_and_load_values_give_a_finite_command_at_home(platform) -> None:
+    """Individually valid PZT and load values over the whole double range: a set the platform accepts
+    gives finite forces, compression, voltages and commands at home (also clamped); a set whose
+    k = E A / t, n d33 or m g is zero, subnormal or infinite (computed here) is refused."""
+    from fsp_ros.core.command import Command, CommandPolicy, judge
+    from fsp_ros.core.errors import ConfigError
+    from fsp_ros.core.kinematics import solve_inverse
+
+    rng = np.random.default_rng(15)
+    accepted = refused = 0
+    for _ in range(600):
+        changes: dict[str, Any] = {}
+        for name in ("elastic_modulus", "area", "thickness", "d33", "mass", "gravity"):
+            if rng.random() < 0.5:
+                changes[name] = extreme(rng)
+        if rng.random() < 0.3:
+            changes["layers"] = int(10.0 ** rng.uniform(0, 18))
+        values = {name: changes.get(name, getattr(platform, name)) for name in (
+            "elastic_modulus", "area", "thickness", "d33", "mass", "gravity", "layers")}
+        stiffness = values["elastic_modulus"] * values["area"] / values["thickness"]
+        stroke_per_volt = values["layers"] * values["d33"]
+        weight = values["mass"] * values["gravity"]
+        degenerate = not (is_normal(stiffness) and is_normal(stroke_per_volt) and is_normal(weight))
+        try:
+            candidate = platform.replace(**changes)
+        except ConfigError as error:
+            assert str(error), changes
+            refused += 1
+            continue
+        assert not degenerate, f"accepted although k = {stiffness}, n d33 = {stroke_per_volt}, m g = {weight}"
+        accepted += 1
+        solution = solve_inverse(candidate, candidate.home_position, np.eye(3))
+        for quantity in (solution.forces, solution.compression, solution.voltages, solution.commanded_lengths):
+            assert np.all(np.isfinite(quantity)), changes
+        for verdict in judge(candidate, solution, CommandPolicy(saturation_policy="clamp")):
+            if isinstance(verdict, Command):
+                for quantity in (verdict.lengths, verdict.forces, verdict.compression, verdict.voltages):
+                    assert np.all(np.isfinite(quantity)), changes
+    assert accepted > 50 and refused > 50, (accepted, refused)
+
+
+DEGENERATE_SETS = {
+    "stiffness underflows to 0": {"pzt.elastic_modulus": 1e-200, "pzt.area": 1e-200},
+    "stiffness overflows": {"pzt.elastic_modulus": 1e300, "pzt.area": 1e300},
+    "stroke per volt overflows": {"pzt.d33": 1e300, "pzt.layers": 10**10},
+    "stroke per volt subnormal": {"pzt.d33": 1e-310},
+    "weight underflows to 0": {"load.mass": 1e-200, "load.gravity": 1e-200},
+    "weight overflows": {"load.mass": 1e200, "load.gravity": 1e200},
+}
+
+
+@pytest.mark.parametrize("label", sorted(DEGENERATE_SETS))
+def test_ik_node_refuses_a_degenerate_model_under_clamp(label: str) -> None:
+    from fsp_ros.nodes.ik_node import IkNode
+
+    changes = DEGENERATE_SETS[label]
+    with isolated_domain() as domain, ros_context(domain) as context:
+        node = IkNode(context=context, parameter_overrides=[Parameter("saturation_policy", value="clamp")])
+        try:
+            before, config = snapshot(node), node.config
+            result = node.set_parameters_atomically([Parameter(name, value=value) for name, value in changes.items()])
+            assert not result.successful, f"{label}: {changes} accepted"
+            assert any(word in result.reason for word in ("stiffness", "stroke per volt", "weight")), result.reason
+            assert snapshot(node) == before and node.config is config
+        finally:
+            node.destroy_node()
+
+
+def home_condition(platform) -> float:
+    """Condition number of the statics Jacobian at home, from the hinges (rows [u, b x u])."""
+    legs = platform.home_position + platform.platform_hinges - platform.base_hinges
+    units = legs / np.linalg.norm(legs, axis=1, keepdims=True)
+    jacobian = np.hstack([units, np.cross(platform.platform_hinges, units)])
+    singular = np.linalg.svd(jacobian, compute_uv=False)
+    return float(singular[0] / singular[-1])
+
+
+def test_a_geometry_beyond_max_condition_number_at_home_is_refused(platform) -> None:
+    from fsp_ros.core.errors import ConfigError
+    from fsp_ros.nodes.ik_node import IkNode
+
+    kappa = home_condition(platform)
+    with isolated_domain() as domain, ros_context(domain) as context:
+        # At start-up: a limit below the home pose's condition number.
+        with pytest.raises(ConfigError, match="max_condition_number"):
+            IkNode(context=context, parameter_overrides=[Parameter("max_condition_number", value=0.9 * kappa)])
+        node = IkNode(context=context)
+        try:
+            before = snapshot(node)
+            result = node.set_parameters([Parameter("max_condition_number", value=0.9 * kappa)])[0]
+            assert not result.successful and "max_condition_number" in result.reason, result.reason
+            # A geometry that passes the platform's own checks but is worse than the node's limit:
+            # the platform hinges drawn towards one point (the legs nearly meet).
+            squeezed = platform.platform_hinges * 0.02
+            candidate = platform.replace(platform_hinges=squeezed, min_length=0.01, max_length=1.0)
+            assert before["max_condition_number"] < home_condition(candidate) < 1e6
+            result = node.set_parameters_atomically([
+                Parameter("geometry.platform_hinges", value=squeezed.ravel().tolist()),
+                Parameter("leg.min_length", value=0.01), Parameter("leg.max_length", value=1.0),
+            ])
+            assert not result.successful and "max_condition_number" in result.reason, result.reason
+            assert snapshot(node) == before
+            assert node.set_parameters([Parameter("max_condition_number", value=1.1 * kappa)])[0].successful
+        finally:
+            node.destroy_node()
+
+
+# --- parameters files: duplicate keys --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("where", ["top", "nested", "section"])
+def test_duplicate_keys_in_a_parameters_file_are_refused(tmp_path, where: str) -> None:
+    from fsp_ros.core.errors import ConfigError
+    from fsp_ros.core.platform import load_parameters_file
+
+    body = {
+        "top": "/**:\n  ros__parameters:\n    load:\n      mass: 50.0\n    load:\n      mass: 5000.0\n",
+        "nested": "/**:\n  ros__parameters:\n    load:\n      mass: 50.0\n      mass: 5000.0\n",
+        "section": "/**:\n  ros__parameters:\n    a: 1\n/**:\n  ros__parameters:\n    a: 2\n",
+    }[where]
+    path = tmp_path / "params.yaml"
+    path.write_text(body)
+    with pytest.raises(ConfigError, match="duplicate key"):
+        load_parameters_file(path)
+
+
+# --- numeric text for doubles (ros2 param dump -> ros2 param load, ros2/rclpy issue 1672) ----------
+
+
+def test_numeric_text_for_a_double_is_kept_as_the_double(platform) -> None:
+    from fsp_ros.nodes.ik_node import IkNode
+
+    with isolated_domain() as domain, ros_context(domain) as context:
+        node = IkNode(context=context)
+        try:
+            assert "numeric text" in node.describe_parameter("pzt.area").additional_constraints
+            for text, number in (("4e-05", 4e-05), ("3.5E-5", 3.5e-05), (" 5e-05", 5e-05)):
+                result = node.set_parameters([Parameter("pzt.area", value=text)])[0]
+                assert result.successful, result.reason
+                parameter = node.get_parameter("pzt.area")
+                assert parameter.type_ == Parameter.Type.DOUBLE and parameter.value == number
+                assert node.config.platform.area == number
+            for text in ("4e-05x", "nan", "inf", "1_0", "0x10", ""):
+                assert not node.set_parameters([Parameter("pzt.area", value=text)])[0].successful, text
+            hinges = platform.base_hinges.ravel().tolist()
+            as_text = "[" + ", ".join(repr(v) for v in hinges) + "]"
+            assert node.set_parameters([Parameter("geometry.base_hinges", value=as_text)])[0].successful
+            assert list(node.get_parameter("geometry.base_hinges").value) == hinges
+        finally:
+            node.destroy_node()
+
+
+def test_dump_then_load_with_rclpy_s_loader_round_trips(tmp_path, platform) -> None:
+    """What ``ros2 param dump`` writes and ``ros2 param load`` sends (rclpy's own loader), over the
+    parameter service of a running node; and the shipped file the same way."""
+    import yaml
+    from rclpy.parameter import parameter_dict_from_yaml_file
+
+    from fsp_ros.nodes.ik_node import IkNode
+    from fsp_ros.nodes.parameters import shipped_parameters_file
+
+    with isolated_domain() as domain, ros_context(domain) as context:
+        node = IkNode(context=context)
+        caller = rclpy.create_node("param_loader", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(caller)
+        try:
+            client = AsyncParameterClient(caller, node.get_name())
+            assert spin_until(executor, client.services_are_ready, 30.0)
+            before = snapshot(node)
+            dump = tmp_path / "dump.yaml"
+            dump.write_text(yaml.dump({"/ik_node": {"ros__parameters": before}}))
+            for path, section in ((dump, "/ik_node"), (shipped_parameters_file(), "/**")):
+                loaded = parameter_dict_from_yaml_file(str(path), target_nodes=[section])
+                if path == dump:  # the control: rclpy's loader does turn pzt.area into text
+                    assert loaded["pzt.area"].value.type == Parameter.Type.STRING.value
+                writable = [
+                    Parameter.from_parameter_msg(message) for name, message in loaded.items()
+                    if name in before and not node.describe_parameter(name).read_only
+                ]
+                assert len(writable) >= 15
+                future = client.set_parameters(writable)
+                assert spin_until(executor, future.done, 30.0)
+                results = future.result().results
+                failed = [(p.name, r.reason) for p, r in zip(writable, results, strict=True) if not r.successful]
+                assert not failed, failed
+                after = {name: list(v) if isinstance(v, array.array) else v for name, v in snapshot(node).items()}
+                assert after == before
+                for name, value in before.items():
+                    assert Parameter.Type.from_parameter_value(node.get_parameter(name).value) == \
+                        Parameter.Type.from_parameter_value(value), name
         finally:
             executor.shutdown(timeout_sec=1.0)
             caller.destroy_node()
