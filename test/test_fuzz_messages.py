@@ -574,3 +574,151 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
             assert node.clamped == 1 and node.published == 1
         finally:
             node.destroy_node()
+
+
+# --- inputs sized to hurt, text without a bound, the last check before publishing ---------------------
+
+
+class CountingSequence:
+    """A sequence of ``size`` copies of ``item`` that counts how many elements were read."""
+
+    def __init__(self, size: int, item: Any) -> None:
+        self.size, self.item, self.reads = size, item, 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, index: Any) -> Any:
+        self.reads += 1
+        if isinstance(index, int) and not -self.size <= index < self.size:
+            raise IndexError(index)
+        return self.item
+
+    def __iter__(self) -> Iterator[Any]:
+        for _ in range(self.size):
+            self.reads += 1
+            yield self.item
+
+
+def test_a_wrong_size_is_refused_before_any_element_is_read() -> None:
+    from types import SimpleNamespace
+
+    from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
+
+    names = CountingSequence(40_000, "leg_1")
+    message = SimpleNamespace(name=names, position=CountingSequence(40_000, 0.3), effort=[])
+    verdict = parse_joint_state(message, ("position",))
+    assert isinstance(verdict, Rejected) and verdict.category == "names", verdict
+    assert names.reads == 0 and message.position.reads == 0
+    assert "40000" in verdict.reason and len(verdict.reason) < 100
+
+    positions = CountingSequence(400_000, 0.3)
+    message = SimpleNamespace(name=list(LEGS), position=positions)
+    verdict = parse_joint_state(message, ("position",))
+    assert isinstance(verdict, Rejected) and verdict.category == "size" and positions.reads == 0, verdict
+
+    data = CountingSequence(1_000_000, 1.0)
+    array = SimpleNamespace(data=data, layout=SimpleNamespace(dim=[]))
+    verdict = parse_leg_array(array, "pzt_voltage")
+    assert isinstance(verdict, Rejected) and data.reads == 0, verdict
+
+
+def huge_inputs(platform: Platform) -> dict[str, list[Any]]:
+    """Per topic, messages of a few hundred kB to 10 MB that must be refused."""
+    many_names = JointState(name=[f"leg_{i % 7}" for i in range(40_000)], position=[0.3] * 40_000)
+    duplicated = JointState(name=[*LEGS[:5], "x" * 1_000_000], position=[0.3] * 6, effort=[1.0] * 6)
+    pose = PoseStamped()
+    pose.header.frame_id = "f" * 10_000_000
+    pose.pose.orientation.w = 1.0
+    wrench = WrenchStamped()
+    wrench.header.frame_id = "w" * 10_000_000
+    layout = Float64MultiArray(data=[1.0] * 6)
+    layout.layout.dim = [MultiArrayDimension(label="l" * 1_000_000, size=6, stride=6)] * 3
+    return {
+        "joint_state": [many_names, duplicated],
+        "target_pose": [pose],
+        "load_wrench": [wrench],
+        "pzt_voltage": [layout, Float64MultiArray(data=[1.0] * 100_000)],
+    }
+
+
+#: Longest text the nodes may keep or publish about a rejected message (characters).
+TEXT_LIMIT = 400
+
+
+@pytest.mark.parametrize("node_name", ["ik_node", "fk_node", "load_simulator", "saturation_monitor"])
+def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Platform, fk_model_file) -> None:
+    from fsp_ros.nodes.fk_node import FkNode
+    from fsp_ros.nodes.ik_node import IkNode
+    from fsp_ros.nodes.load_simulator import LoadSimulator
+    from fsp_ros.nodes.saturation_monitor import SaturationMonitor
+
+    factory, topics = {
+        "ik_node": (IkNode, {"target_pose": PoseStamped, "load_wrench": WrenchStamped}),
+        "fk_node": (lambda **kw: FkNode(**kw), {"leg_length_feedback": JointState}),
+        "load_simulator": (LoadSimulator, {"leg_lengths": JointState}),
+        "saturation_monitor": (SaturationMonitor, {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray}),
+    }[node_name]
+    overrides = {"diagnostics_period": 0.05, "warn_throttle": 0.0}
+    if node_name == "fk_node":
+        overrides["model_path"] = str(fk_model_file)
+    inputs = huge_inputs(shipped)
+    with make_rig(factory, {}, **overrides) as rig:
+        node = rig.node
+        expected = 0
+        publishers = {}
+        for topic, message_type in topics.items():
+            qos = QoSProfile(depth=10)
+            qos.reliability = next(s for s in node.subscriptions if s.topic_name.lstrip("/") == topic).qos_profile.reliability
+            publishers[topic] = rig.driver.create_publisher(message_type, topic, qos)
+        assert spin_until(rig.executor, lambda: all(p.get_subscription_count() for p in publishers.values()), 10.0)
+        for topic, publisher in publishers.items():
+            kind = "joint_state" if topics[topic] is JointState else topic
+            for message in inputs[kind]:
+                publisher.publish(message)
+                expected += 1
+                assert spin_until(rig.executor, lambda: sum(node.rejections.values()) >= expected, 20.0), topic
+                assert len(node.last_rejection) <= TEXT_LIMIT, node.last_rejection[:500]
+        assert sum(node.rejections.values()) == expected
+        rig.diagnostics.clear()
+        assert spin_until(rig.executor, lambda: len(rig.diagnostics) >= 3, 10.0)
+        for array in rig.diagnostics:
+            for status in array.status:
+                assert len(status.message) <= TEXT_LIMIT, status.message[:500]
+                for item in status.values:
+                    assert len(item.key) + len(item.value) <= TEXT_LIMIT, (item.key, item.value[:500])
+
+
+def test_a_non_finite_output_is_withheld_counted_and_reported_as_error(
+    shipped: Platform, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The last check before publishing: a model broken behind the validation's back (here the
+    stroke per volt turned NaN after start-up) under the clamp policy gives no output at all."""
+    from fsp_ros.core.platform import Platform as PlatformClass
+    from fsp_ros.nodes.ik_node import IkNode
+
+    outputs = {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray, "pzt_compensation": Float64MultiArray}
+    with make_rig(IkNode, outputs, saturation_policy="clamp", diagnostics_period=0.05) as rig:
+        node = rig.node
+        publisher = rig.driver.create_publisher(PoseStamped, "target_pose", QoSProfile(depth=10))
+        assert spin_until(rig.executor, lambda: publisher.get_subscription_count() > 0, 10.0)
+        target = PoseStamped()
+        target.header.frame_id = FRAME
+        target.pose.position.z = shipped.home_height
+        target.pose.orientation.w = 1.0
+        publisher.publish(target)
+        assert spin_until(rig.executor, lambda: len(rig.outputs["leg_lengths"]) == 1, 10.0), "the control"
+        monkeypatch.setattr(PlatformClass, "stroke_per_volt", property(lambda self: math.nan))
+        for _ in range(3):
+            publisher.publish(target)
+        assert spin_until(rig.executor, lambda: node.targets >= 4, 10.0)
+        rig.settle()
+        assert len(rig.outputs["leg_lengths"]) == len(rig.outputs["pzt_voltage"]) == 1
+        assert len(rig.outputs["pzt_compensation"]) == 1
+        assert node.published == 1 and node.withheld == 3
+        rig.diagnostics.clear()
+        assert spin_until(rig.executor, lambda: len(rig.node_statuses()) >= 2, 10.0)
+        status = rig.node_statuses()[-1]
+        assert status.level[0] == 2 and "not finite" in status.message, status
+        values = {item.key: item.value for item in status.values}
+        assert values["outputs withheld, not finite (total)"] == "3"
