@@ -337,3 +337,252 @@ def test_fk_node_exits_cleanly_when_signalled_during_training(tmp_path: Path, si
             code = fk.wait(timeout=20.0)
     assert_clean_exit(fk, code)
     assert not cache_files(tmp_path / "ros_home"), "an interrupted training left a cache file"
+
+
+# --- a lying model file, a background thread that fails -------------------------------------------
+
+
+def huge_shape_model(platform: Platform, path: Path) -> Path:
+    """A small .npz whose hidden_weights header claims (10^12, 6) float64 (48 TB)."""
+    from test_security import model_arrays, write_members
+
+    header = {"descr": "<f8", "fortran_order": False, "shape": (10**12, 6)}
+    return write_members(path, {"hidden_weights": (header, bytes(48))}, model_arrays(platform, np.random.default_rng(0)))
+
+
+def test_fk_node_stops_with_one_line_on_a_model_file_that_lies(tmp_path: Path, platform: Platform) -> None:
+    path = huge_shape_model(platform, tmp_path / "model.npz")
+    with isolated_domain() as domain:
+        fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, model_path=path))
+        with node_processes(fk):
+            code = fk.wait(timeout=STARTUP_TIMEOUT)
+    output = fk.output()
+    assert code == 2, output
+    assert "Traceback" not in output and "shape" in output and str(path) in output, output
+    assert len([line for line in output.splitlines() if line.startswith("error:")]) == 1, output
+
+
+def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
+    fk_model_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Anything the background thread raises (here MemoryError) makes the status ERROR with the
+    reason and stops the node, which run() turns into exit code 2."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from ros_helpers import spin_until
+
+    import fsp_ros.learning.model_cache as model_cache
+    from fsp_ros.nodes.fk_node import FkNode
+
+    def exhausted(*_: object, **__: object) -> None:
+        raise MemoryError("the test's allocation failure")
+
+    monkeypatch.setattr(model_cache, "prepare_model", exhausted)
+    with isolated_domain() as domain, ros_context(domain) as context:
+        statuses: list[object] = []
+        listener = rclpy.create_node("status_listener", context=context)
+        listener.create_subscription(DiagnosticArray, "/diagnostics", statuses.append, 10)
+        node = FkNode(context=context, parameter_overrides=[
+            Parameter("model_path", value=str(fk_model_file)), Parameter("diagnostics_period", value=60.0),
+        ])
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(listener)
+        try:
+            assert spin_until(executor, lambda: node.fatal_error is not None or not context.ok(), 30.0)
+            node.preparation.join(timeout=10.0)
+            assert not context.ok(), "the node was not stopped"
+            assert "MemoryError" in (node.fatal_error or "") and not node.started
+        finally:
+            listener.destroy_node()
+            node.destroy_node()
+
+
+# --- one-line errors: node start-up -----------------------------------------------------------------
+
+
+def start_up_case(tmp_path: Path, case: str) -> tuple[list[str], dict[str, str]]:
+    """ROS arguments and environment of a node start-up that must fail."""
+    import os
+
+    params = tmp_path / "params.yaml"
+    if case == "fifo":
+        os.mkfifo(params)
+    elif case == "binary":
+        params.write_bytes(np.random.default_rng(1).bytes(4096))
+    elif case == "duplicate":
+        params.write_text("/**:\n  ros__parameters:\n    frame_id: a\n    frame_id: b\n")
+    elif case == "mixed_list":
+        params.write_text("/**:\n  ros__parameters:\n    load:\n      com: [0.0, 'x', 1]\n")
+    if case in ("fifo", "binary", "duplicate", "mixed_list"):
+        return ["--params-file", str(params)], {}
+    if case == "device":
+        return ["--params-file", "/dev/zero"], {}
+    if case == "malformed_p":
+        return ["-p", "frame_id"], {}
+    if case == "bad_remap":
+        return ["-r", "__node:=1bad"], {}
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    return [], {"ROS_LOG_DIR": str(blocker / "log")}  # unwritable: its parent is a file
+
+
+@pytest.mark.parametrize(
+    "case", ["fifo", "device", "binary", "duplicate", "mixed_list", "malformed_p", "bad_remap", "log_dir"]
+)
+def test_node_start_up_failures_are_one_line_and_exit_2(tmp_path: Path, case: str) -> None:
+    arguments, environment = start_up_case(tmp_path, case)
+    with isolated_domain() as domain:
+        node = NodeProcess("ik_node", domain, tmp_path, arguments, environment)
+        with node_processes(node):
+            code = node.wait(timeout=30.0)  # a FIFO must not hang it
+    output = node.output()
+    assert code == 2, output
+    assert "Traceback" not in output, output
+    errors = [line for line in output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and len(errors[0]) < 400, output
+
+
+# --- node command lines -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("arguments", [["--help"], ["-h"], ["--ros-args", "--help"]], ids=["help", "h", "ros-args"])
+@pytest.mark.parametrize("name", NODE_NAMES)
+def test_every_node_prints_its_help_and_exits_0(tmp_path: Path, name: str, arguments: list[str]) -> None:
+    import importlib
+    import subprocess
+
+    from ros_helpers import INSTALL, executable, install_environment
+
+    module = importlib.import_module(f"fsp_ros.nodes.{name}")
+    command = ["bash", "-c", 'source "$0" && exec "$@"', str(INSTALL / "setup.bash"), str(executable(name)), *arguments]
+    with isolated_domain() as domain:
+        result = subprocess.run(
+            command, capture_output=True, text=True, timeout=60, env=install_environment(domain, tmp_path),
+        )
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr and "ready:" not in result.stdout + result.stderr
+    text = result.stdout
+    assert text.startswith("usage:") and name in text.splitlines()[0]
+    subscribed = {"ik_node": "target_pose", "fk_node": "leg_length_feedback",
+                  "load_simulator": "leg_lengths", "saturation_monitor": "pzt_voltage"}[name]
+    assert subscribed in text
+    for spec in module.SPECS:
+        assert f"  {spec.name} = " in text, spec.name
+
+
+def test_a_node_logs_one_ready_line_with_what_it_serves(tmp_path: Path) -> None:
+    with isolated_domain() as domain:
+        ik = NodeProcess("ik_node", domain, tmp_path, node_arguments("ik_node", tmp_path))
+        with node_processes(ik):
+            deadline = time.monotonic() + STARTUP_TIMEOUT
+            while "ready:" not in ik.output() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.5)
+            code = ik.stop(signal.SIGINT)
+    output = ik.output()
+    assert code == 0, output
+    ready = [line for line in output.splitlines() if "ready:" in line]
+    assert len(ready) == 1, output
+    assert "/target_pose" in ready[0] and "/leg_lengths" in ready[0]
+    assert str(shipped_parameters_file()) in ready[0]
+
+
+# --- one-line errors: the command line --------------------------------------------------------------
+
+
+def cli(*arguments: str, timeout: float = 60.0, stdout: int | None = None) -> tuple[int, str]:
+    """Run ``python -m fsp_ros`` in the source tree; its exit code and stderr."""
+    import subprocess
+    import sys
+
+    from ros_helpers import REPOSITORY
+
+    result = subprocess.run(
+        [sys.executable, "-m", "fsp_ros", *arguments], stdout=stdout if stdout is not None else subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True, timeout=timeout, cwd=REPOSITORY,
+    )
+    return result.returncode, result.stderr
+
+
+def assert_one_line(code: int, stderr: str, *words: str) -> None:
+    assert code == 2, stderr
+    assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    assert len(stderr) < 500, stderr[:600]
+    for word in words:
+        assert word in stderr, stderr
+
+
+@pytest.mark.parametrize("kind", ["binary", "device", "fifo", "duplicate", "directory"])
+def test_cli_config_that_cannot_be_a_parameters_file(tmp_path: Path, kind: str) -> None:
+    import os
+
+    path = tmp_path / "config.yaml"
+    if kind == "binary":
+        path.write_bytes(np.random.default_rng(2).bytes(2048))
+    elif kind == "device":
+        path = Path("/dev/zero")
+    elif kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "duplicate":
+        path.write_text("/**:\n  ros__parameters:\n    load:\n      mass: 50.0\n      mass: 500.0\n")
+    else:
+        path = tmp_path
+    for command in (["ik", "--pose", "0", "0", "0.27", "0", "0", "0"], ["fk", "--legs", *["0.2872"] * 6]):
+        code, stderr = cli(*command, "--config", str(path), timeout=30.0)  # a FIFO must not hang
+        assert_one_line(code, stderr, str(path))
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--samples", "100000000000"), ("--hidden", "1000000000"), ("--seed", "-1"), ("--epochs", "9" * 4000)],
+)
+def test_cli_train_refuses_sizes_it_cannot_run(tmp_path: Path, option: str, value: str) -> None:
+    code, stderr = cli("train", "--out", str(tmp_path / "model.npz"), option, value)
+    assert_one_line(code, stderr, option)
+    assert not (tmp_path / "model.npz").exists()
+
+
+def test_cli_train_refuses_a_run_that_does_not_fit_in_memory(tmp_path: Path) -> None:
+    code, stderr = cli("train", "--out", str(tmp_path / "model.npz"), "--samples", "10000000", "--hidden", "1000")
+    assert_one_line(code, stderr, "GB")
+
+
+def test_cli_limit_exit_code_survives_a_closed_pipe() -> None:
+    """Exit code 1 (a limit exceeded) stays 1 when the reader of stdout is gone or the disk is full."""
+    import subprocess
+    import sys
+
+    from ros_helpers import REPOSITORY
+
+    over = ["ik", "--pose", "0", "0", "0.27", "0", "0", "0", "--load-force", "0", "0", "-5000"]
+    code, _ = cli(*over)
+    assert code == 1  # the control
+    reader_gone = subprocess.Popen(
+        [sys.executable, "-m", "fsp_ros", *over], stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPOSITORY,
+    )
+    assert reader_gone.stdout is not None
+    reader_gone.stdout.close()  # the reader exits before the table is printed
+    _, stderr = reader_gone.communicate(timeout=60)
+    assert reader_gone.returncode == 1, stderr
+    assert b"Traceback" not in stderr
+    with open("/dev/full", "wb") as full:
+        code, stderr_text = cli(*over, stdout=full.fileno())
+    assert code == 1 and "Traceback" not in stderr_text, stderr_text
+    with open("/dev/full", "wb") as full:
+        code, stderr_text = cli(*over[:8], stdout=full.fileno())  # within limits, but nothing could be written
+    assert_one_line(code, stderr_text, "No space left")
+
+
+def test_cli_blames_an_absurd_load_on_the_load_with_bounded_numbers() -> None:
+    for force in (["0", "0", "1e300"], ["1e10", "0", "0"], ["0", "0", "1.7e308"]):
+        code, stderr = cli("ik", "--pose", "0", "0", "0.27", "0", "0", "0", "--load-force", *force)
+        assert_one_line(code, stderr, "load")
+        assert "stroke [" not in stderr and "singular" not in stderr, stderr
+
+
+def test_cli_echoes_a_huge_argument_bounded() -> None:
+    code, stderr = cli("ik", "--pose", "0", "0", "0.27", "0", "0", "x" * 100_000)
+    assert code == 2 and len(stderr) < 1000, stderr[:1000]
+    assert "invalid float value" in stderr

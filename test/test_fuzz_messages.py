@@ -569,7 +569,7 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
             saturating.pose.position.z = shipped.home_height
             saturating.pose.orientation.w = 1.0
             node.wrench = np.array([0.0, 0.0, -1500.0, 0.0, 0.0, 0.0])  # far beyond F_max per leg
-            node.wrench_received = node.seconds_now()
+            node.wrench_received = node.received_now()
             node.on_target(saturating)
             assert node.clamped == 1 and node.published == 1
         finally:

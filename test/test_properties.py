@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
@@ -384,3 +384,95 @@ def test_forward_is_finite_and_honest_for_any_lengths(platform: Platform, length
     for index in range(len(solution)):
         assert solution.reason(index)
 
+
+
+# --- the command path under any accepted parameter set ----------------------------------------------
+
+
+def decades(low: float, high: float) -> st.SearchStrategy[float]:
+    """Positive doubles spread evenly over the decades between ``low`` and ``high``."""
+    return st.floats(math.log10(low), math.log10(high)).map(lambda exponent: 10.0**exponent)
+
+
+@st.composite
+def extreme_platforms(draw: st.DrawFn) -> Platform:
+    """Any platform the validation accepts, from the shipped geometry with PZT, load and limits
+    drawn over many decades (zero load and stacks of 10^12 layers included)."""
+    from fsp_ros.core.platform import load_platform
+
+    shipped = load_platform()
+    max_voltage = draw(st.one_of(decades(1e-6, 1e9), st.sampled_from([150.0])))
+    changes = dict(
+        elastic_modulus=draw(decades(1e-30, 1e30)),
+        area=draw(decades(1e-30, 1e10)),
+        thickness=draw(decades(1e-30, 1e10)),
+        d33=draw(decades(1e-300, 1e10)),
+        layers=draw(st.integers(1, 10**12)),
+        mass=draw(st.one_of(st.just(0.0), decades(1e-30, 1e30))),
+        gravity=draw(decades(1e-30, 1e30)),
+        max_voltage=max_voltage,
+        min_voltage=draw(st.sampled_from([0.0, -max_voltage, 0.5 * max_voltage])),
+        min_length=shipped.min_length * draw(st.floats(0.5, 1.0)),
+        max_length=shipped.max_length * draw(st.floats(1.0, 1.5)),
+    )
+    try:
+        return shipped.replace(**changes)
+    except ConfigError:
+        assume(False)
+        raise  # unreachable: assume(False) stops the example
+
+
+def clamp_beyond_the_stroke() -> Platform:
+    """Found by this property: V_min so high that clamping up to it lengthens the legs by 0.1 m."""
+    from fsp_ros.core.platform import load_platform
+
+    return load_platform().replace(d33=1e-3, min_voltage=100.0, max_voltage=150.0)
+
+
+@settings(PROPERTY, max_examples=200)
+@example(
+    platform=clamp_beyond_the_stroke(), unit=np.zeros((BATCH, 6)), span=0.02, disturbance=np.zeros(6),
+    policy=("clamp", True), max_condition=1e3,
+)
+@given(
+    platform=extreme_platforms(),
+    unit=arrays(np.float64, (BATCH, 6), elements=st.floats(-1.0, 1.0)),
+    span=st.sampled_from([0.02, 0.04, 0.1]),
+    disturbance=arrays(np.float64, 6, elements=st.one_of(st.just(0.0), st.floats(-1e6, 1e6), st.floats(-1e300, 1e300))),
+    policy=st.sampled_from([("reject", True), ("clamp", True), ("clamp", False), ("reject", False)]),
+    max_condition=st.sampled_from([1e3, 1e6, 1e12]),
+)
+def test_every_command_is_finite_and_within_its_limits(
+    platform: Platform, unit, span: float, disturbance, policy, max_condition: float
+) -> None:
+    """Random accepted parameter sets and random targets (up to 100 mm / 40 deg from home, loads up
+    to 1e300 N) through the command path: a command is finite and inside the stroke, its voltages
+    inside [V_min, V_max] (compensating) and its forces within F_max unless it says it was clamped;
+    everything else is a refusal with a reason."""
+    from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+
+    saturation_policy, compensate = policy
+    positions = platform.home_position + span * unit[:, :3]
+    rotations = Rotation.from_euler("xyz", (span * 7.0) * unit[:, 3:]).as_matrix()
+    command_policy = CommandPolicy(compensate=compensate, saturation_policy=saturation_policy, max_condition=max_condition)
+    solution = solve_inverse(platform, positions, rotations, disturbance, compensate=compensate)
+    verdicts = judge(platform, solution, command_policy)
+    assert len(verdicts) == BATCH
+    for verdict in verdicts:
+        if isinstance(verdict, Refusal):
+            assert verdict.reason and len(verdict.reason) < 400
+            continue
+        assert isinstance(verdict, Command)
+        for values in (verdict.lengths, verdict.geometric_lengths, verdict.forces, verdict.compression, verdict.voltages):
+            assert values.shape == (6,) and np.all(np.isfinite(values)), verdict
+        assert np.all((verdict.lengths >= platform.min_length) & (verdict.lengths <= platform.max_length)), verdict
+        np.testing.assert_allclose(verdict.lengths, verdict.geometric_lengths + verdict.compression, rtol=1e-15, atol=0)
+        assert verdict.condition <= max_condition
+        if compensate:
+            assert np.all((verdict.voltages >= platform.min_voltage) & (verdict.voltages <= platform.max_voltage))
+        else:
+            assert np.all(verdict.voltages == 0.0) and np.all(verdict.compression == 0.0)
+        if not verdict.clamped:
+            assert np.all(verdict.forces <= platform.max_force), verdict
+        else:
+            assert saturation_policy == "clamp"

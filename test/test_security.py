@@ -202,6 +202,124 @@ def test_truncated_and_empty_model_files_are_refused(
             FkNetwork.load(broken, platform)
 
 
+# --- model files that lie -------------------------------------------------------------------------
+
+
+def write_members(path: Path, members: dict[str, tuple[dict, bytes]], arrays: dict[str, np.ndarray]) -> Path:
+    """An .npz of ``arrays`` plus raw members: (npy header dict, data bytes) each, deflated."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            if name not in members:
+                with archive.open(f"{name}.npy", "w") as member:
+                    np.save(member, value)
+        for name, (header, data) in members.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array_header_1_0(member, header)
+                member.write(data)
+    return path
+
+
+def test_only_the_model_members_are_read(tmp_path: Path, platform: Platform, rng: np.random.Generator) -> None:
+    """A small file with an extra, highly compressed member of 256 MB: loading it reads only the
+    model's members (the extra one is never opened) and allocates far less than the member."""
+    import tracemalloc
+
+    arrays = model_arrays(platform, rng)
+    path = tmp_path / "padded.npz"
+    size = 256 << 20
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            with archive.open(f"{name}.npy", "w") as member:
+                np.save(member, value)
+        with archive.open("padding.npy", "w", force_zip64=True) as member:
+            np.lib.format.write_array_header_1_0(member, {"descr": "<f8", "fortran_order": False, "shape": (size // 8,)})
+            chunk = bytes(1 << 20)
+            for _ in range(size >> 20):
+                member.write(chunk)
+    assert path.stat().st_size < 2 << 20  # the control: a small file that holds 256 MB
+    opened: list[str] = []
+    original = zipfile.ZipFile.open
+
+    def recording_open(self: zipfile.ZipFile, name: object, *args: object, **kwargs: object) -> object:
+        opened.append(name if isinstance(name, str) else name.filename)  # type: ignore[attr-defined]
+        return original(self, name, *args, **kwargs)  # type: ignore[arg-type]
+
+    tracemalloc.start()
+    try:
+        zipfile.ZipFile.open = recording_open  # type: ignore[method-assign]
+        try:
+            network = FkNetwork.load(path, platform)
+        finally:
+            zipfile.ZipFile.open = original  # type: ignore[method-assign]
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert network.hidden == 4
+    assert "padding.npy" not in opened and set(opened) == {f"{name}.npy" for name in arrays}
+    assert peak < 32 << 20, f"loading allocated {peak / 1e6:.0f} MB"
+
+
+@pytest.mark.parametrize(
+    ("name", "shape"), [("hidden_weights", (10**12, 6)), ("output_weights", (6, 10**12)), ("input_min", (10**15,))]
+)
+def test_a_header_claiming_a_huge_shape_is_refused_before_allocating(
+    tmp_path: Path, platform: Platform, rng: np.random.Generator, name: str, shape: tuple[int, ...]
+) -> None:
+    header = {"descr": "<f8", "fortran_order": False, "shape": shape}
+    path = write_members(tmp_path / "huge.npz", {name: (header, bytes(48))}, model_arrays(platform, rng))
+    with pytest.raises(ModelFileError, match="shape"):
+        FkNetwork.load(path, platform)
+
+
+def test_a_member_whose_data_disagrees_with_its_header_is_refused(
+    tmp_path: Path, platform: Platform, rng: np.random.Generator
+) -> None:
+    header = {"descr": "<f8", "fortran_order": False, "shape": (4, 6)}
+    path = write_members(tmp_path / "short.npz", {"hidden_weights": (header, bytes(8 * 23))}, model_arrays(platform, rng))
+    with pytest.raises(ModelFileError, match="corrupt"):
+        FkNetwork.load(path, platform)
+
+
+def test_the_hidden_size_is_capped(tmp_path: Path, platform: Platform, rng: np.random.Generator) -> None:
+    from fsp_ros.learning.network import MAX_HIDDEN
+
+    hidden = MAX_HIDDEN + 1
+    arrays = model_arrays(platform, rng)
+    arrays.update(
+        hidden_weights=np.zeros((hidden, 6)), hidden_bias=np.zeros(hidden), output_weights=np.zeros((6, hidden))
+    )
+    with pytest.raises(ModelFileError, match=str(MAX_HIDDEN)):
+        FkNetwork.load(write_npz(tmp_path / "wide.npz", arrays), platform)
+
+
+def test_long_double_weights_that_overflow_float64_are_refused(
+    tmp_path: Path, platform: Platform, rng: np.random.Generator
+) -> None:
+    arrays = model_arrays(platform, rng)
+    weights = arrays["hidden_weights"].astype(np.longdouble)
+    weights[0, 0] = np.longdouble("1e4000")
+    assert np.isfinite(weights).all() and not np.isfinite(weights.astype(np.float64)).all()  # the control
+    arrays["hidden_weights"] = weights
+    with pytest.raises(ModelFileError, match="finite"):
+        FkNetwork.load(write_npz(tmp_path / "long.npz", arrays), platform)
+
+
+def test_fk_cli_refuses_a_lying_model_file_in_one_line(tmp_path: Path, platform: Platform, rng: np.random.Generator) -> None:
+    import subprocess
+    import sys
+
+    header = {"descr": "<f8", "fortran_order": False, "shape": (10**12, 6)}
+    path = write_members(tmp_path / "huge.npz", {"hidden_weights": (header, bytes(48))}, model_arrays(platform, rng))
+    lengths = [f"{value:.12f}" for value in np.full(6, 0.2872)]
+    result = subprocess.run(
+        [sys.executable, "-m", "fsp_ros", "fk", "--legs", *lengths, "--model", str(path)],
+        capture_output=True, text=True, cwd=REPOSITORY, timeout=60,
+    )
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert str(path) in result.stderr and "shape" in result.stderr
+
+
 YAML_PAYLOADS = (
     "frame_id: !!python/object/apply:exec [\"import pathlib; pathlib.Path({marker!r}).touch()\"]",
     "frame_id: !!python/object/new:exec [\"import pathlib; pathlib.Path({marker!r}).touch()\"]",

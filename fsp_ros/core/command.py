@@ -144,13 +144,24 @@ def judge(
             leg = int(np.flatnonzero(saturated[i])[0])
             reason = (
                 f"leg {leg + 1} needs {voltages[i, leg]:.5g} V / {forces[i, leg]:.5g} N, "
-                f"limits [{platform.min_voltage}, {platform.max_voltage}] V / {platform.max_force:.2f} N"
+                f"limits [{platform.min_voltage:.5g}, {platform.max_voltage:.5g}] V / {platform.max_force:.5g} N"
             )
             if not policy.clamp:
                 verdicts.append(Refusal("saturation", f"saturated: {reason}", leg))
                 continue
             clipped = np.clip(voltages[i], platform.min_voltage, platform.max_voltage)
             clipped_share = clipped * platform.stroke_per_volt
+            clamped_lengths = lengths[i] + clipped_share
+            outside = ~((clamped_lengths >= platform.min_length) & (clamped_lengths <= platform.max_length))
+            if np.any(outside):  # clamping up to V_min lengthens the legs: the stroke is judged again
+                leg = int(np.flatnonzero(outside)[0])
+                verdicts.append(Refusal(
+                    "stroke",
+                    f"leg {leg + 1} would need {clamped_lengths[leg]:.9g} m once clamped ({reason}), outside the "
+                    f"stroke [{platform.min_length}, {platform.max_length}] m",
+                    leg,
+                ))
+                continue
             verdicts.append(Command(
                 lengths=lengths[i] + clipped_share, geometric_lengths=lengths[i], forces=forces[i],
                 compression=clipped_share, voltages=clipped, condition=kappa, clamped=reason,

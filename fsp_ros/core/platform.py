@@ -242,6 +242,16 @@ def check_parameters_file(path: str | Path) -> Any:
         raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason[:300]}") from error
     if not isinstance(document, dict):
         raise ConfigError(f"parameters file {file_path} is not a mapping of node names to parameters")
+    for section, body in document.items():
+        parameters = body.get("ros__parameters") if isinstance(body, dict) else None
+        if isinstance(parameters, dict):
+            for name, value in flatten_parameters(parameters).items():
+                kinds = {type(item) for item in value} if isinstance(value, list) else set()
+                if len(kinds) > 1:  # rcl refuses these, with a backtrace of its own
+                    raise ConfigError(
+                        f"parameters file {file_path}: {echo(section)} {echo(name)} mixes "
+                        f"{' and '.join(sorted(kind.__name__ for kind in kinds))} values in one list"
+                    )
     return document
 
 

@@ -469,7 +469,8 @@ def _first_line(error: BaseException | str) -> str:
     """The first non-empty line of an error, bounded (rcl appends its file and line, a backtrace)."""
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     default = error if isinstance(error, str) else type(error).__name__
-    return bounded(lines[0] if lines else default, MAX_TEXT)
+    first = lines[0] if lines else default
+    return bounded(first.split(", at /", 1)[0], MAX_TEXT)  # rcl's source locations say nothing to a user
 
 
 def _thread_failure_hook(node: Node) -> Callable[[threading.ExceptHookArgs], None]:
@@ -490,7 +491,8 @@ def _thread_failure_hook(node: Node) -> Callable[[threading.ExceptHookArgs], Non
 
 
 def parameter_files(arguments: Sequence[str]) -> list[str]:
-    """The files given with ``--params-file`` in the ROS arguments of a command line."""
+    """The files given with ``--params-file`` in the ROS arguments of a command line; a ``-p`` without
+    ``name:=value`` or an option without its value raises :class:`ConfigError`."""
     files: list[str] = []
     in_ros_arguments = False
     for index, argument in enumerate(arguments):
@@ -498,10 +500,14 @@ def parameter_files(arguments: Sequence[str]) -> list[str]:
             in_ros_arguments = True
         elif argument == "--":
             in_ros_arguments = False
-        elif in_ros_arguments and argument == "--params-file":
+        elif in_ros_arguments and argument in ("--params-file", "-p", "--param"):
             if index + 1 >= len(arguments):
-                raise ConfigError("--params-file needs a file name")
-            files.append(arguments[index + 1])
+                raise ConfigError(f"{argument} needs a value")
+            value = arguments[index + 1]
+            if argument == "--params-file":
+                files.append(value)
+            elif ":=" not in value or value.startswith(":="):
+                raise ConfigError(f"{argument} {bounded(value, 60)!r}: a parameter override is NAME:=VALUE")
     return files
 
 
