@@ -18,8 +18,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from rosgraph_msgs.msg import Clock
 from ros_helpers import isolated_domain, ros_context, spin_until
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -46,7 +46,7 @@ class SimClock:
     def set(self, seconds: float) -> None:
         """Publish ``seconds`` on /clock and spin until the node's clock shows it."""
         message = Clock()
-        message.clock.sec, message.clock.nanosec = int(seconds), int(round((seconds % 1.0) * 1e9))
+        message.clock.sec, message.clock.nanosec = int(seconds), round((seconds % 1.0) * 1e9)
         self.clock.publish(message)
         assert spin_until(self.executor, lambda: abs(self.node.seconds_now() - seconds) < 1e-6, TIMEOUT), seconds
 

@@ -373,7 +373,7 @@ def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
     from rclpy.parameter import Parameter
     from ros_helpers import spin_until
 
-    import fsp_ros.learning.model_cache as model_cache
+    from fsp_ros.learning import model_cache
     from fsp_ros.nodes.fk_node import FkNode
 
     def exhausted(*_: object, **__: object) -> None:

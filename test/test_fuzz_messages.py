@@ -655,7 +655,7 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
 
     factory, topics = {
         "ik_node": (IkNode, {"target_pose": PoseStamped, "load_wrench": WrenchStamped}),
-        "fk_node": (lambda **kw: FkNode(**kw), {"leg_length_feedback": JointState}),
+        "fk_node": (FkNode, {"leg_length_feedback": JointState}),
         "load_simulator": (LoadSimulator, {"leg_lengths": JointState}),
         "saturation_monitor": (SaturationMonitor, {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray}),
     }[node_name]
@@ -669,7 +669,8 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
         publishers = {}
         for topic, message_type in topics.items():
             qos = QoSProfile(depth=10)
-            qos.reliability = next(s for s in node.subscriptions if s.topic_name.lstrip("/") == topic).qos_profile.reliability
+            subscription = next(s for s in node.subscriptions if s.topic_name.lstrip("/") == topic)
+            qos.reliability = subscription.qos_profile.reliability
             publishers[topic] = rig.driver.create_publisher(message_type, topic, qos)
         assert spin_until(rig.executor, lambda: all(p.get_subscription_count() for p in publishers.values()), 10.0)
         for topic, publisher in publishers.items():

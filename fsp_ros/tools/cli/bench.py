@@ -38,7 +38,9 @@ def run(args: argparse.Namespace) -> int:
     names = args.only or available()
     unknown = sorted(set(names) - set(available()))
     if unknown:
-        print(f"error: unknown benchmark(s) {', '.join(unknown)}; have {', '.join(available())}", file=sys.stderr)
+        shown = ", ".join(name if len(name) <= 40 else f"{name[:40]}..." for name in unknown[:5])
+        more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
+        print(f"error: unknown benchmark(s) {shown}{more}; have {', '.join(available())}", file=sys.stderr)
         return 2
     results: dict[str, dict[str, object]] = {}
     for name in names:
