@@ -38,6 +38,7 @@
     network_tolerance: 1.0e-4   # m, accepted residual of the network alone (lm, bp)
     max_iterations: 30
     stale_timeout: 1.0          # s without leg_length_feedback -> status STALE
+    platform_source: topic      # topic (follow platform_description from ik_node) | parameters
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
@@ -71,7 +72,21 @@
   ros__parameters:
     warn_fraction: 0.9
     stale_timeout: 1.0          # s
+    platform_source: topic      # topic (follow platform_description from ik_node) | parameters
     diagnostics_period: 0.5     # s, the monitor's publishing period
+    warn_throttle: 1.0
+    executor: events
+
+/**/platform_visualizer:
+  ros__parameters:
+    frame_id: fsp_base
+    marker_rate: 30.0           # Hz, platform_markers
+    force_scale: 5.0e-4         # m of force arrow per N of axial force
+    axis_length: 0.05           # m, axes of the target, setpoint and estimate frames
+    monitor_node: saturation_monitor  # whose per-leg statuses colour the legs (relative or /absolute)
+    stale_timeout: 2.0          # s, older leg levels are drawn STALE (grey)
+    platform_source: topic      # topic (follow platform_description from ik_node) | parameters
+    diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
 

@@ -9,6 +9,7 @@ NODES = {
     "fk_node": "fsp_ros.nodes.fk_node:main",
     "load_simulator": "fsp_ros.nodes.load_simulator:main",
     "saturation_monitor": "fsp_ros.nodes.saturation_monitor:main",
+    "platform_visualizer": "fsp_ros.nodes.platform_visualizer:main",
 }
 #: The node executables, in start-up order.
 NODE_EXECUTABLES = tuple(NODES)

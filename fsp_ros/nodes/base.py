@@ -112,6 +112,10 @@ class FspNode(Node, Generic[Config]):
         if problem:
             raise ConfigError(problem)
         self.config: Config = self.build_config(values)
+        #: Called with each configuration that a run-time change made current (after apply_config).
+        self.config_listeners: list[Callable[[Config], None]] = []
+        #: Each adjusts (level, message, values) of the node's own status before it is published.
+        self.status_filters: list[Callable[[Level, str, dict[str, Any]], tuple[Level, str, dict[str, Any]]]] = []
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.fatal_error: str | None = None
         self.rejections: Counter[str] = Counter()
@@ -140,6 +144,8 @@ class FspNode(Node, Generic[Config]):
         verdict = validate_changes(self._specs, self.parameter_values(), changes, self.build_config)
         if isinstance(verdict, Accepted):
             self.apply_config(verdict.config)
+            for listener in self.config_listeners:
+                listener(verdict.config)
             self.get_logger().info(f"parameters changed: {', '.join(sorted(changes))}")
             return SetParametersResult(successful=True)
         self.get_logger().warning(f"parameter change rejected ({', '.join(sorted(changes))}): {verdict}")
@@ -204,6 +210,8 @@ class FspNode(Node, Generic[Config]):
     def publish_diagnostics(self) -> None:
         """Publish this node's status (and its extra statuses) on /diagnostics."""
         level, message, values = self.node_status()
+        for adjust in self.status_filters:
+            level, message, values = adjust(level, message, values)
         total = sum(self.rejections.values())
         fresh = total - self._reported_rejections
         self._reported_rejections = total

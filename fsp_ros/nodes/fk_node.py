@@ -31,6 +31,7 @@ from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
 
@@ -44,6 +45,7 @@ NETWORK_OF_METHOD: dict[str, str | None] = {"hybrid": "lm", "lm": "lm", "bp": "b
 
 SPECS = (
     *platform_specs(),
+    PLATFORM_SOURCE_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),
     ParameterSpec(
@@ -112,6 +114,7 @@ class FkNode(FspNode[FkConfig]):
             JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data
         )
         self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 100)
+        self.description = DescriptionFollower(self)
         if NETWORK_OF_METHOD[self.config.method] is None:
             self.ready()
         else:

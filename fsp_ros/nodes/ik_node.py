@@ -26,6 +26,7 @@ from fsp_ros.core.kinematics import InverseSolution, LimitReport, check_limits, 
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
     Pose,
@@ -114,6 +115,7 @@ class IkNode(FspNode[IkConfig]):
             PoseStamped, "target_pose", self.on_target, QoSProfile(depth=self.get_parameter("target_depth").value)
         )
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
+        self.description = DescriptionPublisher(self)
 
     def build_config(self, values: dict[str, Any]) -> IkConfig:
         return IkConfig(

@@ -22,11 +22,13 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
 from fsp_ros.core.platform import Platform
 from fsp_ros.nodes.base import HARDWARE_ID, FspNode, key_values, run
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
 SPECS = (
     *platform_specs(),
+    PLATFORM_SOURCE_SPEC,
     ParameterSpec(
         "warn_fraction", 0.9,
         "WARN when a voltage or force reaches this fraction of its range, or a leg this close to "
@@ -59,6 +61,7 @@ class SaturationMonitor(FspNode[MonitorConfig]):
         reliable = QoSProfile(depth=10)
         self.create_subscription(Float64MultiArray, "pzt_voltage", self.on_voltage, reliable)
         self.create_subscription(JointState, "leg_lengths", self.on_leg_lengths, reliable)
+        self.description = DescriptionFollower(self)
 
     def build_config(self, values: dict[str, Any]) -> MonitorConfig:
         return MonitorConfig(
