@@ -1,4 +1,4 @@
-"""``python -m fsp_ros demo``: runs the four installed nodes, prints the table, plots, cleans up."""
+"""``python -m fsp_ros demo``: runs the five installed nodes, prints the table, plots, cleans up."""
 
 from __future__ import annotations
 
@@ -27,11 +27,12 @@ def _started_pids(output: str) -> list[int]:
 
 def _assert_all_stopped(output: str) -> None:
     pids = _started_pids(output)
-    assert len(pids) == 4
+    assert len(pids) == 5
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
-    assert "stopped load_simulator (exit 0), ik_node (exit 0), fk_node (exit 0), saturation_monitor (exit 0)" in output
+    assert ("stopped load_simulator (exit 0), ik_node (exit 0), fk_node (exit 0), saturation_monitor (exit 0), "
+            "platform_visualizer (exit 0)") in output
 
 
 def test_demo_with_compensation_reaches_the_targets(colcon_install, small_model, tmp_path) -> None:

@@ -2,14 +2,14 @@
 
 Publishes ``platform_markers`` (visualization_msgs/MarkerArray in ``frame_id``, default
 ``fsp_base``; each array starts with a DELETEALL) at ``marker_rate``: the base and platform plates
-and hinges, the six legs coloured
-by the saturation monitor's level of each leg (from its ``<monitor>: leg_i`` statuses on
-``/diagnostics``; grey when STALE or older than ``stale_timeout``, blue before any), the platform at
-the estimated pose (``estimated_pose``; home until one arrives), the ``target_pose`` and
-``setpoint_pose`` frames, and an arrow per leg of its axial force (``leg_lengths`` effort,
-``force_scale`` m per N). Pose inputs are subscribed best effort, so reliable and best-effort
-publishers both match. The platform model follows ``platform_description`` (see
-:mod:`fsp_ros.nodes.description`). The geometry is :mod:`fsp_ros.core.markers`.
+and hinges, the six legs coloured by the saturation monitor's level of each leg (from its
+``<monitor>: leg_i`` statuses on ``/diagnostics``; grey when STALE or older than
+``stale_timeout``, blue before any), the platform at the estimated pose (``estimated_pose``; home
+until one arrives), the ``target_pose`` and ``setpoint_pose`` frames, and an arrow per leg of its
+axial force (``leg_lengths`` effort, ``force_scale`` m per N). Pose inputs are subscribed best
+effort, so reliable and best-effort publishers both match. The platform model follows
+``platform_description`` (see :mod:`fsp_ros.nodes.description`); the geometry is
+:mod:`fsp_ros.core.markers`.
 """
 
 from __future__ import annotations

@@ -1,10 +1,12 @@
-"""``python -m fsp_ros demo``: the closed loop of the four nodes as separate processes.
+"""``python -m fsp_ros demo``: the closed loop of the nodes as separate processes.
 
-Starts the installed ``ik_node``, ``load_simulator``, ``fk_node`` and ``saturation_monitor`` with
-the shipped parameters file, drives a scripted sequence of target poses under the nominal load and
-then the step profile (200 N at t = 1 s after the switch), prints a live table per target (per leg:
-command, δ, voltage, force; FK pose error against the target; monitor level), writes a PNG plot
-and ``summary.json`` to ``--out``, stops every process it started and exits 0.
+Starts the installed ``ik_node``, ``load_simulator``, ``fk_node``, ``saturation_monitor`` and
+``platform_visualizer`` with the shipped parameters file, drives a scripted sequence of target
+poses under the nominal load and then the step profile (200 N at t = 1 s after the switch), prints
+a live table per target (per leg: command, δ, voltage, force; FK pose error against the target;
+monitor level), writes a PNG plot and ``summary.json`` to ``--out``, stops every process it started
+and exits 0. With ``--record FILE.mcap`` every topic of the run is written to a ROS 2 MCAP bag
+(:mod:`fsp_ros.tools.bag`).
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ SCRIPT: tuple[tuple[str, str, FloatArray, float, tuple[float, ...]], ...] = (
     ("step", "offset", OFFSET, HOLD, (HOLD,)),
     ("step", "tilted", TILTED, HOLD, (HOLD,)),
 )
-#: Seconds to wait for all four nodes (fk_node may train its network first).
+#: Seconds to wait for all the nodes (fk_node may train its network first).
 START_TIMEOUT = 180.0
 #: Seconds a table block waits for the first estimate of the current target beyond its hold.
 ANSWER_TIMEOUT = 10.0
@@ -74,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--install", help="install prefix of fsp_ros (default: from AMENT_PREFIX_PATH, else install/fsp_ros)"
     )
     parser.add_argument("--fk-model", help="trained network file for fk_node (default: trained at start-up, cached)")
+    parser.add_argument("--record", metavar="FILE.mcap", help="record every topic of the run as a ROS 2 MCAP bag")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -91,16 +94,25 @@ def run(args: argparse.Namespace) -> int:
             "ik_node": nodes.start("ik_node", ["-p", f"compensate:={'true' if compensate else 'false'}"]),
             "fk_node": nodes.start("fk_node", ["-p", f"model_path:={args.fk_model}"] if args.fk_model else []),
             "saturation_monitor": nodes.start("saturation_monitor"),
+            "platform_visualizer": nodes.start("platform_visualizer"),
         }
         print("started " + ", ".join(f"{name} (pid {pid})" for name, pid in pids.items()))
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         try:
             driver = Driver(context, Recording(compensate=compensate))
+            bag = None
+            if args.record:
+                from fsp_ros.tools.bag import BagRecorder  # the MCAP writer only when recording
+
+                bag = BagRecorder(driver.node, args.record)
             try:
                 driver.wait_ready(nodes)
                 driver.run_script(platform)
             finally:
+                if bag is not None:
+                    counts = bag.close()
+                    print(f"recorded {sum(counts.values())} messages on {len(counts)} topics to {args.record}")
                 driver.close()
                 recording = driver.recording
         finally:
