@@ -1,0 +1,150 @@
+"""platform_description over DDS: ik_node publishes the model, fk_node and the monitor follow it."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from ros_harness import harness, level, overrides, stamp, status_values
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+
+from fsp_ros.core.description import model_digest
+from fsp_ros.nodes.description import QOS, TOPIC
+from fsp_ros.nodes.fk_node import FkNode
+from fsp_ros.nodes.ik_node import IkNode
+from fsp_ros.nodes.messages import joint_state_message, leg_array_message
+from fsp_ros.nodes.saturation_monitor import SaturationMonitor
+
+OK, WARN = 0, 1
+FAST = {"diagnostics_period": 0.1}
+#: A pose away from home: [x, y, z] m, X-Y-Z angles rad.
+POSE = np.array([0.006, -0.004, 0.274, 0.02, -0.015, 0.03])
+
+
+def _lengths(base_hinges: np.ndarray, platform_hinges: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Leg lengths of ``pose`` computed here with scipy, not with the package's kinematics."""
+    moved = Rotation.from_euler("xyz", pose[3:]).apply(np.array(platform_hinges)) + pose[:3]
+    return np.linalg.norm(moved - base_hinges, axis=1)
+
+
+class Loop:
+    """ik_node (publisher), fk_node and saturation_monitor (followers) in one executor."""
+
+    def __init__(self, rig, fk_parameters=None, monitor_parameters=None) -> None:
+        self.rig = rig
+        self.ik = rig.add(IkNode(context=rig.context, parameter_overrides=overrides(**FAST)))
+        self.fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(
+            method="newton", **FAST, **(fk_parameters or {}))))
+        self.monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(
+            **FAST, **(monitor_parameters or {}))))
+
+    def change_ik(self, **values) -> str:
+        """Set ik_node parameters at run time; the digest of its new model."""
+        results = self.ik.set_parameters([Parameter(name.replace("__", "."), value=v) for name, v in values.items()])
+        assert all(result.successful for result in results), results
+        return model_digest(self.ik.config.platform)
+
+    def follows(self, digest: str) -> bool:
+        return all(model_digest(node.config.platform) == digest for node in (self.fk, self.monitor))
+
+
+def test_a_mass_change_on_ik_node_reaches_fk_node_and_the_monitor_within_a_second(platform) -> None:
+    with harness() as rig:
+        loop = Loop(rig)
+        assert rig.spin_until(lambda: loop.follows(model_digest(platform)))
+        start = time.monotonic()
+        digest = loop.change_ik(load__mass=60.0)
+        assert rig.spin_until(lambda: loop.follows(digest), timeout=5.0)
+        assert time.monotonic() - start < 1.0
+        for node in (loop.fk, loop.monitor):
+            assert node.get_parameter("load.mass").value == 60.0  # adopted as a parameter change
+            status = rig.fresh_status(node.get_fully_qualified_name())
+            values = status_values(status)
+            assert values["platform digest"] == values[f"{TOPIC} digest"] == digest
+            assert "differs" not in status.message
+        ik_values = status_values(rig.fresh_status("/ik_node"))
+        assert ik_values["platform digest (published)"] == digest
+        assert ik_values[f"{TOPIC} publications"] == "2"
+
+
+def test_a_geometry_change_on_ik_node_changes_the_estimates_of_fk_node(platform) -> None:
+    with harness() as rig:
+        loop = Loop(rig)
+        estimates = rig.collect(PoseStamped, "estimated_pose")
+        feedback = rig.publisher(JointState, "leg_length_feedback", qos_profile_sensor_data)
+        rig.wait_connected(feedback, "estimated_pose")
+        wider = np.array(platform.platform_hinges) * np.array([1.03, 1.03, 1.0])
+        lengths = _lengths(platform.base_hinges, wider, POSE)
+
+        def estimate(seconds: float) -> np.ndarray:
+            count = len(estimates)
+            feedback.publish(joint_state_message(stamp(seconds), lengths))
+            assert rig.spin_until(lambda: len(estimates) > count)
+            position = estimates[-1].pose.position
+            return np.array([position.x, position.y, position.z])
+
+        assert np.linalg.norm(estimate(1.0) - POSE[:3]) > 1e-4  # the old model explains them otherwise
+        digest = loop.change_ik(geometry__platform_hinges=wider.ravel().tolist())
+        assert rig.spin_until(lambda: loop.follows(digest), timeout=1.0)
+        np.testing.assert_allclose(estimate(2.0), POSE[:3], atol=1e-9)
+        o = estimates[-1].pose.orientation
+        assert (Rotation.from_quat([o.x, o.y, o.z, o.w]).inv() * Rotation.from_euler("xyz", POSE[3:])).magnitude() < 1e-8
+
+
+def test_a_voltage_limit_change_on_ik_node_changes_the_monitor_levels(platform) -> None:
+    with harness() as rig:
+        loop = Loop(rig)
+        voltages = rig.publisher(Float64MultiArray, "pzt_voltage")
+        legs = rig.publisher(JointState, "leg_lengths")
+        rig.wait_connected(voltages, legs)
+        home = _lengths(platform.base_hinges, platform.platform_hinges, np.array([0, 0, platform.home_height, 0, 0, 0]))
+
+        def leg_levels() -> list[int]:
+            voltages.publish(leg_array_message(np.full(6, 120.0)))
+            legs.publish(joint_state_message(stamp(1.0), home, np.full(6, 50.0)))
+            updates = rig.diagnostic_updates
+            assert rig.spin_until(lambda: rig.diagnostic_updates >= updates + 3)
+            return [level(rig.fresh_status(f"/saturation_monitor: leg_{i}")) for i in range(1, 7)]
+
+        assert leg_levels() == [OK] * 6  # 120 V of 150 V
+        digest = loop.change_ik(pzt__max_voltage=125.0)  # 120 V is now 96 % of the range: WARN at 90 %
+        assert rig.spin_until(lambda: loop.follows(digest), timeout=1.0)
+        assert leg_levels() == [WARN] * 6
+
+
+def test_a_node_on_its_own_parameters_warns_while_its_model_differs(platform) -> None:
+    with harness() as rig:
+        loop = Loop(rig, fk_parameters={"load__mass": 55.0},
+                    monitor_parameters={"load__mass": 55.0, "platform_source": "parameters"})
+        published = model_digest(platform)
+        own = model_digest(platform.replace(mass=55.0))
+        assert rig.spin_until(lambda: model_digest(loop.fk.config.platform) == published)  # follows: adopts 50 kg
+        status = rig.fresh_status("/saturation_monitor", lambda s: f"{TOPIC} digest" in status_values(s)
+                                  and status_values(s)[f"{TOPIC} digest"] == published)
+        assert level(status) == WARN
+        assert f"differs from the published {TOPIC}" in status.message
+        assert status_values(status)["platform digest"] == own
+        assert loop.monitor.config.platform.mass == 55.0
+        fk_status = rig.fresh_status("/fk_node")
+        assert "differs" not in fk_status.message
+        assert status_values(fk_status)["platform digest"] == published
+        # once ik_node uses the monitor's model the two agree and the warning goes
+        loop.change_ik(load__mass=55.0)
+        status = rig.fresh_status("/saturation_monitor", lambda s: status_values(s)[f"{TOPIC} digest"] == own)
+        assert level(status) == OK and "differs" not in status.message
+
+
+def test_a_description_that_does_not_parse_is_counted_and_ignored(platform) -> None:
+    with harness() as rig:
+        monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(**FAST)))
+        publisher = rig.publisher(String, TOPIC, QOS)
+        rig.wait_connected(publisher)
+        publisher.publish(String(data="digest: 0\nplatform: {load: {mass: 3.0}}\n"))
+        assert rig.spin_until(lambda: monitor.rejections["description"] == 1)
+        assert "missing parameter" in monitor.last_rejection
+        assert model_digest(monitor.config.platform) == model_digest(platform)
