@@ -10,6 +10,7 @@ import sys
 
 import pytest
 from ros_harness import REPO, colcon_install, small_model
+from rosbags.rosbag2 import Reader
 
 
 def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[str]:
@@ -36,7 +37,8 @@ def _assert_all_stopped(output: str) -> None:
 
 
 def test_demo_with_compensation_reaches_the_targets(colcon_install, small_model, tmp_path) -> None:
-    result = _run_demo(colcon_install, small_model, tmp_path)
+    bag = tmp_path / "run.mcap"
+    result = _run_demo(colcon_install, small_model, tmp_path, "--record", str(bag))
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     out = result.stdout
     assert "leg   command L (mm)    δ (nm)   voltage (V)   force (N)   monitor" in out
@@ -55,6 +57,14 @@ def test_demo_with_compensation_reaches_the_targets(colcon_install, small_model,
     # 200 N more on six legs inclined at cos α = 0.94: about 35.5 N more each
     assert after["mean_force"] - before["mean_force"] == pytest.approx(200 / 6 / 0.94, rel=0.01)
     assert (tmp_path / "logs" / "fk_node.log").is_file()
+    with Reader(bag) as reader:  # another library than the one that wrote it
+        counts = {connection.topic: connection.msgcount for connection in reader.connections}
+        types = {connection.topic: connection.msgtype for connection in reader.connections}
+    loop = ("/target_pose", "/leg_lengths", "/pzt_voltage", "/pzt_compensation", "/leg_length_feedback",
+            "/estimated_pose", "/load_wrench", "/diagnostics", "/platform_markers", "/platform_description")
+    assert all(counts.get(topic, 0) > 0 for topic in loop), counts
+    assert types["/platform_markers"] == "visualization_msgs/msg/MarkerArray"
+    assert f"recorded {sum(counts.values())} messages on {len(counts)} topics to {bag}" in out
 
 
 def test_demo_without_compensation_misses_by_tens_of_nanometres(colcon_install, small_model, tmp_path) -> None:

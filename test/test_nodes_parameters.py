@@ -17,9 +17,10 @@ from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator
 from fsp_ros.nodes.parameters import Accepted, ParameterSpec, validate_changes
+from fsp_ros.nodes.platform_visualizer import PlatformVisualizer
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
-NODES = [IkNode, LoadSimulator, SaturationMonitor, FkNode]
+NODES = [IkNode, LoadSimulator, SaturationMonitor, FkNode, PlatformVisualizer]
 
 
 def _coinciding_hinges(platform) -> list[float]:

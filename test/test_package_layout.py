@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from ros_harness import colcon_install
 
-EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor")
+EXECUTABLES = ("ik_node", "fk_node", "load_simulator", "saturation_monitor", "platform_visualizer")
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +31,7 @@ def test_ament_index_and_share_files(install: Path) -> None:
     assert (share / "ament_index" / "resource_index" / "packages" / "fsp_ros").is_file()
     assert (share / "fsp_ros" / "package.xml").is_file()
     assert (share / "fsp_ros" / "config" / "fsp_params.yaml").is_file()
+    assert (share / "fsp_ros" / "config" / "fsp_platform.rviz").is_file()
     assert (install / "setup.bash").is_file()
 
 

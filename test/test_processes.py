@@ -1,4 +1,4 @@
-"""The four nodes as separate processes from a real colcon install, talking over DDS."""
+"""The nodes as separate processes from a real colcon install, talking over DDS."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, parameters_file
 
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
-START = 120.0  # s; four Python processes starting on a loaded 2-core machine
+START = 120.0  # s; five Python processes starting on a loaded 2-core machine
 
 
 def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, small_model, tmp_path) -> None:
@@ -35,6 +35,7 @@ def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, small
         nodes.start("load_simulator")
         nodes.start("fk_node", ["-p", f"model_path:={small_model}"])
         nodes.start("saturation_monitor")
+        nodes.start("platform_visualizer")
         rig = Harness(context)
         try:
             estimates = rig.collect(PoseStamped, "estimated_pose")
