@@ -3,6 +3,9 @@ library (rosbags: its own MCAP reader, its own CDR decoder, the types taken from
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
@@ -19,6 +22,7 @@ from fsp_ros.nodes.description import QOS, TOPIC
 from fsp_ros.nodes.messages import joint_state_message
 from fsp_ros.nodes.platform_visualizer import PlatformVisualizer
 from fsp_ros.tools.bag import BagRecorder
+from fsp_ros.tools.marker_figure import marker_arrays
 
 POSES = 7
 FEEDBACK = 5
@@ -89,4 +93,12 @@ def test_every_topic_reads_back_with_its_type_count_and_content(platform, tmp_pa
     assert {schema.encoding for schema in summary.schemas.values()} == {"ros2msg"}
     assert {schema.name for schema in summary.schemas.values()} == {msgtype for msgtype, _, _ in bag.values()}
     assert {channel.message_encoding for channel in summary.channels.values()} == {"cdr"}
+    # the picture of the last array, through the command line
+    result = subprocess.run([sys.executable, "-m", "fsp_ros", "markers", str(path), "--out", str(tmp_path / "m.png")],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert f"({counts['/platform_markers']} arrays in {path})" in result.stdout
+    assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    times = [seconds for seconds, _ in marker_arrays(path)]
+    assert len(times) == counts["/platform_markers"] and times[0] == 0.0 and times == sorted(times)
 
