@@ -10,6 +10,8 @@ loaded or trained in the background, so the node answers from its first second: 
 is ready, ``hybrid`` starts Newton from the last estimate (or home), ``lm`` and ``bp`` answer
 nothing. A solve that does not converge gives no output; its reason is logged (throttled) and
 counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``.
+The platform model follows ``platform_description`` (``platform_source``, see
+:mod:`fsp_ros.nodes.description`).
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ Subscribes ``pzt_voltage`` (std_msgs/Float64MultiArray, V per leg) and ``leg_len
 Every ``diagnostics_period`` it publishes on ``/diagnostics`` one status per leg (values with
 headroom), a summary over the legs, and its own status (rejected messages). Levels are judged by
 :func:`fsp_ros.core.monitor.assess`: WARN at ``warn_fraction`` of a range, ERROR beyond a limit,
-STALE when an input has not arrived within ``stale_timeout``.
+STALE when an input has not arrived within ``stale_timeout``. The platform model (its limits)
+follows ``platform_description`` (``platform_source``, see :mod:`fsp_ros.nodes.description`).
 """
 
 from __future__ import annotations

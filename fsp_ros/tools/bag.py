@@ -6,7 +6,9 @@ and takes the messages serialized (CDR, as the publisher's type support wrote th
 an MCAP file (profile ``ros2``, message encoding ``cdr``). Each type's schema is its ``ros2msg``
 definition: the ``.msg`` file of the installed package (``share/<package>/msg/<Type>.msg`` under
 ``AMENT_PREFIX_PATH`` or this interpreter's prefix, where the ROS wheels put it), followed by the
-definitions of the types it uses, each after a line of ``=`` and ``MSG: <package>/<Type>``.
+definitions of the types it uses, each after a line of ``=`` and ``MSG: <package>/<Type>``. Each
+channel carries, as rosbag2 writes them, the QoS profiles its publishers offered
+(``offered_qos_profiles``, YAML), which ``ros2 bag play`` offers again.
 
 The writer is the ``mcap`` package (the format's reference Python library, pure Python).
 """
@@ -16,10 +18,12 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+import yaml
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -93,6 +97,30 @@ def message_definition(type_name: str, prefixes: list[Path] | None = None) -> st
     return "\n".join([top, *sections])
 
 
+def _duration(nanoseconds: int) -> dict[str, int]:
+    seconds, remainder = divmod(int(nanoseconds), 10**9)
+    return {"sec": seconds, "nsec": remainder}
+
+
+def offered_qos_profiles(publishers: Sequence[Any]) -> str:
+    """The publishers' QoS profiles (rclpy ``TopicEndpointInfo``) as rosbag2's YAML list."""
+    profiles = [
+        {
+            "history": info.qos_profile.history.name.lower(),
+            "depth": int(info.qos_profile.depth),
+            "reliability": info.qos_profile.reliability.name.lower(),
+            "durability": info.qos_profile.durability.name.lower(),
+            "deadline": _duration(info.qos_profile.deadline.nanoseconds),
+            "lifespan": _duration(info.qos_profile.lifespan.nanoseconds),
+            "liveliness": info.qos_profile.liveliness.name.lower(),
+            "liveliness_lease_duration": _duration(info.qos_profile.liveliness_lease_duration.nanoseconds),
+            "avoid_ros_namespace_conventions": bool(info.qos_profile.avoid_ros_namespace_conventions),
+        }
+        for info in publishers
+    ]
+    return yaml.safe_dump(profiles, sort_keys=False)
+
+
 def message_class(type_name: str) -> Any:
     """The Python class of ``package/msg/Type``."""
     package, kind, name = type_name.split("/")
@@ -156,7 +184,10 @@ class BagRecorder:
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
-        channel = self.writer.register_channel(topic=topic, message_encoding="cdr", schema_id=schema)
+        channel = self.writer.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=schema,
+            metadata={"offered_qos_profiles": offered_qos_profiles(publishers)},
+        )
         recorded = RecordedTopic(type_name, channel)
         self.topics[topic] = recorded
 

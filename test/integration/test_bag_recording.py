@@ -29,9 +29,10 @@ FEEDBACK = 5
 
 
 def _read(path):
-    """Topics -> (type, count, decoded messages) of the bag, decoded with the file's own schemas."""
+    """Topics -> (type, count, decoded messages) of the bag, decoded with the file's own schemas; and
+    topics -> the durability of each offered QoS profile recorded."""
     store = get_typestore(Stores.EMPTY)
-    result = {}
+    result, durabilities = {}, {}
     with Reader(path) as reader:
         for connection in reader.connections:
             store.register(get_types_from_msg(connection.msgdef.data, connection.msgtype))
@@ -39,7 +40,8 @@ def _read(path):
             messages = [store.deserialize_cdr(raw, connection.msgtype)
                         for _, _, raw in reader.messages(connections=[connection])]
             result[connection.topic] = (connection.msgtype, connection.msgcount, messages)
-    return result
+            durabilities[connection.topic] = [qos.durability.name for qos in connection.ext.offered_qos_profiles]
+    return result, durabilities
 
 
 def test_every_topic_reads_back_with_its_type_count_and_content(platform, tmp_path) -> None:
@@ -65,7 +67,8 @@ def test_every_topic_reads_back_with_its_type_count_and_content(platform, tmp_pa
         assert rig.spin_until(lambda: recorded["/leg_length_feedback"].messages == FEEDBACK
                               and visualizer.published >= 3 and recorder.topics["/platform_markers"].messages >= 3)
         counts = recorder.close()
-    bag = _read(path)
+    bag, durabilities = _read(path)
+    assert durabilities[f"/{TOPIC}"] == ["TRANSIENT_LOCAL"] and durabilities["/estimated_pose"] == ["VOLATILE"]
     assert set(bag) == set(counts) and wanted <= set(bag)
     assert {topic: count for topic, (_, count, _) in bag.items()} == counts
     assert bag["/estimated_pose"][:2] == ("geometry_msgs/msg/PoseStamped", POSES)
