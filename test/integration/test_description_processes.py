@@ -20,14 +20,20 @@ STARTUP = 120.0
 PERIOD = 0.1
 
 
-def _digests(probe: Probe, name: str, since: float) -> list[tuple[float, str]]:
-    """(arrival time, digest in use) of the statuses of ``/name`` that arrived after ``since``."""
+def _digests(probe: Probe, name: str, since: float, key: str = "platform digest") -> list[tuple[float, str]]:
+    """(arrival time, value of ``key``) of the statuses of ``/name`` that arrived after ``since``."""
     found = []
     for arrival, status in probe.statuses.get(f"/{name}", []):
         values = {item.key: item.value for item in status.values}
-        if arrival > since and "platform digest" in values:
-            found.append((arrival, values["platform digest"]))
+        if arrival > since and key in values:
+            found.append((arrival, values[key]))
     return found
+
+
+def _received(probe: Probe, name: str, digest: str) -> bool:
+    """Whether the last status of ``/name`` says it received the description ``digest``."""
+    received = _digests(probe, name, 0.0, f"{TOPIC} digest")
+    return bool(received) and received[-1][1] == digest
 
 
 def test_a_mass_change_set_on_ik_node_reaches_the_follower_processes_within_a_second(platform, tmp_path) -> None:
@@ -41,7 +47,8 @@ def test_a_mass_change_set_on_ik_node_reaches_the_follower_processes_within_a_se
         ]
         try:
             with node_processes(*nodes):
-                assert probe.spin_until(lambda: all(_digests(probe, name, 0.0) for name in FOLLOWERS), STARTUP), [
+                # every follower has matched ik_node's publisher and got the first description
+                assert probe.spin_until(lambda: all(_received(probe, name, old) for name in FOLLOWERS), STARTUP), [
                     node.output() for node in nodes]
                 assert all(_digests(probe, name, 0.0)[-1][1] == old for name in FOLLOWERS)
                 client = probe.node.create_client(SetParameters, "/ik_node/set_parameters")
@@ -58,8 +65,9 @@ def test_a_mass_change_set_on_ik_node_reaches_the_follower_processes_within_a_se
                 assert probe.spin_until(lambda: all(arrived(name) is not None for name in FOLLOWERS), 10.0)
                 delays = {name: arrived(name) - accepted for name in FOLLOWERS}
                 assert all(delay < 1.0 for delay in delays.values()), delays
-                ik_status = probe.statuses["/ik_node"][-1][1]
-                assert {item.key: item.value for item in ik_status.values}["platform digest (published)"] == new
+                published = "platform digest (published)"
+                assert probe.spin_until(
+                    lambda: any(digest == new for _, digest in _digests(probe, "ik_node", accepted, published)), 10.0)
                 for name in FOLLOWERS:
                     assert f"adopted {TOPIC}: model digest {new[:12]}" in nodes[1 + FOLLOWERS.index(name)].output()
         finally:

@@ -42,6 +42,8 @@ class Loop:
             method="newton", **FAST, **(fk_parameters or {}))))
         self.monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(
             **FAST, **(monitor_parameters or {}))))
+        # both followers matched ik_node's publisher and got its first description
+        assert rig.spin_until(lambda: all(node.description.published is not None for node in (self.fk, self.monitor)))
 
     def change_ik(self, **values) -> str:
         """Set ik_node parameters at run time; the digest of its new model."""
@@ -56,7 +58,7 @@ class Loop:
 def test_a_mass_change_on_ik_node_reaches_fk_node_and_the_monitor_within_a_second(platform) -> None:
     with harness() as rig:
         loop = Loop(rig)
-        assert rig.spin_until(lambda: loop.follows(model_digest(platform)))
+        assert loop.follows(model_digest(platform))
         start = time.monotonic()
         digest = loop.change_ik(load__mass=60.0)
         assert rig.spin_until(lambda: loop.follows(digest), timeout=5.0)
