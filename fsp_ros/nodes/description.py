@@ -51,13 +51,12 @@ class DescriptionPublisher:
         self.publisher = node.create_publisher(String, TOPIC, QOS)
         self.published: Description | None = None
         self.publications = 0
-        node.config_listeners.append(lambda _config: self.publish())
+        node.config_listeners.append(lambda config: self.publish(config.platform))
         node.status_filters.append(self.status)
-        self.publish()
+        self.publish(_platform_of(node))
 
-    def publish(self) -> None:
-        """Publish the node's current model unless it is the one already published."""
-        platform = _platform_of(self.node)
+    def publish(self, platform: Platform) -> None:
+        """Publish ``platform`` unless it is the model already published."""
         if self.published is not None and self.published.digest == model_digest(platform):
             return
         self.published = Description.of(platform)
@@ -66,6 +65,7 @@ class DescriptionPublisher:
         self.node.get_logger().info(f"{TOPIC} published: model digest {self.published.digest[:12]}")
 
     def status(self, level: Level, message: str, values: dict[str, Any]) -> tuple[Level, str, dict[str, Any]]:
+        """The node's status with the published digest and the number of publications."""
         assert self.published is not None
         return level, message, {**values, "platform digest (published)": self.published.digest,
                                 f"{TOPIC} publications": self.publications}
@@ -88,6 +88,7 @@ class DescriptionFollower:
         return model_digest(_platform_of(self.node))
 
     def on_description(self, message: String) -> None:
+        """Keep a valid description (count an invalid one) and adopt it when following the topic."""
         try:
             description = Description.parse(message.data)
         except ConfigError as error:
@@ -112,6 +113,7 @@ class DescriptionFollower:
             self.node.warn_throttled(f"{TOPIC}/adopt", f"cannot adopt {TOPIC} {description.digest[:12]}: {result.reason}")
 
     def status(self, level: Level, message: str, values: dict[str, Any]) -> tuple[Level, str, dict[str, Any]]:
+        """The node's status with the digests in use and published; WARN (from OK) while they differ."""
         digest = self.digest
         values = {**values, "platform source": self.source, "platform digest": digest, f"{TOPIC} adoptions": self.adoptions}
         if self.published is None:

@@ -51,6 +51,7 @@ AXIS_WIDTH = 0.002
 HINGE_DIAMETER = 0.008
 ARROW_SHAFT = 0.003
 
+#: Level numbers a DiagnosticStatus may carry.
 LEVEL_VALUES = frozenset(level.value for level in Level)
 
 SPECS = (
