@@ -100,7 +100,7 @@ def test_a_geometry_change_on_ik_node_changes_the_estimates_of_fk_node(platform)
 
 def test_a_voltage_limit_change_on_ik_node_changes_the_monitor_levels(platform) -> None:
     with harness() as rig:
-        loop = Loop(rig)
+        loop = Loop(rig, monitor_parameters={"stale_timeout": 60.0})  # inputs sent once must not go STALE
         voltages = rig.publisher(Float64MultiArray, "pzt_voltage")
         legs = rig.publisher(JointState, "leg_lengths")
         rig.wait_connected(voltages, legs)

@@ -119,7 +119,8 @@ def test_target_frame_and_force_arrows(platform) -> None:
 def test_legs_take_the_colours_of_the_monitor_levels(platform) -> None:
     with harness() as rig:
         viz = VisualizerRig(rig)
-        monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(diagnostics_period=0.1)))
+        monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(
+            diagnostics_period=0.1, stale_timeout=60.0)))  # inputs sent once stay fresh
         assert viz.node.config.monitor_node == "/saturation_monitor"
         voltages = rig.publisher(Float64MultiArray, "pzt_voltage")
         rig.wait_connected(voltages)
