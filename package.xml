@@ -6,7 +6,8 @@
   <description>
     Inverse kinematics with piezo compensation, forward kinematics (Levenberg-Marquardt network
     refined by Newton steps), load simulation and saturation monitoring for a flexible Stewart
-    platform, as rclpy nodes.
+    platform, as rclpy nodes; the platform model published as platform_description, RViz markers
+    of the live platform, runs recorded as ROS 2 MCAP bags.
   </description>
   <maintainer email="maintainers@fsp-ros.org">fsp_ros maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -16,6 +17,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

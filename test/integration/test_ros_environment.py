@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from xml.etree import ElementTree
 
 REPO = Path(__file__).resolve().parents[2]
 #: Interface kinds a ROS package's Python module exposes.
@@ -72,3 +73,9 @@ def test_sourcing_twice_adds_the_virtualenv_once() -> None:
     prefixes = result.stdout.strip().split(":")
     assert prefixes.count(sys.prefix) == 1
     assert str(REPO / "install" / "fsp_ros") in prefixes
+
+
+def test_package_xml_declares_every_message_package_used() -> None:
+    root = ElementTree.parse(REPO / "package.xml").getroot()
+    declared = {element.text for element in root.iter("exec_depend")}
+    assert set(_used_interfaces()) <= declared
