@@ -10,6 +10,8 @@ loaded or trained in the background, so the node answers from its first second: 
 is ready, ``hybrid`` starts Newton from the last estimate (or home), ``lm`` and ``bp`` answer
 nothing. A solve that does not converge gives no output; its reason is logged (throttled) and
 counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``.
+The platform model follows ``platform_description`` (``platform_source``, see
+:mod:`fsp_ros.nodes.description`).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
 
@@ -53,6 +56,7 @@ PROGRESS_PERIOD = 2.0
 
 SPECS = (
     *platform_specs(),
+    PLATFORM_SOURCE_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),
     ParameterSpec(
@@ -121,6 +125,7 @@ class FkNode(FspNode[FkConfig]):
             JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data
         )
         self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 100)
+        self.description = DescriptionFollower(self)
         if NETWORK_OF_METHOD[self.config.method] is None:
             self.ready()
         else:
