@@ -12,6 +12,8 @@ nothing. A solve that does not converge gives no output; its reason is logged (t
 counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``
 (or the node clock jumped back since). A model file that cannot be used, or any failure while the
 network is prepared, stops the node: status ERROR, one line on stderr, exit code 2.
+The platform model follows ``platform_description`` (``platform_source``, see
+:mod:`fsp_ros.nodes.description`).
 """
 
 from __future__ import annotations
@@ -28,11 +30,22 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.errors import ConfigError, FspError
-from fsp_ros.core.forward import DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE, METHODS, FkStatus, solve_forward
+from fsp_ros.core.forward import (
+    DEFAULT_MAX_ITERATIONS,
+    DEFAULT_NETWORK_TOLERANCE,
+    DEFAULT_TOLERANCE,
+    METHODS,
+    NETWORK_OF_METHOD,
+    NETWORK_ONLY_METHODS,
+    FkStatus,
+    method_tolerance,
+    solve_forward,
+)
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.nodes.base import FspNode, Reception, run
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
 
@@ -42,10 +55,10 @@ if TYPE_CHECKING:  # imported in the background thread, off the executor's start
 #: Seconds between two training progress lines in the log.
 PROGRESS_PERIOD = 2.0
 #: Training method of the network each forward-kinematics method uses (None: no network).
-NETWORK_OF_METHOD: dict[str, str | None] = {"hybrid": "lm", "lm": "lm", "bp": "bp", "newton": None}
 
 SPECS = (
     *platform_specs(),
+    PLATFORM_SOURCE_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),
     ParameterSpec(
@@ -70,7 +83,7 @@ SPECS = (
         "largest leg-length residual of a converged iterative solve (m)", bounds=(1e-15, 1e-3),
     ),
     ParameterSpec(
-        "network_tolerance", 1e-4,
+        "network_tolerance", DEFAULT_NETWORK_TOLERANCE,
         "largest leg-length residual accepted from the network alone, methods lm and bp (m)",
         bounds=(1e-15, 1e-2),
     ),
@@ -116,6 +129,7 @@ class FkNode(FspNode[FkConfig]):
             JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data
         )
         self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 100)
+        self.description = DescriptionFollower(self)
         if NETWORK_OF_METHOD[self.config.method] is None:
             self.ready()
         else:
@@ -193,12 +207,12 @@ class FkNode(FspNode[FkConfig]):
                     f"method {method} needs the {kind.upper()} network, which is prepared at start-up; "
                     f"restart fk_node with method {method}"
                 )
-            if method in ("lm", "bp") and network is not None and network.platform_digest != platform.digest:
+            if method in NETWORK_ONLY_METHODS and network is not None and network.platform_digest != platform.digest:
                 raise ConfigError(
                     f"method {method} uses the network alone, which was trained for another geometry; "
                     "use hybrid or newton with a changed geometry"
                 )
-        tolerance = values["network_tolerance"] if method in ("lm", "bp") else values["tolerance"]
+        tolerance = method_tolerance(method, values["tolerance"], values["network_tolerance"])
         return FkConfig(
             platform, method, values["frame_id"], tolerance, values["max_iterations"], values["stale_timeout"]
         )
@@ -217,7 +231,7 @@ class FkNode(FspNode[FkConfig]):
         self.last_feedback = self.received_now()
         config = self.config
         network = self.network
-        if network is None and config.method in ("lm", "bp"):
+        if network is None and config.method in NETWORK_ONLY_METHODS:
             for _ in accepted:
                 self.reject("leg_length_feedback", Rejected("not_ready", "the network is still being prepared"))
             return

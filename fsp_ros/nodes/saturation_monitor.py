@@ -6,6 +6,8 @@ Every ``diagnostics_period`` it publishes on ``/diagnostics`` one status per leg
 headroom), a summary over the legs, and its own status (rejected messages). Levels are judged by
 :func:`fsp_ros.core.monitor.assess`: WARN at ``warn_fraction`` of a range, ERROR beyond a limit,
 STALE when an input has not arrived within ``stale_timeout`` (or the node clock jumped back since).
+The platform model (its limits)
+follows ``platform_description`` (``platform_source``, see :mod:`fsp_ros.nodes.description`).
 """
 
 from __future__ import annotations
@@ -22,11 +24,13 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
 from fsp_ros.core.platform import Platform
 from fsp_ros.nodes.base import HARDWARE_ID, FspNode, Reception, key_values, run
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 
 SPECS = (
     *platform_specs(),
+    PLATFORM_SOURCE_SPEC,
     ParameterSpec(
         "warn_fraction", 0.9,
         "WARN when a voltage or force reaches this fraction of its range, or a leg this close to "
@@ -59,6 +63,7 @@ class SaturationMonitor(FspNode[MonitorConfig]):
         reliable = QoSProfile(depth=10)
         self.create_subscription(Float64MultiArray, "pzt_voltage", self.on_voltage, reliable)
         self.create_subscription(JointState, "leg_lengths", self.on_leg_lengths, reliable)
+        self.description = DescriptionFollower(self)
 
     def build_config(self, values: dict[str, Any]) -> MonitorConfig:
         return MonitorConfig(

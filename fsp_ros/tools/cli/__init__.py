@@ -15,8 +15,10 @@ import errno
 import importlib
 import io
 import os
+import re
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from fsp_ros.core.errors import FspError
 
@@ -27,7 +29,8 @@ COMMANDS: dict[str, str] = {
     "train": "train the forward-kinematics network (LM or BP) and save it as .npz",
     "bench": "benchmarks, each against a peer in the same run; prints tables, writes JSON",
     "report": "regenerate the paper's tables and figures (PNGs) with a report.md comparing numbers",
-    "demo": "closed-loop demo: the four nodes as processes, nominal then step load, live table and plot",
+    "demo": "closed-loop demo: the nodes as processes, nominal then step load, live table and plot",
+    "markers": "draw the platform markers of a recorded run (MCAP bag) as a PNG",
 }
 
 USAGE_ERROR = 2
@@ -40,8 +43,17 @@ def _one_line(text: str) -> str:
     return line if len(line) <= MAX_MESSAGE else f"{line[:MAX_MESSAGE]}... ({len(line)} characters)"
 
 
+#: What counts as a negative number, not an option: argparse's own pattern misses "-2e3" and "-inf".
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf(inity)?$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that exits 2 with a one-line reason (argparse prints usage too; keep it short)."""
+    """argparse that exits 2 with a one-line reason (argparse prints usage too; keep it short) and
+    takes negative numbers in any float notation as values."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(USAGE_ERROR, f"{self.prog}: error: {_one_line(message)}\n")

@@ -1,10 +1,12 @@
-"""``python -m fsp_ros demo``: the closed loop of the four nodes as separate processes.
+"""``python -m fsp_ros demo``: the closed loop of the nodes as separate processes.
 
-Starts the installed ``ik_node``, ``load_simulator``, ``fk_node`` and ``saturation_monitor`` with
-the shipped parameters file, drives a scripted sequence of target poses under the nominal load and
-then the step profile (200 N at t = 1 s after the switch), prints a live table per target (per leg:
-command, δ, voltage, force; FK pose error against the target; monitor level), writes a PNG plot
-and ``summary.json`` to ``--out``, stops every process it started and exits 0.
+Starts the installed ``ik_node``, ``load_simulator``, ``fk_node``, ``saturation_monitor`` and
+``platform_visualizer`` with the shipped parameters file, drives a scripted sequence of target
+poses under the nominal load and then the step profile (200 N at t = 1 s after the switch), prints
+a live table per target (per leg: command, δ, voltage, force; FK pose error against the target;
+monitor level), writes a PNG plot and ``summary.json`` to ``--out``, stops every process it started
+and exits 0. With ``--record FILE.mcap`` every topic of the run is written to a ROS 2 MCAP bag
+(:mod:`fsp_ros.tools.bag`).
 """
 
 from __future__ import annotations
@@ -30,11 +32,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.errors import FspError
-from fsp_ros.core.platform import load_platform
+from fsp_ros.core.platform import default_config_path, load_platform
 from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.nodes import NODE_EXECUTABLES
 from fsp_ros.nodes.messages import pose_message, stamp_seconds
 from fsp_ros.tools.demo_report import PAPER, Recording, format_block, plot, rotation_angle
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, find_install_prefix, parameters_file
+from fsp_ros.tools.processes import NodeProcesses, find_install_prefix
 
 #: Targets per second while a pose is held.
 TARGET_RATE = 50.0
@@ -60,7 +63,7 @@ SCRIPT: tuple[tuple[str, str, FloatArray, float, tuple[float, ...]], ...] = (
     ("step", "offset", OFFSET, HOLD, (HOLD,)),
     ("step", "tilted", TILTED, HOLD, (HOLD,)),
 )
-#: Seconds to wait for all four nodes (fk_node may train its network first).
+#: Seconds to wait for all the nodes (fk_node may train its network first).
 START_TIMEOUT = 180.0
 #: Seconds a table block waits for the first estimate of the current target beyond its hold.
 ANSWER_TIMEOUT = 10.0
@@ -74,13 +77,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--install", help="install prefix of fsp_ros (default: from AMENT_PREFIX_PATH, else install/fsp_ros)"
     )
     parser.add_argument("--fk-model", help="trained network file for fk_node (default: trained at start-up, cached)")
+    parser.add_argument("--record", metavar="FILE.mcap", help="record every topic of the run as a ROS 2 MCAP bag")
 
 
 def run(args: argparse.Namespace) -> int:
     prefix = find_install_prefix(args.install)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    platform = load_platform(parameters_file(prefix))
+    platform = load_platform(default_config_path(prefix))
     compensate = not args.no_compensation
     print("fsp_ros closed-loop demo: ik_node -> load_simulator -> fk_node, saturation_monitor watching")
     print(f"compensation {'ON' if compensate else 'OFF'}; load nominal, then the step profile "
@@ -91,16 +95,25 @@ def run(args: argparse.Namespace) -> int:
             "ik_node": nodes.start("ik_node", ["-p", f"compensate:={'true' if compensate else 'false'}"]),
             "fk_node": nodes.start("fk_node", ["-p", f"model_path:={args.fk_model}"] if args.fk_model else []),
             "saturation_monitor": nodes.start("saturation_monitor"),
+            "platform_visualizer": nodes.start("platform_visualizer"),
         }
         print("started " + ", ".join(f"{name} (pid {pid})" for name, pid in pids.items()))
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         try:
             driver = Driver(context, Recording(compensate=compensate))
+            bag = None
+            if args.record:
+                from fsp_ros.tools.bag import BagRecorder  # the MCAP writer only when recording
+
+                bag = BagRecorder(driver.node, args.record)
             try:
                 driver.wait_ready(nodes)
                 driver.run_script(platform)
             finally:
+                if bag is not None:
+                    counts = bag.close()
+                    print(f"recorded {sum(counts.values())} messages on {len(counts)} topics to {args.record}")
                 driver.close()
                 recording = driver.recording
         finally:

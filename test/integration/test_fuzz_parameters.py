@@ -406,8 +406,8 @@ def test_dump_then_load_with_rclpy_s_loader_round_trips(tmp_path, platform) -> N
     import yaml
     from rclpy.parameter import parameter_dict_from_yaml_file
 
+    from fsp_ros.core.platform import default_config_path
     from fsp_ros.nodes.ik_node import IkNode
-    from fsp_ros.nodes.parameters import shipped_parameters_file
 
     with isolated_domain() as domain, ros_context(domain) as context:
         node = IkNode(context=context)
@@ -421,7 +421,7 @@ def test_dump_then_load_with_rclpy_s_loader_round_trips(tmp_path, platform) -> N
             before = snapshot(node)
             dump = tmp_path / "dump.yaml"
             dump.write_text(yaml.dump({"/ik_node": {"ros__parameters": before}}))
-            for path, section in ((dump, "/ik_node"), (shipped_parameters_file(), "/**")):
+            for path, section in ((dump, "/ik_node"), (default_config_path(), "/**")):
                 loaded = parameter_dict_from_yaml_file(str(path), target_nodes=[section])
                 if path == dump:  # the control: rclpy's loader does turn pzt.area into text
                     assert loaded["pzt.area"].value.type == Parameter.Type.STRING.value
