@@ -153,8 +153,11 @@ def judge(
             if not policy.clamp:
                 verdicts.append(Refusal("saturation", f"saturated: {reason}", leg))
                 continue
-            clipped = np.clip(voltages[i], platform.min_voltage, platform.max_voltage)
-            clipped_share = clipped * platform.stroke_per_volt
+            if policy.compensate:
+                clipped = np.clip(voltages[i], platform.min_voltage, platform.max_voltage)
+                clipped_share = clipped * platform.stroke_per_volt
+            else:  # the stacks stay undriven: only the force saturated, and it cannot be clamped
+                clipped, clipped_share = voltages[i], share[i]
             clamped_lengths = lengths[i] + clipped_share
             outside = ~((clamped_lengths >= platform.min_length) & (clamped_lengths <= platform.max_length))
             if np.any(outside):  # clamping up to V_min lengthens the legs: the stroke is judged again

@@ -429,7 +429,18 @@ def clamp_beyond_the_stroke() -> Platform:
     return load_platform().replace(d33=1e-3, min_voltage=100.0, max_voltage=150.0)
 
 
+def weak_stacks_with_a_high_v_min() -> Platform:
+    """Found by this property: uncompensated, a force over F_max under clamp drove the stacks to V_min."""
+    from fsp_ros.core.platform import load_platform
+
+    return load_platform().replace(elastic_modulus=1.0, area=1.0, thickness=1.0, d33=1e-3, min_voltage=75.0)
+
+
 @settings(PROPERTY, max_examples=200)
+@example(
+    platform=weak_stacks_with_a_high_v_min(), unit=np.zeros((BATCH, 6)), span=0.02, disturbance=np.zeros(6),
+    policy=("clamp", False), max_condition=1e3,
+)
 @example(
     platform=clamp_beyond_the_stroke(), unit=np.zeros((BATCH, 6)), span=0.02, disturbance=np.zeros(6),
     policy=("clamp", True), max_condition=1e3,
