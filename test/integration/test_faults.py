@@ -453,20 +453,21 @@ def test_every_node_prints_its_help_and_exits_0(tmp_path: Path, name: str, argum
     import importlib
     import subprocess
 
-    from ros_helpers import INSTALL, executable, install_environment
+    from fsp_ros.tools.processes import PACKAGE, find_install_prefix, node_environment
 
     module = importlib.import_module(f"fsp_ros.nodes.{name}")
-    command = ["bash", "-c", 'source "$0" && exec "$@"', str(INSTALL / "setup.bash"), str(executable(name)), *arguments]
+    prefix = find_install_prefix()
+    command = [str(prefix / "lib" / PACKAGE / name), *arguments]
     with isolated_domain() as domain:
         result = subprocess.run(
-            command, capture_output=True, text=True, timeout=60, env=install_environment(domain, tmp_path),
+            command, capture_output=True, text=True, timeout=60, env=node_environment(prefix, domain, tmp_path),
         )
     assert result.returncode == 0, result.stderr
     assert "Traceback" not in result.stderr and "ready:" not in result.stdout + result.stderr
     text = result.stdout
     assert text.startswith("usage:") and name in text.splitlines()[0]
-    subscribed = {"ik_node": "target_pose", "fk_node": "leg_length_feedback",
-                  "load_simulator": "leg_lengths", "saturation_monitor": "pzt_voltage"}[name]
+    subscribed = {"ik_node": "target_pose", "fk_node": "leg_length_feedback", "load_simulator": "leg_lengths",
+                  "saturation_monitor": "pzt_voltage", "platform_visualizer": "estimated_pose"}.get(name, "")
     assert subscribed in text
     for spec in module.SPECS:
         assert f"  {spec.name} = " in text, spec.name

@@ -690,36 +690,38 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
                     assert len(item.key) + len(item.value) <= TEXT_LIMIT, (item.key, item.value[:500])
 
 
-def test_a_non_finite_output_is_withheld_counted_and_reported_as_error(
-    shipped: Platform, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The last check before publishing: a model broken behind the validation's back (here the
-    stroke per volt turned NaN after start-up) under the clamp policy gives no output at all."""
-    from fsp_ros.core.platform import Platform as PlatformClass
+def test_a_non_finite_output_is_withheld_counted_and_reported_as_error(shipped: Platform) -> None:
+    """The last check before publishing (the judge refuses every non-finite command itself, so the
+    check is driven directly): a set of messages with one NaN anywhere is not published at all,
+    is counted, and the node's status is ERROR from then on."""
     from fsp_ros.nodes.ik_node import IkNode
+    from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message
 
-    outputs = {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray, "pzt_compensation": Float64MultiArray}
-    with make_rig(IkNode, outputs, saturation_policy="clamp", diagnostics_period=0.05) as rig:
+    outputs = {"probe_legs": JointState, "probe_voltage": Float64MultiArray, "probe_pose": PoseStamped}
+    with make_rig(IkNode, outputs, diagnostics_period=0.05) as rig:
         node = rig.node
-        publisher = rig.driver.create_publisher(PoseStamped, "target_pose", QoSProfile(depth=10))
-        assert spin_until(rig.executor, lambda: publisher.get_subscription_count() > 0, 10.0)
-        target = PoseStamped()
-        target.header.frame_id = FRAME
-        target.pose.position.z = shipped.home_height
-        target.pose.orientation.w = 1.0
-        publisher.publish(target)
-        assert spin_until(rig.executor, lambda: len(rig.outputs["leg_lengths"]) == 1, 10.0), "the control"
-        monkeypatch.setattr(PlatformClass, "stroke_per_volt", property(lambda self: math.nan))
-        for _ in range(3):
-            publisher.publish(target)
-        assert spin_until(rig.executor, lambda: node.targets >= 4, 10.0)
+        legs = node.create_publisher(JointState, "probe_legs", 10)
+        voltage = node.create_publisher(Float64MultiArray, "probe_voltage", 10)
+        pose = node.create_publisher(PoseStamped, "probe_pose", 10)
+        assert spin_until(rig.executor, lambda: all(p.get_subscription_count() for p in (legs, voltage, pose)), 10.0)
+        stamp = node.get_clock().now().to_msg()
+        good_legs = joint_state_message(stamp, np.full(6, 0.3), np.full(6, 80.0))
+        assert node.publish_checked((legs, good_legs), (voltage, leg_array_message(np.full(6, 75.0))))  # the control
+        bad = [
+            ((legs, joint_state_message(stamp, np.full(6, 0.3), np.r_[80.0, 80.0, math.nan, 80.0, 80.0, 80.0])),
+             (voltage, leg_array_message(np.full(6, 75.0)))),
+            ((legs, good_legs), (voltage, leg_array_message(np.r_[75.0, math.inf, 75.0, 75.0, 75.0, 75.0]))),
+            ((pose, pose_message(stamp, FRAME, np.array([0.0, -math.inf, 0.27]), np.array([0.0, 0.0, 0.0, 1.0]))),),
+        ]
+        for pairs in bad:
+            assert not node.publish_checked(*pairs)
         rig.settle()
-        assert len(rig.outputs["leg_lengths"]) == len(rig.outputs["pzt_voltage"]) == 1
-        assert len(rig.outputs["pzt_compensation"]) == 1
-        assert node.published == 1 and node.withheld == 3
+        assert len(rig.outputs["probe_legs"]) == len(rig.outputs["probe_voltage"]) == 1
+        assert not rig.outputs["probe_pose"]
+        assert node.withheld == 3
         rig.diagnostics.clear()
         assert spin_until(rig.executor, lambda: len(rig.node_statuses()) >= 2, 10.0)
         status = rig.node_statuses()[-1]
-        assert status.level[0] == 2 and "not finite" in status.message, status
+        assert status.level[0] == 2 and "not finite" in status.message and "probe_pose" in status.message, status
         values = {item.key: item.value for item in status.values}
         assert values["outputs withheld, not finite (total)"] == "3"

@@ -394,6 +394,12 @@ def test_numeric_text_for_a_double_is_kept_as_the_double(platform) -> None:
                 assert not node.set_parameters([Parameter("pzt.area", value=text)])[0].successful, text
             hinges = platform.base_hinges.ravel().tolist()
             as_text = "[" + ", ".join(repr(v) for v in hinges) + "]"
+            # The same at start-up: a quoted number in a parameters file reaches the node as text.
+            started = IkNode(context=context, parameter_overrides=[Parameter("pzt.d33", value="6e-10")])
+            try:
+                assert started.get_parameter("pzt.d33").value == 6e-10 and started.config.platform.d33 == 6e-10
+            finally:
+                started.destroy_node()
             assert node.set_parameters([Parameter("geometry.base_hinges", value=as_text)])[0].successful
             assert list(node.get_parameter("geometry.base_hinges").value) == hinges
         finally:
