@@ -30,7 +30,7 @@ from fsp_ros.core.markers import frame_axes, leg_colours, platform_scene
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray
-from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import DEFAULT_QUATERNION_TOLERANCE, Rejected, parse_joint_state, parse_pose
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
@@ -114,7 +114,7 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         self.setpoint: tuple[FloatArray, FloatArray] | None = None
         self.forces: FloatArray | None = None
         self.levels: dict[int, Level] = {}
-        self.levels_received: float | None = None  # node clock, s
+        self.levels_received: Reception | None = None
         self.published = 0
         inputs = qos_profile_sensor_data
         self.create_subscription(PoseStamped, "estimated_pose", self.on_estimate, inputs)
@@ -164,13 +164,14 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         levels = leg_levels(message, self.config.monitor_node)
         if levels:
             self.levels = levels
-            self.levels_received = self.seconds_now()
+            self.levels_received = self.received_now()
 
     def current_levels(self) -> dict[int, Level]:
         """The monitor's leg levels; all STALE when the last ones are older than ``stale_timeout``."""
-        if self.levels_received is None:
+        age = self.age(self.levels_received)
+        if age is None:
             return {}
-        if self.seconds_now() - self.levels_received > self.config.stale_timeout:
+        if age > self.config.stale_timeout:
             return dict.fromkeys(range(1, 7), Level.STALE)
         return self.levels
 
@@ -217,11 +218,10 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         return MarkerArray(markers=markers)
 
     def publish_markers(self) -> None:
-        self.publisher.publish(self.markers())
-        self.published += 1
+        self.published += self.publish_checked((self.publisher, self.markers()))
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
-        age = None if self.levels_received is None else self.seconds_now() - self.levels_received
+        age = self.age(self.levels_received)
         values: dict[str, Any] = {
             "marker arrays published": self.published,
             "estimated pose": "received" if self.estimate is not None else "none yet: drawn at home",
