@@ -4,6 +4,7 @@ Every MSE is in normalised output units (see :mod:`fsp_ros.learning.network`).
 
 - :func:`train_lm` follows MATLAB ``trainlm``: mu 1e-3, ×0.1 after a successful step, ×10 and retry
   within the epoch after a failed one until the loss drops or mu > 1e10; stops at 1000 epochs,
+  the training MSE at or below an optional performance goal (MATLAB ``goal``, off by default),
   gradient below 1e-7, 6 epochs with the validation MSE above its best, or mu above 1e10; returns
   the weights of the best validation epoch. ``JᵀJ`` is never formed from the dense ``(6N) × P``
   Jacobian: its blocks are built directly (hidden-hidden block as a Hadamard product with
@@ -226,7 +227,9 @@ class _Problem:
         )
 
 
-def _check_training_arguments(hidden: int, epochs: int) -> None:
+def _check_training_arguments(hidden: int, epochs: int, goal: float | None) -> None:
+    if goal is not None and not (math.isfinite(goal) and goal >= 0.0):
+        raise ConfigError(f"the MSE goal must be finite and >= 0, got {goal!r}")
     if hidden < 1:
         raise ConfigError(f"hidden units must be >= 1, got {hidden}")
     if epochs < 1:
@@ -276,14 +279,16 @@ def train_lm(
     time_limit: float | None = None,
     dataset: Dataset | None = None,
     max_fail: int | None = MAX_FAIL,
+    goal: float | None = None,
 ) -> tuple[FkNetwork, TrainingHistory]:
     """Train the 6-H-6 network with Levenberg-Marquardt (MATLAB ``trainlm`` rules), on one thread.
 
     ``samples`` poses of ``workspace`` (split 7:1:2, or ``dataset`` if given); deterministic in
     ``seed``. ``time_limit`` (s) adds a wall-clock stop, for equal-time comparisons;
-    ``max_fail=None`` disables the validation stop (the best validation epoch is still returned).
+    ``max_fail=None`` disables the validation stop (the best validation epoch is still returned);
+    ``goal`` (normalised MSE) stops once the training MSE is at or below it (None: no goal).
     """
-    _check_training_arguments(hidden, epochs)
+    _check_training_arguments(hidden, epochs, goal)
     data = dataset if dataset is not None else make_dataset(platform, workspace, samples, seed)
     history = TrainingHistory(method="lm")
     with _SingleThread():
@@ -297,7 +302,7 @@ def train_lm(
         while True:
             gradient = equations.gradient_norm
             recorder.record(epoch, theta, equations.mse, mu, gradient)
-            reason = _stop_reason(epoch, epochs, mu, gradient, recorder, time_limit, max_fail)
+            reason = _stop_reason(epoch, epochs, mu, gradient, recorder, time_limit, max_fail, goal)
             if reason:
                 break
             while mu <= LM_MU_MAX:
@@ -323,9 +328,12 @@ def _stop_reason(
     recorder: _Recorder,
     time_limit: float | None,
     max_fail: int | None,
+    goal: float | None,
 ) -> str:
     if epoch >= epochs:
         return f"maximum epochs ({epochs}) reached"
+    if goal is not None and recorder.history.train_mse[-1] <= goal:
+        return f"performance goal (training MSE {goal:g}) met"
     if mu > LM_MU_MAX:
         return f"mu above {LM_MU_MAX:.0e}"
     if gradient < MIN_GRADIENT:
@@ -362,15 +370,16 @@ def train_bp(
     time_limit: float | None = None,
     dataset: Dataset | None = None,
     max_fail: int | None = MAX_FAIL,
+    goal: float | None = None,
 ) -> tuple[FkNetwork, TrainingHistory]:
     """Train the same network by full-batch gradient descent with momentum (``traingdx`` rules).
 
     Learning rate 0.01 × 1.05 after an epoch that lowers the MSE, × 0.7 (and the step undone, the
     momentum cleared) after one that raises it by more than 4 %; momentum 0.9; the same
     validation stop and best-epoch weights as :func:`train_lm`. ``mu`` in the history is the
-    learning rate. ``time_limit``, ``dataset`` and ``max_fail`` as for :func:`train_lm`.
+    learning rate. ``time_limit``, ``dataset``, ``max_fail`` and ``goal`` as for :func:`train_lm`.
     """
-    _check_training_arguments(hidden, epochs)
+    _check_training_arguments(hidden, epochs, goal)
     data = dataset if dataset is not None else make_dataset(platform, workspace, samples, seed)
     history = TrainingHistory(method="bp")
     with _SingleThread():
@@ -385,7 +394,7 @@ def train_bp(
         while True:
             norm = float(torch.linalg.vector_norm(grad)) * 6.0 * inputs.shape[0]  # ‖∇SSE‖
             recorder.record(epoch, theta, train, rate, norm)
-            reason = _stop_reason(epoch, epochs, 0.0, norm, recorder, time_limit, max_fail)
+            reason = _stop_reason(epoch, epochs, 0.0, norm, recorder, time_limit, max_fail, goal)
             if reason:
                 break
             velocity = BP_MOMENTUM * velocity - (1.0 - BP_MOMENTUM) * rate * grad
@@ -427,12 +436,14 @@ def grid_search_hidden(
     samples: int = 2000,
     seed: int = 0,
     epochs: int = EPOCHS,
+    goal: float | None = None,
 ) -> list[dict[str, float]]:
     """LM training for each hidden size on one shared data set; MSE in normalised units."""
     data = make_dataset(platform, workspace, samples, seed)
     rows = []
     for hidden in sizes:
-        network, history = train_lm(platform, workspace, hidden=hidden, seed=seed, epochs=epochs, dataset=data)
+        network, history = train_lm(platform, workspace, hidden=hidden, seed=seed, epochs=epochs, dataset=data,
+                                    goal=goal)
         rows.append({"hidden": float(hidden), **_study_row(network, history, data)})
     return rows
 
@@ -444,11 +455,13 @@ def sample_size_ablation(
     hidden: int = 30,
     seed: int = 0,
     epochs: int = EPOCHS,
+    goal: float | None = None,
 ) -> list[dict[str, float]]:
     """LM training on data sets of each size (7:1:2 each); test MSE in normalised units."""
     rows = []
     for samples in sizes:
         data = make_dataset(platform, workspace, samples, seed)
-        network, history = train_lm(platform, workspace, hidden=hidden, seed=seed, epochs=epochs, dataset=data)
+        network, history = train_lm(platform, workspace, hidden=hidden, seed=seed, epochs=epochs, dataset=data,
+                                    goal=goal)
         rows.append({"samples": float(samples), **_study_row(network, history, data)})
     return rows

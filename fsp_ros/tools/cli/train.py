@@ -13,6 +13,7 @@ from fsp_ros.core.platform import Platform, default_config_path, load_parameters
 from fsp_ros.learning.dataset import Workspace, make_test_sets, workspaces_from_parameters
 from fsp_ros.learning.network import FkNetwork, TrainingHistory, pose_errors
 from fsp_ros.learning.training import EPOCHS, train_bp, train_lm
+from fsp_ros.tools.cli.report import goal_value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method", choices=("lm", "bp"), default="lm",
         help="lm: Levenberg-Marquardt (default); bp: gradient descent with momentum (baseline)",
+    )
+    parser.add_argument(
+        "--goal", type=goal_value, default=None,
+        help="stop once the training MSE (normalised units) is at or below this, as MATLAB's goal; "
+             "the paper uses 1e-6 (and 1e-4 in one place). Default: none",
     )
     parser.add_argument("--every", type=int, default=50, help="print progress every N epochs")
     parser.add_argument("--config", help="parameters YAML (default: the shipped config)")
@@ -47,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     trainer = train_lm if args.method == "lm" else train_bp
     network, history = trainer(
         platform, workspaces["nominal"], samples=args.samples, hidden=args.hidden, seed=args.seed,
-        epochs=args.epochs, progress=progress,
+        epochs=args.epochs, progress=progress, goal=args.goal,
     )
     network.save(out)
     print(summary(platform, workspaces, network, history, out))

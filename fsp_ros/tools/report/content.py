@@ -11,6 +11,7 @@ class FigureFile:
 
     name: str  # file name inside the output directory
     caption: str
+    timed: bool = False  # plots measured wall time, so it differs between runs of one seed
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,7 @@ class Comparison:
     ours: str
     difference: str
     note: str
+    basis: str = "predicted"  # "fitted": a constant of ours was chosen to give it; "predicted": it was not
 
 
 @dataclass
@@ -44,6 +46,7 @@ class Section:
     figures: list[FigureFile] = field(default_factory=list)
     comparisons: list[Comparison] = field(default_factory=list)
     numbers: dict[str, float] = field(default_factory=dict)  # machine-readable, SI units
+    timed_numbers: set[str] = field(default_factory=set)  # keys of numbers that depend on measured time
 
 
 def relative_difference(ours: float, paper: float) -> str:

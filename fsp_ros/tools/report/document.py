@@ -45,8 +45,12 @@ def render_report(title: str, preamble: Sequence[str], sections: Sequence[Sectio
     lines += ["## Closing comparison: the paper's numbers against ours", ""]
     lines += markdown_table(Table(
         "Every number of the paper this report reproduces",
-        ("quantity", "paper", "ours", "difference", "why they differ / note"),
-        tuple((c.quantity, c.paper, c.ours, c.difference, c.note) for c in comparisons),
+        ("quantity", "paper", "ours", "difference", "ours fitted to it?", "why they differ / note"),
+        tuple((c.quantity, c.paper, c.ours, c.difference, c.basis, c.note) for c in comparisons),
+        "'fitted': a constant of this project (geometry, PZT constants, the Table 3 pose) was chosen so "
+        "that this number comes out, so agreement confirms only the arithmetic; 'predicted': nothing "
+        "was tuned to it. The section 'What the constants were fitted to' lists which number fixed "
+        "which constant.",
     ))
     lines += ["## Files", "", "Every file this report wrote into its directory:", ""]
     lines += [f"- `{name}`" for name in files]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsp_ros.learning.dataset import home_pose
 from fsp_ros.core.ellipsoids import COMPENSATION_CASES, LoadedState, compare_compensation
 from fsp_ros.core.kinematics import (
     check_limits,
@@ -14,11 +13,12 @@ from fsp_ros.core.kinematics import (
     statics_jacobian,
 )
 from fsp_ros.core.loads import LoadProfile
+from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
+from fsp_ros.learning.dataset import home_pose
 from fsp_ros.tools.report import paper
 from fsp_ros.tools.report.content import Comparison, FigureFile, Section, Table, relative_difference
 from fsp_ros.tools.report.context import ReportContext
 from fsp_ros.tools.report.plotting import COLOURS, new_figure, save_figure
-from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
 
 #: The off-centre example pose of Table 3, offset from home: x, y (m); no rotation.
 EXAMPLE_OFFSET = (13.6e-3, 3.0e-3)
@@ -77,8 +77,9 @@ def tables_platform(context: ReportContext) -> Section:
     section = Section(title="Tables 1-2: platform parameters and hinge coordinates")
     section.paragraphs.append(
         f"The paper's Tables 1 and 2 are not in its text, so the geometry below is this project's "
-        f"(read from `{context.config_path.name}`): chosen so that the legs lean at cos α ≈ 0.94 at "
-        f"home and k n d33 V_max = {paper.MAX_FORCE} N, which is what the paper's figures imply."
+        f"(read from `{context.config_path.name}`): chosen so that the legs lean at cos α = "
+        f"{cos_alpha.mean():.4f} at home and k n d33 V_max = {platform.max_force:.2f} N (the paper's limit: "
+        f"{paper.MAX_FORCE} N); see 'What the constants were fitted to'."
     )
     section.tables.append(Table("Table 1: platform parameters", ("parameter", "value", "unit", "note"),
                                 tuple(rows)))
@@ -88,13 +89,18 @@ def tables_platform(context: ReportContext) -> Section:
     ))
     section.comparisons.append(Comparison(
         "load (platform + payload)", f"{paper.LOAD:g} N", f"{platform.weight:.2f} N",
-        relative_difference(platform.weight, paper.LOAD), "50 kg at g = 9.8 m/s², as the paper",
+        relative_difference(platform.weight, paper.LOAD),
+        f"{platform.mass:g} kg at g = {platform.gravity:g} m/s² (the paper: 50 kg at 9.8)", basis="input",
     ))
+    paper_d33 = paper.DISTURBANCE["nominal"]["compensation"] / paper.DISTURBANCE["nominal"]["voltage"]
     section.comparisons.append(Comparison(
         "limits V_max / F_max", f"{paper.MAX_VOLTAGE:g} V / {paper.MAX_FORCE} N",
         f"{platform.max_voltage:g} V / {platform.max_force:.2f} N",
         relative_difference(platform.max_force, paper.MAX_FORCE),
-        "F_max = k n d33 V_max, with k = 2.262e9 N/m and d33 = 500 pm/V implied by the paper",
+        f"F_max = k n d33 V_max with our k = {platform.stiffness:.4g} N/m and d33 = {platform.d33 * 1e12:.4g} "
+        f"pm/V; the paper implies d33 = {paper_d33 * 1e12:.1f} pm/V "
+        f"(38.5 nm / 77.1 V) and k = {paper.MAX_FORCE / (500e-12 * paper.MAX_VOLTAGE):.4g} N/m (with 500 pm/V)",
+        basis="fitted",
     ))
     section.numbers.update({
         "weight": platform.weight,
@@ -151,13 +157,14 @@ def table_example_pose(context: ReportContext) -> Section:
         f"{relative_difference(low, paper.COMPENSATION_RANGE[0])} / "
         f"{relative_difference(high, paper.COMPENSATION_RANGE[1])}",
         "the pose was chosen on our geometry to give the paper's range; the paper's pose and "
-        "Table 2 are not available",
+        "Table 2 are not available", basis="fitted",
     ))
     section.comparisons.append(Comparison(
         "FEM check, leg 1", f"{paper.FEM_ANSYS * 1e9:.3f}e-6 mm Ansys vs "
         f"{paper.FEM_THEORY * 1e9:.3f}e-6 mm theory", f"{leg_one * 1e9:.3f}e-6 mm theory",
         relative_difference(leg_one, paper.FEM_THEORY),
-        "no FEM here; our leg 1 on our geometry (the paper's leg numbering and pose are unknown)",
+        "no FEM here; our leg 1 at our fitted pose (the paper's leg numbering and pose are unknown)",
+        basis="predicted (at a fitted pose)",
     ))
     section.numbers.update({
         "example_min_compensation": low,
@@ -207,9 +214,9 @@ def figure_manipulability_map(context: ReportContext) -> Section:
         panel.set_xlabel("x (mm)")
         panel.set_ylabel("y (mm)")
         panel.set_aspect("equal")
+        panel.legend(loc="lower left", fontsize=7, facecolor="0.35", labelcolor="white", framealpha=0.9)
     panels[0].set_title(f"Manipulability at z = {paper.MANIPULABILITY_HEIGHT * 1e3:.0f} mm, no rotation")
-    panels[1].set_title("Condition number of the statics Jacobian")
-    panels[0].legend(loc="lower left", fontsize=7, facecolor="0.35", labelcolor="white", framealpha=0.9)
+    panels[1].set_title("Condition number of the statics Jacobian (star: maximum manipulability)", fontsize=10)
     name = save_figure(figure, context.out_dir, "fig12_manipulability.png")
 
     section = Section(title="Figure 12: manipulability over x-y at z = 270 mm")
@@ -236,6 +243,11 @@ def figure_manipulability_map(context: ReportContext) -> Section:
         "agrees" if at_centre and zero_free else "differs",
         "the paper gives no numbers for this map, only its shape",
     ))
+    section.paragraphs.append(
+        f"The condition number on this map stays below {kappa.max():.3g}, far from ik_node's "
+        f"max_condition_number = {context.max_condition:g}: no pose of the map, or of our three test boxes, "
+        f"approaches a singularity (see the near-singular test set for poses that do)."
+    )
     section.numbers.update({
         "manipulability_centre": centre,
         "manipulability_nominal_min": nominal_min,
@@ -254,43 +266,38 @@ def edge_pose(context: ReportContext) -> FloatArray:
     return pose
 
 
-def _ellipsoid_surface(state: LoadedState, mesh: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Surface points (mesh x mesh each) of the first pose's ellipsoid."""
-    polar, azimuth = np.meshgrid(np.linspace(0, np.pi, mesh), np.linspace(0, 2 * np.pi, mesh))
-    sphere = np.stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
-                       np.cos(polar)], axis=-1)
-    ellipsoid = state.ellipsoid
-    points = (sphere * ellipsoid.semi_axes[0]) @ ellipsoid.directions[0].T
-    return points[..., 0], points[..., 1], points[..., 2]
+def _radius_change(state: LoadedState, ideal: LoadedState, angles: FloatArray) -> FloatArray:
+    """Relative change of the first pose's ellipsoid radius against the ideal, along directions
+    ``(sin θ, 0, cos θ)`` of the Fx-Fz plane, ppb."""
+    directions = np.stack([np.sin(angles), np.zeros_like(angles), np.cos(angles)], axis=1)
+
+    def radius(loaded: LoadedState) -> FloatArray:
+        ellipsoid = loaded.ellipsoid
+        shape = ellipsoid.directions[0] * ellipsoid.semi_axes[0]  # columns: semi-axes as vectors
+        inverse = np.linalg.inv(shape @ shape.T)
+        return np.asarray(1.0 / np.sqrt(np.einsum("ni,ij,nj->n", directions, inverse, directions)), dtype=np.float64)
+
+    return (radius(state) / radius(ideal) - 1.0) * 1e9
 
 
 def _ellipsoid_figure(context: ReportContext, label: str, pose: FloatArray,
                       states: dict[str, LoadedState], file_name: str, number: int) -> str:
     ideal = states["ideal"]
-    figure = new_figure(12.0, 8.0)
+    figure = new_figure(12.5, 8.4)
     grid = figure.add_gridspec(2, 2)
-    view = figure.add_subplot(grid[:, 0], projection="3d")
-    styles = {"ideal": ("surface", 0.25), "uncompensated": ("wire", 0.9), "compensated": ("wire", 0.6)}
-    for case in COMPENSATION_CASES:
-        x, y, z = _ellipsoid_surface(states[case], context.settings.ellipsoid_mesh)
-        kind, alpha = styles[case]
-        if kind == "surface":
-            view.plot_surface(x, y, z, color=COLOURS[case], alpha=alpha, linewidth=0)
-        else:
-            stride = 2 if case == "uncompensated" else 3
-            view.plot_wireframe(x, y, z, color=COLOURS[case], alpha=alpha, linewidth=0.6,
-                                rstride=stride, cstride=stride)
-        view.plot([], [], color=COLOURS[case], label=case)
-    view.set_xlabel("Fx")
-    view.set_ylabel("Fy")
-    view.set_zlabel("Fz")
-    view.set_box_aspect((1, 1, 1))
-    limit = float(ideal.ellipsoid.semi_axes[0, 0])
-    for setter in (view.set_xlim, view.set_ylim, view.set_zlim):
-        setter(-limit, limit)
-    view.set_title("Translational ellipsoid {J_vᵀ f : |f| ≤ 1}, dimensionless\n"
-                   "(the three states coincide: they differ by ~10⁻⁷ of the size)", fontsize=10)
-    view.legend(loc="upper left", fontsize=8)
+    view = figure.add_subplot(grid[:, 0])
+    angles = np.linspace(0.0, np.pi, 181)
+    for case, style in (("uncompensated", "-"), ("compensated", "--")):
+        view.plot(np.rad2deg(angles), _radius_change(states[case], ideal, angles), style, color=COLOURS[case],
+                  linewidth=2.0, label=f"{case} against ideal")
+    view.axhline(0.0, color=COLOURS["ideal"], linewidth=1.0, label="ideal")
+    view.set_xticks(np.arange(0, 181, 30))
+    view.set_xlabel("direction in the Fx-Fz plane, angle from the vertical Fz axis (deg)")
+    view.set_ylabel("change of the ellipsoid radius against ideal (ppb)")
+    view.set_title("Translational ellipsoid {J_vᵀ f : |f| ≤ 1}: radius change per direction\n"
+                   "(drawn in 3-D, the three states coincide: they differ by ~10⁻⁷)", fontsize=10)
+    view.grid(alpha=0.3)
+    view.legend(loc="best", fontsize=8)
 
     changes = figure.add_subplot(grid[0, 1])
     width = 0.38
@@ -318,18 +325,21 @@ def _ellipsoid_figure(context: ReportContext, label: str, pose: FloatArray,
 
     errors = figure.add_subplot(grid[1, 1])
     components = np.arange(6)
+    compensated = np.abs(states["compensated"].pose_error[0]).max()
     for offset, case in ((-width / 2, "uncompensated"), (width / 2, "compensated")):
-        bars = errors.bar(components + offset, states[case].pose_error[0] * 1e9, width,
-                          color=COLOURS[case], label=case)
-        errors.bar_label(bars, fmt="%+.1f", fontsize=7, padding=2)
+        values = states[case].pose_error[0] * 1e9
+        bars = errors.bar(components + offset, values, width, color=COLOURS[case],
+                          label=case if case == "uncompensated" else
+                          f"compensated (all below {max(compensated, 1e-15) * 1e9:.0e})")
+        if case == "uncompensated":
+            errors.bar_label(bars, labels=[f"{v:+.1f}" if abs(v) >= 0.05 else "" for v in values],
+                             fontsize=7, padding=2)
     errors.axhline(0.0, color="k", linewidth=0.6)
     errors.set_xticks(components, [f"{name}\n({'nm' if i < 3 else 'nrad'})"
                                    for i, name in enumerate(POSE_ERROR_LABELS)])
     errors.set_ylabel("reached minus target (nm, nrad)")
-    compensated = np.abs(states["compensated"].pose_error[0]).max()
-    errors.set_title(f"Pose error the load leaves (compensated: all below {max(compensated, 1e-15) * 1e9:.0e} "
-                     f"nm / nrad)", fontsize=10)
-    errors.margins(y=0.15)
+    errors.set_title("Pose error the load leaves (nm / nrad)", fontsize=10, pad=12)
+    errors.margins(y=0.2)
     errors.legend(fontsize=8, loc="best")
     figure.suptitle(
         f"Fig {number} — manipulability ellipsoids at the {label} pose "
@@ -347,11 +357,13 @@ def figure_ellipsoids(context: ReportContext) -> Section:
     section.paragraphs.append(
         "The loaded platform commanded with the geometric lengths ℓ sags until ℓ(x) + δ(x) = ℓ_target; "
         "commanded with ℓ + δ it reaches the target. Each state's ellipsoid is evaluated at the pose "
-        "it reaches. The compression is tens of nanometres on legs of ~0.29 m, so the ellipsoids "
-        "change by parts per billion: the 3-D pictures cannot show it, the bar charts (scaled to "
-        "10⁻⁹ and to nm / nrad) and the table do. With this static model the compensated platform "
-        "reaches the target exactly (to float64 rounding), because the command adds the compression "
-        "computed at the target itself."
+        f"it reaches. The compression is tens of nanometres on legs of "
+        f"~{solve_inverse(context.platform, context.platform.home_position, np.eye(3)).lengths.mean():.3f} m, "
+        f"so the ellipsoids change by parts per billion: a 3-D drawing of them shows three identical "
+        f"surfaces, so the figures plot the change itself, the radius per direction and the semi-axes "
+        f"in ppb, and the pose error in nm / nrad. With this static model the compensated platform "
+        f"reaches the target exactly (to float64 rounding), because the command adds the compression "
+        f"computed at the target itself."
     )
     rows: list[tuple[str, ...]] = []
     for label, pose, number, file_name in (
@@ -361,10 +373,9 @@ def figure_ellipsoids(context: ReportContext) -> Section:
         states = compare_compensation(context.platform, pose[None, :])
         name = _ellipsoid_figure(context, label, pose, states, file_name, number)
         section.figures.append(FigureFile(
-            name, f"Fig {number} — {label} pose: ellipsoids (left; identical to the eye), their change "
-            f"against the ideal platform in parts per billion (top right) and the pose error left "
-            f"by the load in nm / nrad (bottom right). The differences are nanometre-scale: the "
-            f"right-hand axes are magnified to make them visible.",
+            name, f"Fig {number} — {label} pose: change of the ellipsoid radius per direction against the "
+            f"ideal platform (left) and of its semi-axes and volumes (top right), in parts per billion, and "
+            f"the pose error left by the load in nm / nrad (bottom right).",
         ))
         ideal = states["ideal"]
         for case in COMPENSATION_CASES:
@@ -439,6 +450,8 @@ def figures_disturbance(context: ReportContext) -> Section:
     scales = {"voltage": (1.0, "V"), "force": (1.0, "N"), "compensation": (1e9, "nm")}
     titles = {"voltage": "drive voltage", "force": "axial force", "compensation": "compensation δ"}
     paper_times = {"nominal": 0.5, "step": 2.0, "sine": 0.25 / paper.SINE_FREQUENCY}
+    cos_alpha = float(solve_inverse(platform, platform.home_position, np.eye(3)).unit_vectors[:, 2].mean())
+    reference_nm = paper.DISTURBANCE["nominal"]["compensation"] * 1e9
     section = Section(title="Figures 15-17: actuator behaviour under disturbance")
     section.paragraphs.append(
         f"Home pose, {count} samples over 0–{DISTURBANCE_DURATION:g} s; gravity "
@@ -488,21 +501,25 @@ def figures_disturbance(context: ReportContext) -> Section:
             rows.append((profile, quantity, f"{reference * scale:.2f} {unit}", f"{value * scale:.2f} {unit}",
                          relative_difference(value, reference)))
             section.numbers[f"{profile}_{quantity}"] = value
-            note = "the static model: δ = f/k, V = δ/(n d33), f = W'/(6 cos α) at home"
+            note = (f"the static model: δ = f/k, V = δ/(n d33), f = W'/(6 cos α) at home; cos α = {cos_alpha:.4f} "
+                    f"(geometry), k and d33 were fitted to these numbers")
+            basis = "fitted"
             if profile == "nominal" and quantity == "force":
+                basis = "predicted"
                 note = (f"the paper contradicts itself: W/6 = {platform.weight / 6:.2f} N is the least a "
-                        f"pure gravity load can give, and with cos α = 0.94 the legs carry "
-                        f"{value:.1f} N; its own 38.5 nm × k = {38.5e-9 * platform.stiffness:.1f} N "
-                        f"agrees with ours, not with 81.2 N")
+                        f"pure gravity load can give, and with cos α = {cos_alpha:.4f} the legs carry "
+                        f"{value:.1f} N; its own {reference_nm:g} nm × k = "
+                        f"{paper.DISTURBANCE['nominal']['compensation'] * platform.stiffness:.1f} N "
+                        f"agrees with ours, not with {paper.DISTURBANCE['nominal']['force']:g} N")
             label = {"nominal": "nominal mean", "step": "after the 200 N step", "sine": "sine peak"}[profile]
             section.comparisons.append(Comparison(
                 f"{label}: {titles[quantity]}", f"{reference * scale:.1f} {unit}",
-                f"{value * scale:.2f} {unit}", relative_difference(value, reference), note,
+                f"{value * scale:.2f} {unit}", relative_difference(value, reference), note, basis=basis,
             ))
     share = ours["nominal"]["voltage"] / platform.max_voltage
     section.comparisons.insert(1, Comparison(
         "nominal mean voltage / V_max", f"{paper.NOMINAL_VOLTAGE_SHARE * 100:.1f} %",
-        f"{share * 100:.2f} %", relative_difference(share, paper.NOMINAL_VOLTAGE_SHARE), "",
+        f"{share * 100:.2f} %", relative_difference(share, paper.NOMINAL_VOLTAGE_SHARE), "", basis="fitted",
     ))
     section.numbers["nominal_voltage_share"] = share
     section.tables.append(Table(

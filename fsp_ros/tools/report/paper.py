@@ -38,3 +38,8 @@ BEST_SAMPLE_SIZE = 2000
 LM_MAX_RELATIVE_ERROR = 0.005
 LM_MIN_RELATIVE_ERROR = 8.09e-6
 LM_ABSOLUTE_ERROR = 0.02e-3
+#: Training-MSE goals: 1e-6 in the MATLAB paragraph and for Table 5, 1e-4 in step (3) of the procedure.
+TRAINING_GOAL = 1e-6
+TRAINING_GOAL_ALTERNATIVE = 1e-4
+#: Hidden neurons: 30 in step (3) and the grid search, 10 in the MATLAB paragraph of the same section.
+HIDDEN_IN_MATLAB_TEXT = 10

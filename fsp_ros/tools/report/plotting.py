@@ -18,6 +18,7 @@ COLOURS = {
     "sine": "#2ca02c",
     "near_boundary": "#ff7f0e",
     "out_of_range": "#d62728",
+    "near_singular": "#9467bd",
     "train": "#1f77b4",
     "validation": "#ff7f0e",
     "test": "#2ca02c",
