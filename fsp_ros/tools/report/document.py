@@ -58,11 +58,17 @@ def render_report(title: str, preamble: Sequence[str], sections: Sequence[Sectio
 
 
 def write_numbers(path: Path, sections: Sequence[Section], metadata: dict[str, object]) -> None:
-    """All sections' machine-readable numbers (SI units) as JSON, non-finite values as null."""
+    """All sections' machine-readable numbers (SI units) as JSON, non-finite values as null, and the
+    closing table's rows (with whether ours was fitted to the paper's number)."""
     numbers = {
         key: (value if math.isfinite(value) else None)
         for section in sections
         for key, value in section.numbers.items()
     }
-    path.write_text(json.dumps({"metadata": metadata, "numbers": numbers}, indent=2, sort_keys=True)
-                    + "\n", encoding="utf-8")
+    comparisons = [
+        {"quantity": row.quantity, "paper": row.paper, "ours": row.ours, "difference": row.difference,
+         "basis": row.basis}
+        for section in sections for row in section.comparisons
+    ]
+    document = {"metadata": metadata, "numbers": numbers, "comparisons": comparisons}
+    path.write_text(json.dumps(document, indent=2, sort_keys=True) + "\n", encoding="utf-8")

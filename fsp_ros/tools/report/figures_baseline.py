@@ -49,7 +49,7 @@ def figures_fair_baseline(context: ReportContext) -> Section:
     axes.set_ylabel("validation MSE (normalised units)")
     axes.set_title(f"Fig B1 — LM against BP per epoch (seed {context.seed}, H = {HIDDEN})", fontsize=10)
     axes.grid(alpha=0.3, which="both")
-    axes.legend(fontsize=7.5, loc="lower left")
+    axes.legend(fontsize=7.5, loc="center right", bbox_to_anchor=(1.0, 0.42))
     epoch_name = save_figure(by_epoch, context.out_dir, "figb1_lm_bp_per_epoch.png")
 
     by_time = new_figure(8.0, 4.8)

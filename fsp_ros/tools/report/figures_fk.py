@@ -347,15 +347,16 @@ def figure_newton(context: ReportContext) -> Section:
         offset = np.abs(trap - target)
         offset_text = (f"{offset[:3].max() * 1e3:.0f} mm and {np.rad2deg(offset[3:].max()):.0f}° "
                        f"(largest position and angle offsets)")
+    search = (f"±{TRAP_SEARCH_WIDTHS[0] * 1e3:.0f} mm, ±{np.rad2deg(TRAP_SEARCH_WIDTHS[3]):.0f}°")
     section = Section(title="Figure 18: Newton-Raphson convergence and the non-singular matrix trap")
     section.paragraphs.append(
         "Target: the first nominal test pose. Undamped Newton steps x ← x − J⁻¹ r from three starts. "
-        + (f"The trap start is the closest of {tried} seeded random starts (within ±150 mm, ±69° of "
+        + (f"The trap start is the closest of {tried} seeded random starts (within {search} of "
            f"the target) from which Newton ends non-converged with a full-rank but ill-conditioned "
            f"Jacobian (κ above {TRAP_CONDITION:.0e}); it is {offset_text} away. Of all {tried} starts "
            f"{converged_share * 100:.1f} % converge and {trap_share * 100:.1f} % are trapped."
            if trap is not None else
-           f"None of {tried} seeded random starts (within ±150 mm, ±69°) fell into the matrix trap.")
+           f"None of {tried} seeded random starts (within {search}) fell into the matrix trap.")
     )
     section.tables.append(Table("Newton runs", ("start", "iterations", "final residual (m)", "largest κ", "final κ"),
                                 tuple(rows)))
@@ -370,7 +371,7 @@ def figure_newton(context: ReportContext) -> Section:
         f"converges in {rows[0][1]} iterations from the LM estimate"
         + (f"; trapped from a perturbed start (largest κ {rows[-1][3]})" if trap is not None else "; no trap found"),
         "partly" if trap is not None else "differs",
-        f"the trap exists, but here only from starts tens of mm and degrees off; the start at the "
+        f"the trap exists, but here only from starts {offset_text or 'far'} off; the start at the "
         f"network's estimate converges in {rows[0][1]} steps, the one at home in {rows[1][1]}",
     ))
     newton = solve_forward(platform, target_set.lengths, method="newton")
@@ -640,16 +641,18 @@ def figures_hybrid(context: ReportContext) -> Section:
         f"kinematics under leg-length sensor noise')."
     )
     section.figures.append(FigureFile(
-        heatmap, "Fig H1 — hybrid solver position error over x-y, in nanometres: what remains is float64 "
-        "rounding (~1e-16 m) without structure."))
+        heatmap, f"Fig H1 — hybrid solver position error over x-y, in nanometres: what remains is float64 "
+        f"rounding (at most {error.max():.1e} m) without structure."))
     section.figures.append(FigureFile(
         figure, "Fig H2 — hybrid solver relative error per pose component on the nominal test set (log "
-        "scale, every decade labelled); exact zeros are drawn at float64 resolution (2.2e-14 %)."))
+        f"scale, every decade labelled); exact zeros are drawn at float64 resolution "
+        f"({np.finfo(np.float64).eps * 100:.2g} %)."))
     section.comparisons.append(Comparison(
         "hybrid FK (beyond the paper): position error", "—",
         f"max {error.max() * 1e9:.3g} nm over the x-y map", "—",
-        "Newton refinement of the network's estimate: float64 accuracy instead of ~0.02 mm, for exact "
-        "leg lengths only",
+        f"Newton refinement of the network's estimate: float64 accuracy instead of the network's "
+        f"~{float(np.mean(pose_errors(network.predict(test.lengths), test.poses)['position'])) * 1e3:.3f} mm, "
+        f"for exact leg lengths only",
     ))
     section.numbers.update({"hybrid_heatmap_max_error": float(error.max()),
                             "hybrid_max_relative_error": float(np.nanmax(relative))})
@@ -730,13 +733,19 @@ def table_timing(context: ReportContext) -> Section:
     lm_runs = [lm(context, seed, "no_goal")[1] for seed in context.seeds]
     bp_runs = [bp(context, seed, "equal_time")[1] for seed in context.seeds]
     training_rows = []
-    for label, runs in (("lm (no goal, validation stop)", lm_runs), ("bp (equal wall time, no validation stop)", bp_runs)):
+    targets = {"goal": context.goal or paper.TRAINING_GOAL, "paper_validation": paper.BEST_VALIDATION_MSE}
+    for method, label, runs in (("lm", "lm (no goal, validation stop)", lm_runs),
+                                ("bp", "bp (equal wall time, no validation stop)", bp_runs)):
         budget = [h.wall_time for h in runs]
-        training_rows.append((
-            label, spread_text(budget, ".2f"),
-            _reach_text([_first_reach(h, h.train_mse, context.goal or paper.TRAINING_GOAL) for h in runs], budget),
-            _reach_text([_first_reach(h, h.validation_mse, paper.BEST_VALIDATION_MSE) for h in runs], budget),
-        ))
+        reached = {"goal": [_first_reach(h, h.train_mse, targets["goal"]) for h in runs],
+                   "paper_validation": [_first_reach(h, h.validation_mse, targets["paper_validation"]) for h in runs]}
+        training_rows.append((label, spread_text(budget, ".2f"), _reach_text(reached["goal"], budget),
+                              _reach_text(reached["paper_validation"], budget)))
+        for target, items in reached.items():
+            hits = [item[0] for item in items if item is not None]
+            key = f"{method}_seconds_to_{target}"
+            section.numbers[key] = spread(hits)[0] if hits else float("nan")  # null in numbers.json: never reached
+            section.timed_numbers.add(key)
     section.tables.append(Table(
         f"Table 6 (training): wall time to reach the paper's MSEs, mean [smallest–largest] over "
         f"{len(context.seeds)} seeds",

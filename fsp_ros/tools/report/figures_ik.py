@@ -216,7 +216,7 @@ def figure_manipulability_map(context: ReportContext) -> Section:
         panel.set_aspect("equal")
         panel.legend(loc="lower left", fontsize=7, facecolor="0.35", labelcolor="white", framealpha=0.9)
     panels[0].set_title(f"Manipulability at z = {paper.MANIPULABILITY_HEIGHT * 1e3:.0f} mm, no rotation")
-    panels[1].set_title("Condition number of the statics Jacobian (star: maximum manipulability)", fontsize=10)
+    panels[1].set_title("Condition number κ of the statics Jacobian")
     name = save_figure(figure, context.out_dir, "fig12_manipulability.png")
 
     section = Section(title="Figure 12: manipulability over x-y at z = 270 mm")
@@ -233,7 +233,8 @@ def figure_manipulability_map(context: ReportContext) -> Section:
     section.figures.append(FigureFile(
         name, "Fig 12 — manipulability |det J| (left) and condition number κ (right) over x-y at "
         "z = 270 mm with no rotation; dashed: nominal box, dotted: near-boundary box. The colour "
-        "scales do not start at zero: the map varies by about 10 % over ±40 mm.",
+        f"scales do not start at zero: the map varies by {(1 - overall_min / centre) * 100:.0f} % over "
+        f"±{extent * 1e3:g} mm.",
     ))
     at_centre = bool(np.hypot(grid_x[best], grid_y[best]) <= axis[1] - axis[0])
     section.comparisons.append(Comparison(
@@ -294,8 +295,9 @@ def _ellipsoid_figure(context: ReportContext, label: str, pose: FloatArray,
     view.set_xticks(np.arange(0, 181, 30))
     view.set_xlabel("direction in the Fx-Fz plane, angle from the vertical Fz axis (deg)")
     view.set_ylabel("change of the ellipsoid radius against ideal (ppb)")
+    largest = float(np.abs(_radius_change(states["uncompensated"], ideal, angles)).max()) * 1e-9
     view.set_title("Translational ellipsoid {J_vᵀ f : |f| ≤ 1}: radius change per direction\n"
-                   "(drawn in 3-D, the three states coincide: they differ by ~10⁻⁷)", fontsize=10)
+                   f"(drawn in 3-D, the three states coincide: they differ by {largest:.1e} at most)", fontsize=10)
     view.grid(alpha=0.3)
     view.legend(loc="best", fontsize=8)
 

@@ -42,6 +42,7 @@ def figure_sensor_noise(context: ReportContext) -> Section:
                              ["position"].mean()) for sigma in NOISE_LEVELS] for method in METHODS}
     compensation = float(solve_inverse(platform, platform.home_position, np.eye(3)).compression.mean())
     gain = [error / sigma for error, sigma in zip(errors["hybrid"], NOISE_LEVELS, strict=True)]
+    gain_text = f"{min(gain):.3g}" if max(gain) < 1.01 * min(gain) else f"{min(gain):.3g}–{max(gain):.3g}"
 
     figure = new_figure(8.0, 5.0)
     axes = figure.subplots()
@@ -67,8 +68,8 @@ def figure_sensor_noise(context: ReportContext) -> Section:
     section.paragraphs.append(
         f"{len(data)} nominal poses; their exact leg lengths plus independent Gaussian noise of σ = "
         f"{NOISE_LEVELS[0]:g}–{NOISE_LEVELS[-1]:g} m (one seeded draw, scaled). Six noisy lengths still "
-        f"define a pose, so Newton and the hybrid converge, to the wrong pose: their error grows as "
-        f"{min(gain):.2f}–{max(gain):.2f} × σ, while the LM network's own error hides the noise until σ "
+        f"define a pose, so Newton and the hybrid converge, to the wrong pose: their error is "
+        f"{gain_text} × σ, while the LM network's own error hides the noise until σ "
         f"approaches it. The hybrid's nanometres therefore hold only for clean inputs: its error exceeds the "
         f"{compensation * 1e9:.1f} nm compensation "
         + (f"from σ = {crossing:g} m on." if crossing is not None else "at none of these noise levels.")
@@ -85,7 +86,7 @@ def figure_sensor_noise(context: ReportContext) -> Section:
         "the nominal compensation the forward kinematics is meant to resolve."))
     section.comparisons.append(Comparison(
         "forward kinematics from noisy leg lengths (beyond the paper)", "— (the paper uses exact lengths)",
-        f"hybrid error {min(gain):.2f}–{max(gain):.2f} × σ; above the {compensation * 1e9:.1f} nm compensation "
+        f"hybrid error {gain_text} × σ; above the {compensation * 1e9:.1f} nm compensation "
         + (f"from σ = {crossing:g} m" if crossing is not None else "nowhere in the range"), "—",
         "the forward kinematics can only be as good as the leg-length sensor",
     ))

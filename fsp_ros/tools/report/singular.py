@@ -116,8 +116,9 @@ def figures_near_singular(context: ReportContext) -> Section:
         "forward kinematics near singular poses (our near-singular set)",
         "the LM network stays accurate near singular poses; Newton-Raphson falls into traps",
         f"median ‖Δp‖: LM {results['lm'][0]:.3g} m, Newton from home {results['newton'][0]:.3g} m "
-        f"({results['newton'][2] * 100:.0f} % converged), hybrid {results['hybrid'][0]:.3g} m "
-        f"({results['hybrid'][2] * 100:.0f} % converged)",
+        f"({results['newton'][2] * 100:.0f} % converged, {elsewhere['newton']} of {len(data)} to another pose with "
+        f"the same lengths), hybrid {results['hybrid'][0]:.3g} m ({results['hybrid'][2] * 100:.0f} % converged, "
+        f"{elsewhere['hybrid']} elsewhere)",
         "differs" if results["lm"][0] > results["hybrid"][0] else "agrees",
         "the network has never seen such poses; Newton, started at the network's guess or at home, "
         "still solves the six length equations there",
