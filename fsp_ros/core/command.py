@@ -46,6 +46,10 @@ class CommandPolicy:
     def __post_init__(self) -> None:
         if self.saturation_policy not in SATURATION_POLICIES:
             raise ConfigError(f"saturation_policy must be one of {SATURATION_POLICIES}, got {self.saturation_policy!r}")
+        if isinstance(self.max_condition, bool) or not isinstance(self.max_condition, int | float) or not (
+            self.max_condition >= 1.0
+        ):
+            raise ConfigError(f"max_condition_number must be a number >= 1, got {self.max_condition!r}")
 
     @property
     def clamp(self) -> bool:

@@ -5,16 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from fsp_ros.core.command import SATURATION_POLICIES
-from fsp_ros.core.errors import ConfigError
-from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
-from fsp_ros.tools.api import ik_report, policy_from_parameters
-
-#: The parameters file section ik_node reads its own settings from.
-IK_SECTION = "/**/ik_node"
+from fsp_ros.core.platform import default_config_path, load_platform
+from fsp_ros.tools.api import ik_node_policy, ik_report
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,13 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     path = args.config or default_config_path()
     platform = load_platform(path)
-    try:
-        node_values = load_parameters_file(path, IK_SECTION)
-    except ConfigError:  # the file was read above: it has no ik_node section, ik_node's defaults apply
-        node_values = {}
+    policy = ik_node_policy(path)
     if args.saturation_policy:
-        node_values["saturation_policy"] = args.saturation_policy
-    report = ik_report(platform, np.array(args.pose), np.array(args.load_force), policy_from_parameters(node_values))
+        policy = replace(policy, saturation_policy=args.saturation_policy)
+    report = ik_report(platform, np.array(args.pose), np.array(args.load_force), policy)
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=False))
     else:
