@@ -46,6 +46,10 @@ class CommandPolicy:
     def __post_init__(self) -> None:
         if self.saturation_policy not in SATURATION_POLICIES:
             raise ConfigError(f"saturation_policy must be one of {SATURATION_POLICIES}, got {self.saturation_policy!r}")
+        if isinstance(self.max_condition, bool) or not isinstance(self.max_condition, int | float) or not (
+            self.max_condition >= 1.0
+        ):
+            raise ConfigError(f"max_condition_number must be a number >= 1, got {self.max_condition!r}")
 
     @property
     def clamp(self) -> bool:
@@ -151,14 +155,28 @@ def judge(
         elif any_saturated[i]:
             leg = int(np.flatnonzero(saturated[i])[0])
             reason = (
-                f"leg {leg + 1} needs {voltages[i, leg]:.2f} V / {forces[i, leg]:.2f} N, "
-                f"limits [{platform.min_voltage}, {platform.max_voltage}] V / {platform.max_force:.2f} N"
+                f"leg {leg + 1} needs {voltages[i, leg]:.5g} V / {forces[i, leg]:.5g} N, "
+                f"limits [{platform.min_voltage:.5g}, {platform.max_voltage:.5g}] V / {platform.max_force:.5g} N"
             )
             if not policy.clamp:
                 verdicts.append(Refusal("saturation", f"saturated: {reason}", leg))
                 continue
-            clipped = np.clip(voltages[i], platform.min_voltage, platform.max_voltage)
-            clipped_share = clipped * platform.stroke_per_volt
+            if policy.compensate:
+                clipped = np.clip(voltages[i], platform.min_voltage, platform.max_voltage)
+                clipped_share = clipped * platform.stroke_per_volt
+            else:  # the stacks stay undriven: only the force saturated, and it cannot be clamped
+                clipped, clipped_share = voltages[i], share[i]
+            clamped_lengths = lengths[i] + clipped_share
+            outside = ~((clamped_lengths >= platform.min_length) & (clamped_lengths <= platform.max_length))
+            if np.any(outside):  # clamping up to V_min lengthens the legs: the stroke is judged again
+                leg = int(np.flatnonzero(outside)[0])
+                verdicts.append(Refusal(
+                    "stroke",
+                    f"leg {leg + 1} would need {_metres(clamped_lengths[leg])} m once clamped ({reason}), outside "
+                    f"the stroke [{platform.min_length}, {platform.max_length}] m",
+                    leg,
+                ))
+                continue
             verdicts.append(Command(
                 lengths=lengths[i] + clipped_share, geometric_lengths=lengths[i], forces=forces[i],
                 compression=clipped_share, voltages=clipped, condition=kappa, clamped=reason,

@@ -405,15 +405,14 @@ class LoadSimulator(FspNode[SimulatorConfig]):
 
     # -- output -----------------------------------------------------------------------------------
     def publish_feedback(self, stamp: Time, measured: FloatArray, forces: FloatArray) -> None:
-        self.feedback_publisher.publish(joint_state_message(stamp, measured, forces))
-        self.feedbacks += 1
+        self.feedbacks += self.publish_checked((self.feedback_publisher, joint_state_message(stamp, measured, forces)))
 
     def on_tick(self) -> None:
         """Publish the load; re-settle a held command when it changed (no stream); a late voltage."""
         wrench = self.true_wrench()
         now = self.get_clock().now()
         stamp = now.to_msg()
-        self.wrench_publisher.publish(wrench_message(stamp, self.config.frame_id, wrench))
+        self.publish_checked((self.wrench_publisher, wrench_message(stamp, self.config.frame_id, wrench)))
         seconds = now.nanoseconds * 1e-9
         if self.waiting is not None and seconds - self.waiting.since >= VOLTAGE_WAIT:
             waiting, self.waiting = self.waiting, None

@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from fsp_ros.core.command import Command, CommandPolicy, judge
-from fsp_ros.core.errors import PoseError
+from fsp_ros.core.errors import ConfigError, PoseError
 from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, check_limits, condition_number, manipulability, solve_inverse
-from fsp_ros.core.platform import Platform
+from fsp_ros.core.platform import Platform, load_parameters_file
 from fsp_ros.core.rotations import rpy_to_matrix
 
+#: The parameters file section ik_node reads its own settings from.
+IK_SECTION = "/**/ik_node"
 #: Outcomes of :func:`ik_report`: sent as computed, sent with clamped voltages, refused as saturated.
 OUTCOMES = ("command", "clamped", "refused")
 
@@ -28,12 +30,19 @@ def pose_from_vector(pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     return vector[:3], rpy_to_matrix(vector[3:])
 
 
-def policy_from_parameters(values: Mapping[str, Any]) -> CommandPolicy:
-    """ik_node's command policy from its flat parameters (defaults where a key is missing)."""
+def ik_node_policy(path: str | Path) -> CommandPolicy:
+    """The command policy ik_node applies with the parameters file at ``path``: its ``/**/ik_node``
+    section's ``compensate``, ``saturation_policy`` and ``max_condition_number``, ik_node's defaults
+    for what is missing (the whole section may be)."""
+    try:
+        values = load_parameters_file(path, IK_SECTION)
+    except ConfigError:
+        load_parameters_file(path)  # an unreadable file says so; a file without the section is fine
+        values = {}
     return CommandPolicy(
-        compensate=bool(values.get("compensate", True)),
-        saturation_policy=str(values.get("saturation_policy", "reject")),
-        max_condition=float(values.get("max_condition_number", MAX_CONDITION_NUMBER)),
+        compensate=values.get("compensate", True),
+        saturation_policy=values.get("saturation_policy", "reject"),
+        max_condition=values.get("max_condition_number", MAX_CONDITION_NUMBER),
     )
 
 

@@ -15,9 +15,10 @@ from sensor_msgs.msg import JointState
 
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.nodes.messages import stamp_seconds
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses
+from fsp_ros.tools.processes import NodeProcesses
 
 START = 120.0  # s; four Python processes starting on a loaded 2-core machine
+NODES = ("ik_node", "load_simulator", "fk_node", "saturation_monitor")
 CONTROL_RATE = 1000.0  # Hz, the shipped control_rate
 #: 10 mm along x and 3 degrees about z from home.
 MOVE = np.array([0.010, 0.0, 0.270, 0.0, 0.0, math.radians(3.0)])
@@ -55,16 +56,16 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             commands = rig.collect(JointState, "leg_lengths", 5000)
             estimates = rig.collect(PoseStamped, "estimated_pose", 5000)
             targets = rig.publisher(PoseStamped, "target_pose")
-            seen = {f"/{name}" for name in NODE_EXECUTABLES}
+            seen = {f"/{name}" for name in NODES}
             assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
-                nodes.exited(), {n: nodes.log_tail(n) for n in NODE_EXECUTABLES})
+                nodes.exited(), {n: nodes.log_tail(n) for n in NODES})
             rig.wait_connected(targets, "leg_lengths", "estimated_pose", timeout=START)
 
             # a 10 mm, 3 degree move: at least the time the limits imply, no leg faster than its limit
             sent = rig.probe.get_clock().now().nanoseconds * 1e-9
             targets.publish(target_message(MOVE, 1.0))
             assert rig.spin_until(lambda: bool(estimates) and _errors(estimates[-1:], MOVE, 0.0, math.inf)[0] < 1e-9,
-                                  timeout=60.0), {n: nodes.log_tail(n) for n in NODE_EXECUTABLES}
+                                  timeout=60.0), {n: nodes.log_tail(n) for n in NODES}
             moved = [m for m in commands if stamp_seconds(m.header.stamp) > sent]
             lengths = np.array([m.position for m in moved])
             times = np.array([stamp_seconds(m.header.stamp) for m in moved])
@@ -102,4 +103,4 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             assert angle < 1e-8
         finally:
             rig.close()
-    assert set(nodes.exit_codes.values()) == {0}, {n: nodes.log_tail(n) for n in NODE_EXECUTABLES}
+    assert set(nodes.exit_codes.values()) == {0}, {n: nodes.log_tail(n) for n in NODES}

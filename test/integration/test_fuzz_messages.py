@@ -581,3 +581,154 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
             assert node.clamped == 1 and node.published == 1
         finally:
             node.destroy_node()
+
+
+# --- inputs sized to hurt, text without a bound, the last check before publishing ---------------------
+
+
+class CountingSequence:
+    """A sequence of ``size`` copies of ``item`` that counts how many elements were read."""
+
+    def __init__(self, size: int, item: Any) -> None:
+        self.size, self.item, self.reads = size, item, 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, index: Any) -> Any:
+        self.reads += 1
+        if isinstance(index, int) and not -self.size <= index < self.size:
+            raise IndexError(index)
+        return self.item
+
+    def __iter__(self) -> Iterator[Any]:
+        for _ in range(self.size):
+            self.reads += 1
+            yield self.item
+
+
+def test_a_wrong_size_is_refused_before_any_element_is_read() -> None:
+    from types import SimpleNamespace
+
+    from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
+
+    names = CountingSequence(40_000, "leg_1")
+    message = SimpleNamespace(name=names, position=CountingSequence(40_000, 0.3), effort=[])
+    verdict = parse_joint_state(message, ("position",))
+    assert isinstance(verdict, Rejected) and verdict.category == "names", verdict
+    assert names.reads == 0 and message.position.reads == 0
+    assert "40000" in verdict.reason and len(verdict.reason) < 100
+
+    positions = CountingSequence(400_000, 0.3)
+    message = SimpleNamespace(name=list(LEGS), position=positions)
+    verdict = parse_joint_state(message, ("position",))
+    assert isinstance(verdict, Rejected) and verdict.category == "size" and positions.reads == 0, verdict
+
+    data = CountingSequence(1_000_000, 1.0)
+    array = SimpleNamespace(data=data, layout=SimpleNamespace(dim=[]))
+    verdict = parse_leg_array(array, "pzt_voltage")
+    assert isinstance(verdict, Rejected) and data.reads == 0, verdict
+
+
+def huge_inputs(platform: Platform) -> dict[str, list[Any]]:
+    """Per topic, messages of a few hundred kB to 10 MB that must be refused."""
+    many_names = JointState(name=[f"leg_{i % 7}" for i in range(40_000)], position=[0.3] * 40_000)
+    duplicated = JointState(name=[*LEGS[:5], "x" * 1_000_000], position=[0.3] * 6, effort=[1.0] * 6)
+    pose = PoseStamped()
+    pose.header.frame_id = "f" * 10_000_000
+    pose.pose.orientation.w = 1.0
+    wrench = WrenchStamped()
+    wrench.header.frame_id = "w" * 10_000_000
+    layout = Float64MultiArray(data=[1.0] * 6)
+    layout.layout.dim = [MultiArrayDimension(label="l" * 1_000_000, size=6, stride=6)] * 3
+    return {
+        "joint_state": [many_names, duplicated],
+        "target_pose": [pose],
+        "load_wrench": [wrench],
+        "pzt_voltage": [layout, Float64MultiArray(data=[1.0] * 100_000)],
+    }
+
+
+#: Longest text the nodes may keep or publish about a rejected message (characters).
+TEXT_LIMIT = 400
+
+
+@pytest.mark.parametrize("node_name", ["ik_node", "fk_node", "load_simulator", "saturation_monitor"])
+def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Platform, fk_model_file) -> None:
+    from fsp_ros.nodes.fk_node import FkNode
+    from fsp_ros.nodes.ik_node import IkNode
+    from fsp_ros.nodes.load_simulator import LoadSimulator
+    from fsp_ros.nodes.saturation_monitor import SaturationMonitor
+
+    factory, topics = {
+        "ik_node": (IkNode, {"target_pose": PoseStamped, "load_wrench": WrenchStamped}),
+        "fk_node": (FkNode, {"leg_length_feedback": JointState}),
+        "load_simulator": (LoadSimulator, {"leg_lengths": JointState}),
+        "saturation_monitor": (SaturationMonitor, {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray}),
+    }[node_name]
+    overrides = {"diagnostics_period": 0.05, "warn_throttle": 0.0}
+    if node_name == "fk_node":
+        overrides["model_path"] = str(fk_model_file)
+    inputs = huge_inputs(shipped)
+    with make_rig(factory, {}, **overrides) as rig:
+        node = rig.node
+        expected = 0
+        publishers = {}
+        for topic, message_type in topics.items():
+            qos = QoSProfile(depth=10)
+            subscription = next(s for s in node.subscriptions if s.topic_name.lstrip("/") == topic)
+            qos.reliability = subscription.qos_profile.reliability
+            publishers[topic] = rig.driver.create_publisher(message_type, topic, qos)
+        assert spin_until(rig.executor, lambda: all(p.get_subscription_count() for p in publishers.values()), 10.0)
+        for topic, publisher in publishers.items():
+            kind = "joint_state" if topics[topic] is JointState else topic
+            for message in inputs[kind]:
+                publisher.publish(message)
+                expected += 1
+                assert spin_until(rig.executor, lambda: sum(node.rejections.values()) >= expected, 20.0), topic
+                assert len(node.last_rejection) <= TEXT_LIMIT, node.last_rejection[:500]
+        assert sum(node.rejections.values()) == expected
+        rig.diagnostics.clear()
+        assert spin_until(rig.executor, lambda: len(rig.diagnostics) >= 3, 10.0)
+        for array in rig.diagnostics:
+            for status in array.status:
+                assert len(status.message) <= TEXT_LIMIT, status.message[:500]
+                for item in status.values:
+                    assert len(item.key) + len(item.value) <= TEXT_LIMIT, (item.key, item.value[:500])
+
+
+def test_a_non_finite_output_is_withheld_counted_and_reported_as_error(shipped: Platform) -> None:
+    """The last check before publishing (the judge refuses every non-finite command itself, so the
+    check is driven directly): a set of messages with one NaN anywhere is not published at all,
+    is counted, and the node's status is ERROR from then on."""
+    from fsp_ros.nodes.ik_node import IkNode
+    from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message
+
+    outputs = {"probe_legs": JointState, "probe_voltage": Float64MultiArray, "probe_pose": PoseStamped}
+    with make_rig(IkNode, outputs, diagnostics_period=0.05) as rig:
+        node = rig.node
+        legs = node.create_publisher(JointState, "probe_legs", 10)
+        voltage = node.create_publisher(Float64MultiArray, "probe_voltage", 10)
+        pose = node.create_publisher(PoseStamped, "probe_pose", 10)
+        assert spin_until(rig.executor, lambda: all(p.get_subscription_count() for p in (legs, voltage, pose)), 10.0)
+        stamp = node.get_clock().now().to_msg()
+        good_legs = joint_state_message(stamp, np.full(6, 0.3), np.full(6, 80.0))
+        assert node.publish_checked((legs, good_legs), (voltage, leg_array_message(np.full(6, 75.0))))  # the control
+        bad = [
+            ((legs, joint_state_message(stamp, np.full(6, 0.3), np.r_[80.0, 80.0, math.nan, 80.0, 80.0, 80.0])),
+             (voltage, leg_array_message(np.full(6, 75.0)))),
+            ((legs, good_legs), (voltage, leg_array_message(np.r_[75.0, math.inf, 75.0, 75.0, 75.0, 75.0]))),
+            ((pose, pose_message(stamp, FRAME, np.array([0.0, -math.inf, 0.27]), np.array([0.0, 0.0, 0.0, 1.0]))),),
+        ]
+        for pairs in bad:
+            assert not node.publish_checked(*pairs)
+        rig.settle()
+        assert len(rig.outputs["probe_legs"]) == len(rig.outputs["probe_voltage"]) == 1
+        assert not rig.outputs["probe_pose"]
+        assert node.withheld == 3
+        rig.diagnostics.clear()
+        assert spin_until(rig.executor, lambda: len(rig.node_statuses()) >= 2, 10.0)
+        status = rig.node_statuses()[-1]
+        assert status.level[0] == 2 and "not finite" in status.message and "probe_pose" in status.message, status
+        values = {item.key: item.value for item in status.values}
+        assert values["outputs withheld, not finite (total)"] == "3"
