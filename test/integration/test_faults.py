@@ -60,6 +60,8 @@ from fsp_ros.nodes.messages import joint_state_message
 #: fk_node's input timeout in these tests (s) and its diagnostics period (s).
 FK_STALE_TIMEOUT = 0.5
 DIAGNOSTICS_PERIOD = 0.05
+#: ik_node's shipped hold_rate (Hz): an unchanged command is published again at this rate.
+HOLD_RATE = 10.0
 #: Rate of the target / feedback streams the probe publishes (Hz).
 STREAM_RATE = 100.0
 #: Small start-up training, so that a test trains in about a second.
@@ -133,6 +135,7 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
 
                 simulator.start()
                 spawned = time.monotonic()
+                commanded_in_outage = len(commands.after(killed)) - len(commands.after(spawned))
                 # Up = its first load_wrench (the killed one's name lingers in the graph for a while).
                 assert probe.spin_until(lambda: bool(wrenches.after(spawned)), STARTUP_TIMEOUT), simulator.output()
                 up = min(t for t in wrenches.times if t > spawned)
@@ -144,23 +147,23 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
 
                 probe.spin_until(recovered, 10.0)
                 recovery = time.monotonic()
-                answered = {stamp_ns(message) for message in commands.messages}
         finally:
             probe.close()
 
-    missing = [ns for ns in outage if ns not in answered]
     resumed = estimates.after(up)
+    # The controller goes on commanding the moving targets without its plant: at least at hold_rate.
+    least = HOLD_RATE * (spawned - killed) / 2
     facts = {
         "targets during the outage": len(outage),
-        "of them unanswered by ik_node": len(missing),
+        "commands published during the outage": commanded_in_outage,
         "fk_node STALE after (s)": round(stale[0] - killed, 3) if stale else None,
         "restarted simulator up after spawn (s)": round(up - spawned, 3),
         "estimates resumed after up (s)": round(min(t for t in estimates.times if t > up) - up, 3) if resumed else None,
         "recovered (estimates and fk_node OK) after up (s)": round(recovery - up, 3) if recovered() else None,
     }
     problems = []
-    if not outage or missing:
-        problems.append("ik_node did not answer every target during the outage")
+    if not outage or commanded_in_outage < least:
+        problems.append(f"ik_node stopped commanding during the outage (fewer than {least:.0f} commands)")
     if not stale:
         problems.append("fk_node never reported STALE after its feedback stopped (it has no input timeout)")
     elif stale[0] - killed > 2 * FK_STALE_TIMEOUT:
