@@ -22,7 +22,6 @@
       max_linear_acceleration: 0.05    # m/s^2
       max_angular_velocity: 0.05       # rad/s
       max_angular_acceleration: 0.5    # rad/s^2
-      pivot: [0.0, 0.0, 0.0]           # m in fsp_platform: targets and setpoints are poses of this point
     feedback_correction: integral      # integral | off
     correction:
       gain: 50.0                # 1/s (the step per feedback sample is min(gain * interval, 1))
@@ -122,6 +121,10 @@
 
 /**:
   ros__parameters:
+    # The point in fsp_platform (m) whose pose targets, setpoints and FK estimates give; rotations turn
+    # about it. ik_node, fk_node and platform_visualizer read this one value.
+    motion:
+      pivot: [0.0, 0.0, 0.0]
     geometry:
       base_hinges: [
         0.148540210, -0.020875965, 0.0,

@@ -266,6 +266,11 @@ def origin_poses(positions: FloatArray, rotations: FloatArray, pivot: FloatArray
     return np.asarray(positions - rotations @ pivot, dtype=np.float64)
 
 
+def pivot_positions(positions: FloatArray, rotations: FloatArray, pivot: FloatArray) -> FloatArray:
+    """Pivot positions ``(N, 3)`` of platform-origin poses: ``p_pivot = p + R pivot`` (m)."""
+    return np.asarray(positions + rotations @ pivot, dtype=np.float64)
+
+
 def plan(
     platform: Platform,
     limits: MotionLimits,

@@ -42,12 +42,14 @@ from fsp_ros.core.forward import (
     solve_forward,
 )
 from fsp_ros.core.monitor import Level
+from fsp_ros.core.motion import pivot_positions
 from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import FloatArray
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs, workspace_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, pivot_of, platform_specs, workspace_specs
 
 if TYPE_CHECKING:  # imported in the background thread, off the executor's start-up path
     from fsp_ros.learning.network import FkNetwork, Progress
@@ -59,6 +61,7 @@ PROGRESS_PERIOD = 2.0
 SPECS = (
     *platform_specs(),
     PLATFORM_SOURCE_SPEC,
+    PIVOT_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),
     ParameterSpec(
@@ -107,6 +110,7 @@ class FkConfig:
     tolerance: float  # m, for the solve of the configured method
     max_iterations: int
     stale_timeout: float  # s
+    pivot: FloatArray  # (3,) m in fsp_platform: the estimate is the pose of this point's frame
 
 
 class FkNode(FspNode[FkConfig]):
@@ -214,7 +218,8 @@ class FkNode(FspNode[FkConfig]):
                 )
         tolerance = method_tolerance(method, values["tolerance"], values["network_tolerance"])
         return FkConfig(
-            platform, method, values["frame_id"], tolerance, values["max_iterations"], values["stale_timeout"]
+            platform, method, values["frame_id"], tolerance, values["max_iterations"], values["stale_timeout"],
+            pivot_of(values["motion.pivot"]),
         )
 
     def on_feedback(self, message: JointState) -> None:
@@ -243,7 +248,8 @@ class FkNode(FspNode[FkConfig]):
         self.solves += len(accepted)
         self.last_iterations = int(solution.iterations[-1])
         self.last_residual = float(solution.residual[-1])
-        positions, quaternions = solution.positions, solution.quaternions
+        positions = pivot_positions(solution.positions, solution.rotations, config.pivot)
+        quaternions = solution.quaternions
         for index, (item, _) in enumerate(accepted):
             if not solution.converged[index] or not np.all(np.isfinite(solution.poses[index])):
                 status = FkStatus(int(solution.status[index]))

@@ -32,7 +32,6 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.command import SATURATION_POLICIES, Command, CommandPolicy, Refusal
 from fsp_ros.core.controller import CORRECTIONS, LOAD_SOURCES, Controller, ControllerSettings, MotionState
-from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import MotionLimits
@@ -52,7 +51,7 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, pivot_of, platform_specs
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
@@ -118,11 +117,7 @@ SPECS = (
                   "fastest turn of the platform (rad/s)", bounds=(1e-9, 100.0)),
     ParameterSpec("motion.max_angular_acceleration", _DEFAULT_LIMITS.max_angular_acceleration,
                   "largest angular acceleration of the platform (rad/s^2)", bounds=(1e-9, 10000.0)),
-    ParameterSpec(
-        "motion.pivot", [0.0, 0.0, 0.0],
-        "the point in fsp_platform [x, y, z] (m) whose pose targets and setpoints give: rotations turn about it",
-        read_only=True,
-    ),
+    PIVOT_SPEC,
     ParameterSpec(
         "feedback_correction", "integral",
         "integral: an integrator per leg drives the measured length to the setpoint's; off: the model alone",
@@ -218,7 +213,7 @@ class IkNode(FspNode[IkConfig]):
                     max_angular_velocity=values["motion.max_angular_velocity"],
                     max_angular_acceleration=values["motion.max_angular_acceleration"],
                 ),
-                pivot=np.asarray(_pivot(values["motion.pivot"]), dtype=np.float64),
+                pivot=pivot_of(values["motion.pivot"]),
                 control_rate=values["control_rate"],
                 correction=values["feedback_correction"],
                 gain=values["correction.gain"],
@@ -409,12 +404,6 @@ class IkNode(FspNode[IkConfig]):
         if config.load_source == "topic" and age is not None and age > config.wrench_timeout:
             return Level.WARN, "load_wrench stale: commanding for the nominal load", values
         return Level.OK, controller.state.value, values
-
-
-def _pivot(value: Any) -> list[float]:
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
-        raise ConfigError(f"motion.pivot must be [x, y, z] (m), got {value!r}")
-    return [float(item) for item in value]
 
 
 def _timing(name: str, samples: deque[float], scale: float, unit: str) -> dict[str, float]:

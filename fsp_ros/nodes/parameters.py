@@ -20,8 +20,11 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
+import numpy as np
+
 from fsp_ros.core.errors import ConfigError, echo
 from fsp_ros.core.platform import PLATFORM_PARAMETERS, default_config_path, load_parameters_file
+from fsp_ros.core.rotations import FloatArray
 
 ParameterValue = bool | int | float | str | list[float] | list[int] | list[str]
 Config = TypeVar("Config")
@@ -136,6 +139,25 @@ def platform_specs(read_only: bool = False) -> list[ParameterSpec]:
         ParameterSpec(name, defaults[name], description, read_only=read_only)
         for name, description in PLATFORM_PARAMETERS.items()
     ]
+
+
+#: The point whose pose targets, setpoints and estimates give, shared by ik_node, fk_node and the visualizer.
+PIVOT_SPEC = ParameterSpec(
+    "motion.pivot", [0.0, 0.0, 0.0],
+    "the point in fsp_platform [x, y, z] (m) whose pose targets, setpoints and FK estimates give: "
+    "rotations turn about it (one value for every node, in the shared /** section)",
+    read_only=True,
+)
+
+
+def pivot_of(value: Any) -> FloatArray:
+    """``motion.pivot`` as a finite (3,) array (m); :class:`ConfigError` otherwise."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 3:
+        raise ConfigError(f"motion.pivot must be [x, y, z] (m), got {echo(value)}")
+    pivot = np.asarray([float(item) for item in value], dtype=np.float64)
+    if not np.all(np.isfinite(pivot)):
+        raise ConfigError(f"motion.pivot must be finite, got {pivot.tolist()}")
+    return pivot
 
 
 def workspace_specs(read_only: bool = False) -> list[ParameterSpec]:

@@ -28,12 +28,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from fsp_ros.core.markers import frame_axes, leg_colours, platform_scene
 from fsp_ros.core.monitor import Level
+from fsp_ros.core.motion import origin_poses
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import DEFAULT_QUATERNION_TOLERANCE, Rejected, parse_joint_state, parse_pose
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, pivot_of, platform_specs
 
 #: Marker namespaces, in the order they are published.
 NAMESPACES = ("base_plate", "platform_plate", "hinges", "legs", "forces", "estimate", "target", "setpoint")
@@ -57,6 +58,7 @@ LEVEL_VALUES = frozenset(level.value for level in Level)
 SPECS = (
     *platform_specs(),
     PLATFORM_SOURCE_SPEC,
+    PIVOT_SPEC,
     ParameterSpec("frame_id", "fsp_base", "frame of the markers and of the poses they show", read_only=True),
     ParameterSpec("marker_rate", 30.0, "rate of platform_markers (Hz)", read_only=True, bounds=(0.1, 1000.0)),
     ParameterSpec("force_scale", 5e-4, "length of a force arrow per newton of axial force (m/N)", bounds=(0.0, 1.0)),
@@ -81,6 +83,7 @@ class VisualizerConfig:
     axis_length: float  # m
     monitor_node: str
     stale_timeout: float  # s
+    pivot: FloatArray  # (3,) m in fsp_platform: the poses received are of this point's frame
 
 
 def leg_levels(array: DiagnosticArray, monitor: str) -> dict[int, Level]:
@@ -133,7 +136,7 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
             monitor = f"{namespace}/{monitor}"
         return VisualizerConfig(
             Platform.from_parameters(values), values["frame_id"], values["force_scale"], values["axis_length"],
-            monitor, values["stale_timeout"],
+            monitor, values["stale_timeout"], pivot_of(values["motion.pivot"]),
         )
 
     # -- input ------------------------------------------------------------------------------------
@@ -180,7 +183,11 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         """The markers of the current state."""
         config = self.config
         platform = config.platform
-        position, rotation = self.estimate or (platform.home_position, np.eye(3))
+        if self.estimate is None:
+            position, rotation = platform.home_position, np.eye(3)
+        else:
+            rotation = self.estimate[1]
+            position = origin_poses(self.estimate[0][None], rotation[None], config.pivot)[0]
         scene = platform_scene(platform, position, rotation, self.forces, config.force_scale)
         stamp = self.get_clock().now().to_msg()
         # First clear what the last array drew, so parts that went away (a force arrow) disappear.

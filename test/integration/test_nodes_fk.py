@@ -225,3 +225,14 @@ def test_queued_feedback_is_solved_together_and_each_correctly(platform, fk_mode
         for message, pose in zip(fk.poses, POSES, strict=False):
             _check_pose(message, pose, 1e-9)
         assert fk.node.rejections == {"non_finite": 1}
+
+
+def test_the_estimate_is_the_pose_of_the_pivot_frame(platform, fk_model_file) -> None:
+    pivot = np.array([0.01, -0.02, 0.05])
+    with harness() as rig:
+        fk = FkRig(rig, method="newton", model_path=str(fk_model_file), motion__pivot=pivot.tolist())
+        pose = POSES[0]
+        rotation = Rotation.from_euler("xyz", pose[3:]).as_matrix()
+        message = fk.estimate(_feedback(_lengths(platform, pose), 30.0))
+        # the pivot point in fsp_base: the platform origin plus the rotated arm, computed with scipy
+        _check_pose(message, np.r_[pose[:3] + rotation @ pivot, pose[3:]], 1e-12)
