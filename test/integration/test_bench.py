@@ -3,7 +3,8 @@
 Runs the command once as CI would (a subprocess, the install of ``make build`` for the ROS
 pipeline) and checks the JSON it writes: every benchmark module present, every row filled, and the
 rows and columns the benchmark table promises (IK against its baseline, FK solvers against scipy,
-LM against BP training, in-process and cross-process ROS latency and rates). Timings are not
+LM against BP training, ik_node's target -> first command in and across processes against an
+echo peer, the targets it received in a stream and a rate sweep). Timings are not
 asserted; they are whatever this machine gives.
 """
 
@@ -102,14 +103,33 @@ def test_training_reports_time_to_the_paper_mse_and_final_mse(quick_bench: tuple
             assert filled(row.get(column)), (method, column)
 
 
-def test_ros_pipeline_has_latencies_in_and_across_processes_and_a_rate(quick_bench: tuple[dict, str]) -> None:
+def test_ros_pipeline_has_controller_latencies_in_and_across_processes_against_the_echo_peer(
+    quick_bench: tuple[dict, str],
+) -> None:
     rows = rows_of(quick_bench[0], "ros_pipeline")
-    in_process = matching(rows, "case", "one process")
-    across = [row for row in rows if "process" in str(row["case"]) and row not in in_process]
-    assert in_process and across
-    for row in in_process + across:
-        if "p50 (ms)" in row:
-            assert filled(row["p50 (ms)"]) and filled(row["p99 (ms)"]), row
-    assert any("p50 (ms)" in row for row in across), "no cross-process latency"
-    rated = [row for row in rows if any("sustained" in column.lower() or "highest" in column.lower() for column in row)]
-    assert rated, "no highest sustained rate in the ROS pipeline table (only a fixed 1 kHz stream)"
+    for peer_case, ik_case in (("echo node, one process (peer)", "ik_node, one process"),
+                               ("echo node process (peer): target", "ik_node process: target")):
+        (peer,) = [row for row in rows if str(row["case"]).startswith(peer_case)]
+        (ik,) = [row for row in matching(rows, "case", "first command of its move") if row["case"].startswith(ik_case)]
+        for row in (peer, ik):
+            answered, sent = (int(part) for part in str(row["answered"]).split("/"))
+            assert 0 < answered <= sent, row
+            assert row["p50 (ms)"] > 0 and row["p50 (ms)"] <= row["p99 (ms)"] <= row["max (ms)"], row
+        assert math.isclose(ik["p50 / peer"], ik["p50 (ms)"] / peer["p50 (ms)"], rel_tol=1e-9), ik
+
+
+def test_ros_pipeline_counts_the_targets_ik_node_received_in_a_stream_and_a_sweep(quick_bench: tuple[dict, str]) -> None:
+    rows = rows_of(quick_bench[0], "ros_pipeline")
+    (stream,) = matching(rows, "case", "1 kHz stream: ik_node process")
+    assert stream["sent"] > 0 and 0 <= stream["received"] <= stream["sent"], stream
+    assert stream["drops"] == stream["sent"] - stream["received"], stream
+    for column in ("moves started", "commands published", "ticks missed (total)", "tick interval p99 (ms)"):
+        assert filled(stream.get(column)), (stream, column)
+    (sweep,) = matching(rows, "case", "rate sweep")
+    tried = {float(rate.split(" Hz")[0]): int(drops) for rate, drops in
+             (item.split(": ") for item in str(sweep["drops per rate tried"]).split(", "))}
+    assert tried[1000.0] == stream["drops"], (sweep, stream)
+    clean = [rate for rate, drops in tried.items() if drops == 0]
+    assert sweep["highest sustained rate (Hz)"] == (max(clean) if clean else 0.0), sweep
+    # the sweep goes on while no target is lost and stops at the first rate that loses one
+    assert all(drops == 0 for drops in list(tried.values())[:-1]), sweep

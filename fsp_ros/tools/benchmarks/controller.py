@@ -27,11 +27,14 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
 from fsp_ros.core.rotations import rpy_to_quaternion
+from fsp_ros.learning.dataset import workspaces_from_parameters
+from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import pose_message
-from fsp_ros.tools.benchmarks.ros_pipeline import _model, probe_context
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses, find_install_prefix
+from fsp_ros.tools.benchmarks.ros_pipeline import probe_context
+from fsp_ros.tools.processes import NodeProcesses, find_install_prefix
 
 TITLE = "Controller: one tick vs a bare rclpy timer, the 1 kHz loop with four node processes, CPU at rest"
 
@@ -168,7 +171,7 @@ def process_rows(prefix: Path, move_seconds: float, rest_seconds: float, model: 
         nodes.start("saturation_monitor")
         with probe_context(domain) as context:
             probe = Probe(context)
-            names = {f"/{name}" for name in NODE_EXECUTABLES}
+            names = {f"/{name}" for name in nodes.nodes}  # the four started, not every executable
             assert probe.spin_until(lambda: names <= probe.statuses, 120.0), "the node processes did not start"
             assert probe.spin_until(lambda: probe.targets.get_subscription_count() > 0, 30.0)
             position, quaternion = _target(0.005 * move_seconds)
@@ -194,6 +197,19 @@ def process_rows(prefix: Path, move_seconds: float, rest_seconds: float, model: 
     rest.update({f"{name} (% of a core)": value for name, value in cpu.items()})
     rest["suite (% of a core)"] = sum(cpu.values())
     return [row, rest]
+
+
+def _model(quick: bool, directory: Path) -> Path:
+    """fk_node's hybrid network: the cached one of the shipped settings, or a small one in quick mode."""
+    platform = load_platform(default_config_path())
+    workspace = workspaces_from_parameters(load_parameters_file(default_config_path()))["nominal"]
+    settings = TrainingSettings(samples=300, hidden=12, epochs=40) if quick else TrainingSettings()
+    if quick:
+        path = directory / "fk_quick.npz"
+        train(platform, workspace, settings)[0].save(path)
+        return path
+    prepare_model(platform, workspace, settings)
+    return cached_model_path(platform, workspace, settings)
 
 
 def run(quick: bool) -> list[dict[str, object]]:

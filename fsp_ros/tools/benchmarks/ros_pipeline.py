@@ -1,17 +1,19 @@
-"""ROS pipeline: ik_node latency in one process, the 1 kHz target stream, the closed loop across processes.
+"""ROS pipeline: ik_node as a controller in one process and as a process, the 1 kHz target stream, the plant's streams.
 
-Latency is receipt time minus the target's stamp (one machine clock), ping-pong: one target in
-flight at a time. Peers in the same run: an echo node that answers a target with a JointState and
-does no kinematics (the cost of rclpy and DDS alone), in the probe's process for the latency and
-as a process of its own for the 1 kHz stream, and ik_node's latency as a process for the closed
-loop. For the stream, ik_node's own counters (from its /diagnostics status) tell drops at the
-node from drops on the way back to the probe; a sweep raises the rate until ik_node drops a
-target (the highest sustained rate; the sender thread's lag tells when Python cannot send faster).
+ik_node answers a target with a move that starts after planning and checking it (a planning
+lead), then commands every tick; the commands carry the tick's stamp, not the target's. Its
+latency is therefore target -> first command of its move: the arrival of the first ``leg_lengths``
+that differs from the held command, after a target sent while ik_node holds (ping-pong, targets
+1 um either side of home, so that each move ends quickly). The peer in the same run is an echo node
+that answers a target at once with a JointState carrying its stamp and does no kinematics (the
+cost of rclpy and DDS alone), in the probe's process and as a process of its own. For the 1 kHz
+stream and the rate sweep, ik_node's own counters (its /diagnostics status) tell how many targets
+it received: a target lost on the way counts as a drop; the sweep raises the rate until one is
+lost (the sender thread's lag tells when Python cannot send faster). The loop's timing with all four
+processes is :mod:`fsp_ros.tools.benchmarks.controller`'s.
 load_simulator's 1 kHz row compares the load_wrench rate the probe sees with the rate asked for; its
 realistic-plant row sends 1 kHz commands with their voltages and counts what the node took in.
-The processes are the installed executables (``make build``) with the shipped
-parameters file; fk_node uses the hybrid method with the network cached for the shipped settings
-(trained first if absent; a small one in quick mode).
+The processes are the installed executables (``make build``) with the shipped parameters file.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,24 +43,39 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
-from fsp_ros.core.rotations import rpy_to_matrix, rpy_to_quaternion
-from fsp_ros.learning.dataset import workspaces_from_parameters
-from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
+from fsp_ros.core.platform import default_config_path, load_platform
+from fsp_ros.core.rotations import rpy_to_matrix
 from fsp_ros.nodes.base import run as run_node
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message, stamp_seconds
 from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
 
-TITLE = "ROS pipeline: ik_node latency (one process), 1 kHz streams, closed loop across processes"
+TITLE = "ROS pipeline: ik_node target -> first command (one process, as a process), target streams, the plant's streams"
 
-#: A workspace pose (m, rad) every target uses.
+#: A workspace pose (m, rad) the load_simulator rows command.
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 STREAM_RATE = 1000.0  # Hz
-#: Target rates tried, in order, for ik_node's highest sustained rate (stops at the first drop).
-SWEEP_RATES = (1000.0, 1500.0, 2000.0, 3000.0, 4000.0)
+#: Target rates tried after the 1 kHz stream, in order, for ik_node's highest sustained rate (stops at the first drop).
+SWEEP_RATES = (1500.0, 2000.0, 3000.0, 4000.0)
 #: History of the probe's answer subscription: deep, so that a slow probe does not count as a drop.
 ANSWER_DEPTH = 1000
+#: Ping-pong targets lie this far (m) along x either side of home: each move ends within ~10 ms.
+STEP = 1e-6
+#: A command that differs from the previous one by more than this on some leg (m) is part of a move.
+CHANGE = 1e-10
+#: Seconds without a changed command after which ik_node is taken to hold.
+QUIET = 0.03
+#: The stream's targets go round a circle of this radius (m) about home, one turn a second.
+STREAM_RADIUS = 5e-6
+#: ik_node's status counters the stream rows read.
+TARGETS_RECEIVED = "targets received"
+STREAM_COUNTERS = (TARGETS_RECEIVED, "moves started", "moves refused", "commands published", "ticks missed (total)")
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])  # quaternion x y z w
+
+
+def home_position() -> np.ndarray:
+    """The pivot frame's position at home (m, fsp_base) for the shipped platform."""
+    return np.array([0.0, 0.0, load_platform(default_config_path()).home_height])
 
 
 class EchoNode(Node):
@@ -73,7 +91,7 @@ class EchoNode(Node):
 
 
 class Probe:
-    """Publishes targets, records when answers with each stamp arrive (node clock, s)."""
+    """Publishes targets; records when answers with each stamp arrive and when a command changed (node clock, s)."""
 
     def __init__(
         self, context: Context, answer_type: type, answer_topic: str, answer_qos: QoSProfile | None = None
@@ -83,19 +101,28 @@ class Probe:
         self.executor.add_node(self.node)
         self.publisher = self.node.create_publisher(PoseStamped, "target_pose", 10)
         self.arrivals: dict[float, float] = {}
-        self.echoes = 0
+        self.changes: list[float] = []  # arrivals of the JointStates that differ from the one before
+        self.last_positions: np.ndarray | None = None
         self.node.create_subscription(answer_type, answer_topic, self.on_answer, answer_qos or ANSWER_DEPTH)
-        self.quaternion = rpy_to_quaternion(TARGET[3:])
+        self.home = home_position()
 
     def now(self) -> float:
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     def on_answer(self, message: Any) -> None:
-        self.arrivals[stamp_seconds(message.header.stamp)] = self.now()
+        now = self.now()
+        self.arrivals[stamp_seconds(message.header.stamp)] = now
+        if isinstance(message, JointState):
+            positions = np.asarray(message.position, dtype=np.float64)
+            last = self.last_positions
+            if last is None or last.shape != positions.shape or float(np.max(np.abs(positions - last))) > CHANGE:
+                self.changes.append(now)
+            self.last_positions = positions
 
-    def send(self) -> float:
-        """Publish one target stamped now; its stamp."""
-        message = pose_message(self.node.get_clock().now().to_msg(), "fsp_base", TARGET[:3], self.quaternion)
+    def send(self, offset: np.ndarray | None = None) -> float:
+        """Publish one target at home + ``offset`` (m), stamped now; its stamp."""
+        position = self.home if offset is None else self.home + offset
+        message = pose_message(self.node.get_clock().now().to_msg(), "fsp_base", position, IDENTITY)
         self.publisher.publish(message)
         return stamp_seconds(message.header.stamp)
 
@@ -107,17 +134,35 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.001)
         return True
 
-    def ping_pong(self, count: int, timeout: float = 5.0) -> np.ndarray:
-        """Latencies (s) of ``count`` targets sent one at a time (a warm-up target first)."""
+    def wait_for_subscriber(self) -> None:
         assert self.spin_until(lambda: self.publisher.get_subscription_count() > 0, 60.0), "no subscriber"
+
+    def ping_pong(self, count: int, timeout: float = 5.0) -> np.ndarray:
+        """Latencies (s) from a target to the answer carrying its stamp, ``count`` targets one at a
+        time (a warm-up target first)."""
+        self.wait_for_subscriber()
         latencies = []
         for index in range(count + 1):
             sent = self.send()
             if not self.spin_until(lambda: sent in self.arrivals, timeout):
-                # lost (best-effort hop) or the pipeline is still starting: the next target retries
-                continue
+                continue  # lost or the peer is still starting: the next target retries
             if index:
                 latencies.append(self.arrivals[sent] - sent)
+        return np.array(latencies)
+
+    def move_ping_pong(self, count: int, timeout: float = 2.0) -> np.ndarray:
+        """Latencies (s) from a target sent while ik_node holds to the first command of its move,
+        ``count`` targets ±:data:`STEP` about home in turn (a warm-up target first)."""
+        self.wait_for_subscriber()
+        latencies = []
+        for index in range(count + 1):
+            self.spin_until(lambda: not self.changes or self.now() - self.changes[-1] > QUIET, 5.0)
+            seen = len(self.changes)
+            sent = self.send(np.array([STEP if index % 2 else -STEP, 0.0, 0.0]))
+            if not self.spin_until(lambda: len(self.changes) > seen, timeout):
+                continue  # refused or lost: counted as unanswered
+            if index:
+                latencies.append(self.changes[seen] - sent)
         return np.array(latencies)
 
     def close(self) -> None:
@@ -151,25 +196,30 @@ def _latency_row(name: str, latencies: np.ndarray, sent: int, peer: float | None
 
 
 def in_process_rows(count: int) -> list[dict[str, object]]:
-    """ik_node and the probe in one process and one executor, against the echo node."""
-    rows = []
-    medians: dict[str, float] = {}
-    for name, factory in (("echo node, one process (peer)", EchoNode), ("ik_node, one process", IkNode)):
-        with domain_id() as domain, probe_context(domain) as context:
-            probe = Probe(context, JointState, "leg_lengths")
-            node = factory(context=context)
-            probe.executor.add_node(node)
-            latencies = probe.ping_pong(count)
-            probe.close()
-            node.destroy_node()
-        medians[name] = float(np.median(latencies))
-        peer = medians["echo node, one process (peer)"] if "ik_node" in name else None
-        rows.append(_latency_row(name + ": target -> leg_lengths", latencies, count, peer))
-    return rows
+    """The echo node, then ik_node, in the probe's process and executor."""
+    with domain_id() as domain, probe_context(domain) as context:
+        probe = Probe(context, JointState, "leg_lengths")
+        echo = EchoNode(context=context)
+        probe.executor.add_node(echo)
+        echo_latencies = probe.ping_pong(count)
+        probe.close()
+        echo.destroy_node()
+    with domain_id() as domain, probe_context(domain) as context:
+        probe = Probe(context, JointState, "leg_lengths")
+        ik = IkNode(context=context)
+        probe.executor.add_node(ik)
+        move_latencies = probe.move_ping_pong(count)
+        planning = ik.planning_time
+        probe.close()
+        ik.destroy_node()
+    peer = float(np.median(echo_latencies))
+    row = _latency_row("ik_node, one process: target -> first command of its move", move_latencies, count, peer)
+    row["last planning time (ms)"] = planning * 1e3
+    return [_latency_row("echo node, one process (peer): target -> leg_lengths", echo_latencies, count, None), row]
 
 
 def serve_echo() -> None:
-    """Run an :class:`EchoNode` until interrupted (the 1 kHz stream's peer process).
+    """Run an :class:`EchoNode` until interrupted (the peer process).
 
     It is run as the nodes are (:func:`fsp_ros.nodes.base.run`, the default executor), so that the
     two differ by the node's work alone.
@@ -177,10 +227,9 @@ def serve_echo() -> None:
     run_node(EchoNode)
 
 
-def _stream(probe: Probe, seconds: float, rate: float = STREAM_RATE) -> tuple[int, int, float]:
-    """Targets at ``rate`` (Hz) from a sender thread; (sent, answered, sender's worst lag in s)."""
-    probe.ping_pong(5, timeout=60.0)  # the node is up and matched
-    probe.arrivals.clear()
+def _stream(probe: Probe, seconds: float, rate: float) -> tuple[list[float], float]:
+    """Targets at ``rate`` (Hz) round a circle about home from a sender thread; (their stamps, the
+    sender's worst lag in s)."""
     total = int(seconds * rate)
     stamps: list[float] = []
     lag = [0.0]
@@ -193,24 +242,14 @@ def _stream(probe: Probe, seconds: float, rate: float = STREAM_RATE) -> tuple[in
                 time.sleep(delay)
             else:
                 lag[0] = max(lag[0], -delay)
-            stamps.append(probe.send())
+            phase = 2.0 * np.pi * index / rate
+            stamps.append(probe.send(STREAM_RADIUS * np.array([np.cos(phase) - 1.0, np.sin(phase), 0.0])))
 
     thread = threading.Thread(target=sender)
     thread.start()
     while thread.is_alive():
         probe.executor.spin_once(timeout_sec=0.001)
-    wanted = set(stamps)
-    probe.spin_until(lambda: wanted <= probe.arrivals.keys(), 5.0)
-    return total, len(wanted & probe.arrivals.keys()), lag[0]
-
-
-def _ik_counters(probe: Probe) -> dict[str, str]:
-    """The latest /ik_node status values (targets received, commands published, rejections)."""
-    latest = _node_counters(probe, "/ik_node")
-    probe.spin_until(lambda: bool(latest), 5.0)
-    latest.clear()
-    probe.spin_until(lambda: bool(latest), 5.0)  # one published after the stream ended
-    return latest
+    return stamps, lag[0]
 
 
 def _node_counters(probe: Probe, name: str) -> dict[str, str]:
@@ -227,70 +266,97 @@ def _node_counters(probe: Probe, name: str) -> dict[str, str]:
     return latest
 
 
-def stream_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
-    """A 1 kHz target stream into the ik_node process and, as the peer, into an echo process."""
-    rows = []
-    cases: dict[str, dict[str, object] | None] = {
-        "echo node process (peer)": None,
-        "ik_node process, shipped parameters (events executor, target_depth 1000)": {},
-        "ik_node process, single_threaded executor, target_depth 10": {
-            "executor": "single_threaded", "target_depth": 10,
-        },
-    }
-    for name, overrides in cases.items():
-        with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-            if overrides is None:
-                echo = subprocess.Popen(
-                    [sys.executable, "-c", "from fsp_ros.tools.benchmarks.ros_pipeline import serve_echo; serve_echo()"],
-                    env=node_environment(prefix, domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                )
-            else:
-                nodes.start("ik_node", [arg for key, value in overrides.items() for arg in ("-p", f"{key}:={value}")])
-            try:
-                with probe_context(domain) as context:
-                    probe = Probe(context, JointState, "leg_lengths")
-                    sent, answered, lag = _stream(probe, seconds)
-                    counters = {} if overrides is None else _ik_counters(probe)
-                    probe.close()
-            finally:
-                if overrides is None:
-                    echo.send_signal(signal.SIGINT)
-                    echo.wait(timeout=30)
-        row: dict[str, object] = {
-            "case": f"1 kHz stream: {name}", "sent": sent, "received": answered,
-            "drops": sent - answered, "sender max lag (ms)": lag * 1e3,
-        }
-        if counters:
-            row["ik_node: received / published"] = (
-                f"{counters.get('targets received', '?')} / {counters.get('commands published', '?')}"
-            )
-        rows.append(row)
-    return rows
+def _fresh(probe: Probe, counters: dict[str, str], timeout: float = 5.0) -> dict[str, str]:
+    """The next status after now (its values)."""
+    counters.clear()
+    assert probe.spin_until(lambda: TARGETS_RECEIVED in counters, timeout), "no ik_node status"
+    return dict(counters)
 
 
-def rate_sweep_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
-    """The highest target rate the ik_node process answers without a drop (default parameters)."""
-    results: dict[float, tuple[int, int, float]] = {}
+@dataclass(frozen=True)
+class StreamCount:
+    """A stream into ik_node: what was sent and what ik_node's status counted meanwhile."""
+
+    sent: int
+    lag: float  # s, the sender's worst
+    counted: dict[str, int]  # the differences of STREAM_COUNTERS
+    tick_interval_p99: float  # ms, over the status's window at the end
+
+    @property
+    def drops(self) -> int:
+        return self.sent - self.counted[TARGETS_RECEIVED]
+
+
+def _ik_stream(probe: Probe, counters: dict[str, str], before: dict[str, str], seconds: float,
+               rate: float) -> tuple[StreamCount, dict[str, str]]:
+    """Targets at ``rate`` (Hz) for ``seconds`` into ik_node, counted by its status against the
+    status ``before``; the count and the status after."""
+    stamps, lag = _stream(probe, seconds, rate)
+    expected = int(before[TARGETS_RECEIVED]) + len(stamps)
+    # a status after the last target was taken in (one a second), or the latest after waiting
+    probe.spin_until(lambda: int(counters.get(TARGETS_RECEIVED, "-1")) >= expected, 3.0)
+    after = dict(counters)
+    count = StreamCount(
+        sent=len(stamps), lag=lag, counted={key: int(after[key]) - int(before[key]) for key in STREAM_COUNTERS},
+        tick_interval_p99=float(after.get("tick interval p99 (ms)", "nan")),
+    )
+    return count, after
+
+
+def process_rows(prefix: Path, count: int, seconds: float, sweep_seconds: float,
+                 log_directory: Path) -> list[dict[str, object]]:
+    """The echo process (the peer), then the ik_node process with the shipped parameters: target ->
+    first command, a 1 kHz stream and a sweep of faster ones."""
+    with domain_id() as domain:
+        echo = subprocess.Popen(
+            [sys.executable, "-c", "from fsp_ros.tools.benchmarks.ros_pipeline import serve_echo; serve_echo()"],
+            env=node_environment(prefix, domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )
+        try:
+            with probe_context(domain) as context:
+                probe = Probe(context, JointState, "leg_lengths")
+                probe.ping_pong(3, timeout=60.0)
+                echo_latencies = probe.ping_pong(count)
+                probe.arrivals.clear()
+                stamps, echo_lag = _stream(probe, seconds, STREAM_RATE)
+                probe.spin_until(lambda: set(stamps) <= probe.arrivals.keys(), 3.0)
+                echoed = len(set(stamps) & probe.arrivals.keys())
+                probe.close()
+        finally:
+            echo.send_signal(signal.SIGINT)
+            echo.wait(timeout=30)
     with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
         nodes.start("ik_node")
         with probe_context(domain) as context:
             probe = Probe(context, JointState, "leg_lengths")
-            for rate in SWEEP_RATES:
-                sent, answered, lag = _stream(probe, seconds, rate)
-                results[rate] = (sent, answered, lag)
-                if answered < sent:
-                    break
+            counters = _node_counters(probe, "/ik_node")
+            probe.move_ping_pong(3, timeout=60.0)
+            move_latencies = probe.move_ping_pong(count)
+            sweep: dict[float, StreamCount] = {}
+            status = _fresh(probe, counters)
+            for rate in (STREAM_RATE, *SWEEP_RATES):
+                sweep[rate], status = _ik_stream(probe, counters, status, seconds if rate == STREAM_RATE else sweep_seconds,
+                                                 rate)
+                if sweep[rate].drops:
+                    break  # (a status that may miss a late target: the sweep ends)
             probe.close()
-    clean = [rate for rate, (sent, answered, _) in results.items() if answered == sent]
-    highest = max(clean) if clean else 0.0
-    return [{
-        "case": "ik_node process: target rate sweep",
-        "highest sustained rate (Hz)": highest,
-        "drops per rate tried": ", ".join(
-            f"{rate:.0f} Hz: {sent - answered}" for rate, (sent, answered, _) in results.items()
-        ),
-        "sender max lag (ms)": max(lag for _, _, lag in results.values()) * 1e3,
-    }]
+    stream = sweep[STREAM_RATE]
+    clean = [rate for rate, counted in sweep.items() if not counted.drops]
+    return [
+        _latency_row("echo node process (peer): target -> leg_lengths", echo_latencies, count, None),
+        _latency_row("ik_node process: target -> first command of its move", move_latencies, count,
+                     float(np.median(echo_latencies))),
+        {"case": "1 kHz stream: echo node process (peer)", "sent": len(stamps), "received": echoed,
+         "drops": len(stamps) - echoed, "sender max lag (ms)": echo_lag * 1e3},
+        {"case": "1 kHz stream: ik_node process, shipped parameters (its status)", "sent": stream.sent,
+         "received": stream.counted[TARGETS_RECEIVED], "drops": stream.drops, "sender max lag (ms)": stream.lag * 1e3,
+         **{key: stream.counted[key] for key in STREAM_COUNTERS[1:]},
+         "tick interval p99 (ms)": stream.tick_interval_p99},
+        {"case": "ik_node process: target rate sweep (its status)",
+         "highest sustained rate (Hz)": max(clean) if clean else 0.0,
+         "drops per rate tried": ", ".join(f"{rate:.0f} Hz: {counted.drops}" for rate, counted in sweep.items()),
+         "sender max lag (ms)": max(counted.lag for counted in sweep.values()) * 1e3},
+    ]
 
 
 def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[dict[str, object]]:
@@ -407,56 +473,13 @@ def realistic_plant_rows(prefix: Path, seconds: float, log_directory: Path) -> l
     }]
 
 
-def process_rows(prefix: Path, count: int, model_path: Path, log_directory: Path) -> list[dict[str, object]]:
-    """ik_node alone as a process, then the full loop of processes, target -> estimated_pose."""
-    rows = []
-    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-        nodes.start("ik_node")
-        with probe_context(domain) as context:
-            probe = Probe(context, JointState, "leg_lengths")
-            probe.ping_pong(3, timeout=60.0)
-            ik_latencies = probe.ping_pong(count)
-            probe.close()
-    peer = float(np.median(ik_latencies))
-    rows.append(_latency_row("ik_node process: target -> leg_lengths (peer)", ik_latencies, count, None))
-    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-        nodes.start("ik_node")
-        nodes.start("load_simulator")
-        nodes.start("fk_node", ["-p", "method:=hybrid", "-p", f"model_path:={model_path}"])
-        nodes.start("saturation_monitor")
-        with probe_context(domain) as context:
-            probe = Probe(context, PoseStamped, "estimated_pose")
-            assert probe.spin_until(lambda: probe.node.count_publishers("estimated_pose") > 0, 120.0), "fk_node not up"
-            probe.ping_pong(5, timeout=2.0)
-            loop_latencies = probe.ping_pong(count)
-            probe.close()
-    rows.append(_latency_row("4 processes: target -> estimated_pose", loop_latencies, count, peer))
-    return rows
-
-
-def _model(quick: bool, directory: Path) -> Path:
-    """The hybrid method's network: the cached one of the shipped settings, or a small one."""
-    platform = load_platform(default_config_path())
-    workspace = workspaces_from_parameters(load_parameters_file(default_config_path()))["nominal"]
-    settings = TrainingSettings(samples=300, hidden=12, epochs=40) if quick else TrainingSettings()
-    if quick:
-        path = directory / "fk_quick.npz"
-        train(platform, workspace, settings)[0].save(path)
-        return path
-    prepare_model(platform, workspace, settings)
-    return cached_model_path(platform, workspace, settings)
-
-
 def run(quick: bool) -> list[dict[str, object]]:
-    prefix = find_install_prefix()
-    count = 200 if quick else 2000
+    count = 30 if quick else 500
     with tempfile.TemporaryDirectory(prefix="fsp_bench_") as scratch:
-        directory = Path(scratch)
-        model = _model(quick, directory)
+        logs = Path(scratch) / "logs"
+        prefix = find_install_prefix()
         rows = in_process_rows(count)
-        rows += stream_rows(prefix, 2.0 if quick else 10.0, directory / "logs")
-        rows += rate_sweep_rows(prefix, 1.0 if quick else 3.0, directory / "logs")
-        rows += simulator_rows(prefix, 2.0 if quick else 5.0, directory / "logs")
-        rows += realistic_plant_rows(prefix, 2.0 if quick else 5.0, directory / "logs")
-        rows += process_rows(prefix, count // 2, model, directory / "logs")
+        rows += process_rows(prefix, count, 1.0 if quick else 10.0, 0.5 if quick else 3.0, logs)
+        rows += simulator_rows(prefix, 1.0 if quick else 5.0, logs)
+        rows += realistic_plant_rows(prefix, 1.0 if quick else 5.0, logs)
     return rows
