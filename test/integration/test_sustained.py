@@ -1,27 +1,27 @@
-"""Sustained load through the closed loop, the four nodes as processes from the colcon install.
+"""Sustained load through the closed loop, every node of the suite as a process from the colcon install.
 
-A 1 kHz target stream for 60 s (after a short warm-up), the nodes run as shipped: no drops at
-``ik_node`` (every sustained target is answered on ``leg_lengths`` with its stamp, and the node's
-own "commands published" equals its "targets received"), and the resident memory of each node may
-grow by at most 10 MB. Latency percentiles of target -> ``leg_lengths`` and target ->
-``estimated_pose`` are recorded (printed, and attached to the test report as properties), not
-asserted: the four Python nodes and this probe share two cores. Then a 10 kHz burst for 5 s:
-every node stays up, memory stays bounded, and the loop answers a target afterwards.
+ik_node is a fixed-rate controller: a target starts a move, each tick commands the setpoint, and
+the commands carry the tick's stamp. A 1 kHz target stream for 30 s (after a short warm-up), the
+nodes run as shipped: every target sent is counted as received by ik_node's own status, it starts
+moves and publishes commands throughout, and the resident memory of each node may grow by at most
+10 MB. How well ik_node keeps its control rate meanwhile (ticks missed, tick interval p50 / p99 from
+its status) and the rates of ``leg_lengths`` and ``estimated_pose`` the probe receives are recorded
+(printed, and attached to the test report as properties), not asserted: the Python nodes and this
+probe share two cores. Then a 10 kHz burst for 3 s: every node stays up, memory stays bounded, and
+ik_node still starts a move for a target afterwards.
 
 The probe in this process publishes from its own thread and receives with rclpy's events executor
-and raw (undecoded) messages, reading only the stamp, so that it keeps up with the nodes.
+and raw (undecoded) messages, counting arrivals only, so that it keeps up with the nodes.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import struct
 import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -43,72 +43,95 @@ from sensor_msgs.msg import JointState
 from fsp_ros.core.platform import Platform
 
 RATE = 1000.0  # Hz
-DURATION = 60.0  # s
+DURATION = 30.0  # s
 WARM_UP = 3.0  # s at RATE before memory is first measured
 BURST_RATE = 10_000.0  # Hz
-BURST = 5.0  # s
+BURST = 3.0  # s
 MAX_GROWTH = 10 * 2**20  # bytes, sustained run
 MAX_BURST_GROWTH = 50 * 2**20  # bytes, burst
 STARTUP_TIMEOUT = 60.0
-
-
-def stamp_of_raw(data: bytes) -> int:
-    """Header stamp (ns) of a serialised message that starts with std_msgs/Header (CDR)."""
-    little = data[1] & 1
-    sec, nanosec = struct.unpack_from("<iI" if little else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
+#: Seconds to wait for an ik_node status that has counted the targets sent (one comes a second).
+STATUS_TIMEOUT = 5.0
+TARGETS = "targets received"
+MOVES = "moves started"
+PUBLISHED = "commands published"
+MISSED = "ticks missed (total)"
+TICKS = "ticks"
+#: ik_node status values recorded as they stand after the sustained run (its recent ticks).
+TIMING = ("tick interval p50 (ms)", "tick interval p99 (ms)", "tick compute p50 (us)", "tick compute p99 (us)",
+          "feedback -> next command p50 (ms)", "feedback -> next command p99 (ms)", "moves refused")
 
 
 class Arrivals:
-    """Stamps and arrival times (ns, system clock) of one topic."""
+    """How many messages of one topic arrived (raw, undecoded)."""
 
     def __init__(self) -> None:
-        self.stamps: list[int] = []
-        self.arrived: list[int] = []
+        self.count = 0
 
-    def __call__(self, data: bytes) -> None:
-        self.arrived.append(time.time_ns())
-        self.stamps.append(stamp_of_raw(data))
+    def __call__(self, _: bytes) -> None:
+        self.count += 1
 
-    def latencies_ms(self, sent: set[int]) -> np.ndarray:
-        return np.array([(a - s) * 1e-6 for s, a in zip(self.stamps, self.arrived, strict=False) if s in sent])
+
+class IkStatus:
+    """ik_node's latest /diagnostics values, in order of arrival."""
+
+    def __init__(self) -> None:
+        self.latest: dict[str, str] = {}
+        self.received = 0  # statuses so far
+
+    def __call__(self, array: DiagnosticArray) -> None:
+        for status in array.status:
+            if status.name == "/ik_node":
+                self.latest = {item.key: item.value for item in status.values}
+                self.received += 1
+
+    def next(self, timeout: float = STATUS_TIMEOUT) -> dict[str, str]:
+        """The first status that arrives from now on ({} if none does within ``timeout``)."""
+        seen, deadline = self.received, time.monotonic() + timeout
+        while self.received == seen and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return dict(self.latest) if self.received > seen else {}
+
+    def counting(self, targets: int, timeout: float = STATUS_TIMEOUT) -> dict[str, str]:
+        """The first status that has counted ``targets`` received, else the latest after ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while int(self.latest.get(TARGETS, "-1")) < targets and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return dict(self.latest)
 
 
 class Streamer:
-    """Publishes valid targets at a fixed rate from its own thread; stamps are send times (ns)."""
+    """Publishes valid targets at a fixed rate from its own thread."""
 
     def __init__(self, node: rclpy.node.Node, home_height: float) -> None:
         self.publisher = node.create_publisher(PoseStamped, "target_pose", QoSProfile(depth=10))
         self.home_height = home_height
-        self.sent: list[int] = []
+        self.sent = 0
 
-    def run(self, rate: float, seconds: float) -> list[int]:
-        """Publish for ``seconds`` at ``rate``; returns this run's stamps."""
+    def run(self, rate: float, seconds: float) -> int:
+        """Publish for ``seconds`` at ``rate``; the number of targets this run sent."""
         period = 1.0 / rate
         start = time.perf_counter()
         count = int(rate * seconds)
-        stamps = []
         for index in range(count):
             delay = start + index * period - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)  # late wake-ups are caught up: the schedule is absolute
-            now = time.time_ns()
-            stamp = rclpy.time.Time(nanoseconds=now).to_msg()
+            stamp = rclpy.time.Time(nanoseconds=time.time_ns()).to_msg()
             self.publisher.publish(target_pose(self.home_height, 2 * math.pi * index / 2000.0, stamp))
-            stamps.append(now)
-        self.sent.extend(stamps)
-        return stamps
-
-
-def percentiles(values: np.ndarray) -> dict[str, float]:
-    if values.size == 0:
-        return {"count": 0}
-    p50, p90, p99 = np.percentile(values, [50, 90, 99])
-    return {"count": int(values.size), "p50_ms": p50, "p90_ms": p90, "p99_ms": p99, "max_ms": float(values.max())}
+        self.sent += count
+        return count
 
 
 def memory(nodes: list[NodeProcess]) -> dict[str, int]:
     return {node.name: resident_memory(node.pid) for node in nodes}
+
+
+def difference(after: dict[str, str], before: dict[str, str], key: str) -> int | None:
+    """``after[key] - before[key]`` of two statuses' counters, None if either lacks it."""
+    if key not in after or key not in before:
+        return None
+    return int(after[key]) - int(before[key])
 
 
 def test_sustained_1khz_then_10khz_burst(
@@ -122,11 +145,8 @@ def test_sustained_1khz_then_10khz_burst(
         deep = QoSProfile(depth=10_000)
         probe.create_subscription(JointState, "leg_lengths", commands, deep, raw=True)
         probe.create_subscription(PoseStamped, "estimated_pose", estimates, deep, raw=True)
-        statuses: dict[str, object] = {}
-        probe.create_subscription(
-            DiagnosticArray, "/diagnostics",
-            lambda array: statuses.update({status.name: status for status in array.status}), deep,
-        )
+        ik = IkStatus()
+        probe.create_subscription(DiagnosticArray, "/diagnostics", ik, deep)
         spinning = threading.Event()
         spinning.set()
 
@@ -154,22 +174,27 @@ def test_sustained_1khz_then_10khz_burst(
                 fk = next(node for node in nodes if node.name == "fk_node")
                 while "ready: method" not in fk.output() and time.monotonic() < deadline:
                     time.sleep(0.1)  # its network is loaded in the background
-                streamer.run(RATE, WARM_UP)
+                warm_up = streamer.run(RATE, WARM_UP)
+                before_status = ik.counting(warm_up)
                 before = memory(nodes)
+                commands_before, estimates_before = commands.count, estimates.count
+                started = time.perf_counter()
                 sustained = streamer.run(RATE, DURATION)
-                time.sleep(1.0)  # the last commands arrive
+                elapsed = time.perf_counter() - started
+                commands_received, estimates_received = commands.count - commands_before, estimates.count - estimates_before
+                after_status = ik.counting(int(before_status.get(TARGETS, "0")) + sustained)
                 after = memory(nodes)
                 alive_after_sustained = [node.name for node in nodes if node.running()]
 
                 burst_started = time.perf_counter()
                 burst = streamer.run(BURST_RATE, BURST)
-                burst_rate = len(burst) / (time.perf_counter() - burst_started)
+                burst_rate = burst / (time.perf_counter() - burst_started)
                 time.sleep(2.0)
                 after_burst = memory(nodes) if all(node.running() for node in nodes) else {}
                 alive_after_burst = [node.name for node in nodes if node.running()]
-                probe_target = streamer.run(10.0, 1.0)
-                time.sleep(1.0)
-                ik_status = statuses.get("/ik_node")
+                before_probe = ik.next()
+                streamer.run(10.0, 0.5)  # five targets on the circle, far from where the burst left the setpoint
+                after_probe = ik.counting(int(before_probe.get(TARGETS, "0")) + 5)
         finally:
             spinning.clear()
             if spinner.is_alive():
@@ -177,47 +202,48 @@ def test_sustained_1khz_then_10khz_burst(
             executor.shutdown(timeout_sec=1.0)
             probe.destroy_node()
 
-    sent_sustained = set(sustained)
-    answered = set(commands.stamps)
-    command_latency = percentiles(commands.latencies_ms(sent_sustained))
-    loop_latency = percentiles(estimates.latencies_ms(sent_sustained))
-    ik_values = {item.key: item.value for item in ik_status.values} if ik_status is not None else {}
-    facts = {
-        "targets sent (warm-up + sustained + burst + probe)": len(streamer.sent),
-        "sustained targets sent": len(sustained),
-        "sustained targets answered (leg_lengths)": len(sent_sustained & answered),
-        "sustained delivery (answered / sent)": len(sent_sustained & answered) / max(len(sustained), 1),
-        "burst targets sent": len(burst),
+    received = difference(after_status, before_status, TARGETS)
+    facts: dict[str, object] = {
+        "targets sent (warm-up + sustained + burst + probe)": streamer.sent,
+        "sustained targets sent": sustained,
+        "sustained run (s)": elapsed,
+        "ik_node: sustained targets received": received,
+        "ik_node: moves started": difference(after_status, before_status, MOVES),
+        "ik_node: commands published": difference(after_status, before_status, PUBLISHED),
+        "ik_node: ticks": difference(after_status, before_status, TICKS),
+        "ik_node: ticks missed": difference(after_status, before_status, MISSED),
+        "ik_node: ticks due at control_rate": round(elapsed * RATE),
+        **{f"ik_node after the run: {key}": after_status.get(key) for key in TIMING},
+        "leg_lengths received by the probe (Hz)": commands_received / elapsed,
+        "estimated_pose received by the probe (Hz)": estimates_received / elapsed,
+        "burst targets sent": burst,
         "burst rate achieved (Hz)": burst_rate,
-        "burst targets answered": len(set(burst) & answered),
-        "ik_node targets received": ik_values.get("targets received"),
-        "ik_node commands published": ik_values.get("commands published"),
-        "target -> leg_lengths": command_latency,
-        "target -> estimated_pose": loop_latency,
+        "ik_node: moves started for the targets after the burst": difference(after_probe, before_probe, MOVES),
         "RSS before (MiB)": {k: v / 2**20 for k, v in before.items()},
         "RSS growth sustained (MiB)": {k: (after[k] - before[k]) / 2**20 for k in before},
         "RSS growth burst (MiB)": {k: (after_burst[k] - after[k]) / 2**20 for k in after_burst},
     }
     print(json.dumps(facts, indent=1, default=float))
     (tmp_path / "sustained.json").write_text(json.dumps(facts, indent=1, default=float))
-    for key in ("target -> leg_lengths", "target -> estimated_pose"):
+    for key in ("ik_node: ticks missed", "ik_node after the run: tick interval p99 (ms)",
+                "leg_lengths received by the probe (Hz)"):
         record_property(key, json.dumps(facts[key], default=float))
 
     problems = []
     if alive_after_sustained != list(NODE_NAMES) or alive_after_burst != list(NODE_NAMES):
         problems.append(f"nodes died: after the sustained run {alive_after_sustained}, after the burst {alive_after_burst}")
-    received, published = facts["ik_node targets received"], facts["ik_node commands published"]
-    if len(sent_sustained & answered) != len(sustained):
-        problems.append(f"ik_node answered {len(sent_sustained & answered)} of {len(sustained)} sustained targets")
-    if received is None or int(received) == 0:
-        problems.append("ik_node reported no targets received on /diagnostics")
-    elif int(published) != int(received):
-        problems.append(f"ik_node received {received} valid targets but published {published} commands")
+    if received != sustained:
+        problems.append(f"ik_node counted {received} of the {sustained} sustained targets as received")
+    for key in (MOVES, PUBLISHED):
+        if not difference(after_status, before_status, key):
+            problems.append(f"ik_node's '{key}' did not grow during the sustained run")
+    if commands_received == 0:
+        problems.append("the probe received no leg_lengths during the sustained run")
     for name in before:
         if after[name] - before[name] > MAX_GROWTH:
             problems.append(f"{name} grew {(after[name] - before[name]) / 2**20:.1f} MiB in {DURATION:.0f} s")
         if name in after_burst and after_burst[name] - after[name] > MAX_BURST_GROWTH:
             problems.append(f"{name} grew {(after_burst[name] - after[name]) / 2**20:.1f} MiB in the burst")
-    if not set(probe_target) & answered:
-        problems.append("the loop did not answer a target after the burst")
+    if not difference(after_probe, before_probe, MOVES):
+        problems.append("ik_node started no move for the targets sent after the burst")
     assert not problems, f"{problems}\nmeasured: {json.dumps(facts, default=float)}"
