@@ -3,9 +3,9 @@
 ik_node is a fixed-rate controller: a target starts a move, each tick commands the setpoint, and
 the commands carry the tick's stamp. A 1 kHz target stream for 30 s (after a short warm-up), the
 nodes run as shipped: every target sent is counted as received by ik_node's own status, it starts
-moves and publishes commands throughout, and the resident memory of each node may grow by at most
-10 MB. How well ik_node keeps its control rate meanwhile (ticks missed, tick interval p50 / p99 from
-its status) and the rates of ``leg_lengths`` and ``estimated_pose`` the probe receives are recorded
+moves and publishes commands, and the resident memory of each node may grow by at most 10 MB.
+How well ik_node keeps its control rate meanwhile (ticks missed, tick interval p50 / p99 from its
+status) and the rates of ``leg_lengths`` and ``estimated_pose`` the probe receives are recorded
 (printed, and attached to the test report as properties), not asserted: the Python nodes and this
 probe share two cores. Then a 10 kHz burst for 3 s: every node stays up, memory stays bounded, and
 ik_node still starts a move for a target afterwards.
@@ -50,6 +50,7 @@ BURST = 3.0  # s
 MAX_GROWTH = 10 * 2**20  # bytes, sustained run
 MAX_BURST_GROWTH = 50 * 2**20  # bytes, burst
 STARTUP_TIMEOUT = 60.0
+TARGET_DEPTH = 1000  # ik_node's shipped target_depth
 #: Seconds to wait for an ik_node status that has counted the targets sent (one comes a second).
 STATUS_TIMEOUT = 5.0
 TARGETS = "targets received"
@@ -104,7 +105,8 @@ class Streamer:
     """Publishes valid targets at a fixed rate from its own thread."""
 
     def __init__(self, node: rclpy.node.Node, home_height: float) -> None:
-        self.publisher = node.create_publisher(PoseStamped, "target_pose", QoSProfile(depth=10))
+        # as deep as ik_node's target_depth: a reliable writer keeps what the reader has not acknowledged
+        self.publisher = node.create_publisher(PoseStamped, "target_pose", QoSProfile(depth=TARGET_DEPTH))
         self.home_height = home_height
         self.sent = 0
 
@@ -234,9 +236,10 @@ def test_sustained_1khz_then_10khz_burst(
         problems.append(f"nodes died: after the sustained run {alive_after_sustained}, after the burst {alive_after_burst}")
     if received != sustained:
         problems.append(f"ik_node counted {received} of the {sustained} sustained targets as received")
-    for key in (MOVES, PUBLISHED):
-        if not difference(after_status, before_status, key):
-            problems.append(f"ik_node's '{key}' did not grow during the sustained run")
+    if not difference(after_status, before_status, MOVES):
+        problems.append("ik_node started no move during the sustained run")
+    if not difference(after_status, before_status, PUBLISHED):
+        problems.append("ik_node published no command during the sustained run")
     if commands_received == 0:
         problems.append("the probe received no leg_lengths during the sustained run")
     for name in before:
