@@ -3,7 +3,8 @@
 ik_node is a fixed-rate controller: a target starts a move, each tick commands the setpoint, and
 the commands carry the tick's stamp. A 1 kHz target stream for 30 s (after a short warm-up), the
 nodes run as shipped: every target sent is counted as received by ik_node's own status, it starts
-moves and publishes commands, and the resident memory of each node may grow by at most 10 MB.
+moves and publishes commands (at least half of its hold_rate: a loop that runs at all publishes
+that), and the resident memory of each node may grow by at most 10 MB.
 How well ik_node keeps its control rate meanwhile (ticks missed, tick interval p50 / p99 from its
 status) and the rates of ``leg_lengths`` and ``estimated_pose`` the probe receives are recorded
 (printed, and attached to the test report as properties), not asserted: the Python nodes and this
@@ -36,11 +37,12 @@ from ros_helpers import (
     node_processes,
     resident_memory,
     ros_context,
+    shipped_parameters_file,
     target_pose,
 )
 from sensor_msgs.msg import JointState
 
-from fsp_ros.core.platform import Platform
+from fsp_ros.core.platform import Platform, load_parameters_file
 
 RATE = 1000.0  # Hz
 DURATION = 30.0  # s
@@ -238,8 +240,13 @@ def test_sustained_1khz_then_10khz_burst(
         problems.append(f"ik_node counted {received} of the {sustained} sustained targets as received")
     if not difference(after_status, before_status, MOVES):
         problems.append("ik_node started no move during the sustained run")
-    if not difference(after_status, before_status, PUBLISHED):
-        problems.append("ik_node published no command during the sustained run")
+    hold_rate = float(load_parameters_file(shipped_parameters_file(), "/**/ik_node")["hold_rate"])  # Hz
+    # a controller that runs publishes at least at hold_rate, moving or holding: far fewer means its loop
+    # hardly ran during the stream (a move that never starts publishes nothing)
+    published = difference(after_status, before_status, PUBLISHED)
+    if published is None or published < 0.5 * hold_rate * DURATION:
+        problems.append(f"ik_node published {published} commands in {DURATION:.0f} s of targets "
+                        f"(fewer than half of hold_rate {hold_rate:g} Hz)")
     if commands_received == 0:
         problems.append("the probe received no leg_lengths during the sustained run")
     for name in before:
