@@ -16,7 +16,8 @@ with what was in force then. For measured lengths ``ℓ_m`` at ``t_f``:
   beyond ``g Δt = 1`` and diverges beyond 2: the step is tied to the interval it really sees).
   Starting from the correction in force at ``t_f`` (not the latest) keeps the feedback's latency
   out of the loop, and starting from the correction a clamped command really applied keeps it from
-  winding up. ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
+  winding up; while the setpoint moves ``c`` is held (the error then is mostly the legs' lag).
+  ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
   there: the correction is held), and without feedback for ``feedback_timeout`` it is frozen;
 - load estimate: ``f̂ = k (L(t_f) - ℓ_m)``, external wrench ``ŵ = -Jᵀ f̂`` (gravity included,
   fsp_base axes, about the platform origin), low-passed with ``estimate_time_constant``; its mass
@@ -277,12 +278,13 @@ class Controller:
 
         The whole path is checked first (under the load and correction in use); a refused path
         changes nothing: the current move, if any, goes on. An accepted move replaces one that was
-        accepted but has not started.
+        accepted but has not started, and keeps its start (never earlier than ``now``): a stream of
+        targets faster than the lead would otherwise put the start off for ever.
         """
         end = self._judge_end(np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64), now)
         if end is not None:
             return self._refuse(end)
-        start = now + lead
+        start = now + lead if self.pending is None else max(now, min(now + lead, self.pending[2]))
         switch = None if self.trajectory is None else min(self._clock_at(start), self.trajectory.duration)
         p, r, v, w = self._state(0.0 if switch is None else switch)
         trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
@@ -354,7 +356,10 @@ class Controller:
         history = self.history
         error = history.geometric[slot] - lengths
         self.last_error = error
-        if settings.correction == "integral":
+        # While the setpoint moves, the error is mostly the legs' lag behind it, which the next
+        # samples take back: integrating it winds the correction up (to the voltage limit with a
+        # realistic lag), so the correction in force is held until the move ends.
+        if settings.correction == "integral" and self.state is not MotionState.MOVING:
             # what the model explains of the error, the load that changed since that command, the
             # next command adds anyway: the integrator gets only what the model cannot explain
             jacobian = history.jacobians[slot]

@@ -161,3 +161,36 @@ def test_late_ticks_slow_the_move_and_a_new_target_mid_move_needs_no_jump(platfo
     assert np.max(steps) <= platform.max_leg_velocity * 1e-3 * 1.01
     np.testing.assert_allclose(commands[-1], solve_inverse(platform, platform.home_position + [0.0, 0.006, 0.003],
                                                            TARGET_ROTATION).commanded_lengths, atol=1e-15)
+
+
+def test_a_stream_of_targets_faster_than_the_lead_still_moves(platform) -> None:
+    controller = Controller(platform, _settings(correction="off"))
+    lead, started = 0.005, None
+    for k in range(200):  # a new target every 1 ms tick, each 10 nm further along x
+        now = k * 1e-3
+        target = TARGET + np.array([1e-8 * k, 0.0, 0.0])
+        assert controller.request(target, TARGET_ROTATION, now, lead) is None
+        controller.tick(now + 5e-4)
+        if started is None and controller.state is MotionState.MOVING:
+            started = now
+    assert started is not None and started <= lead + 1e-3, f"the first move started at {started}"
+    position, _, _, _ = controller.setpoint(0.2)
+    assert np.linalg.norm(position - TARGET) > 1e-7  # the setpoint went towards the stream's targets
+
+
+def test_the_correction_is_held_while_the_setpoint_moves(platform) -> None:
+    controller = Controller(platform, _settings())
+    assert controller.request(TARGET + np.array([0.002, 0.0, 0.0]), TARGET_ROTATION, 0.0) is None
+    now, lagging = 0.0, None
+    for k in range(50):  # 50 ms into a 2 mm move: the legs lag 1 µm behind the setpoint
+        now = k * 1e-3
+        result = controller.tick(now)
+        assert result is not None and controller.state is MotionState.MOVING
+        lagging = result.verdict.geometric_lengths - 1e-6
+        controller.on_feedback(lagging, now, now)
+    assert np.all(controller.correction == 0.0)
+    while controller.state is MotionState.MOVING:
+        now += 1e-3
+        result = controller.tick(now)
+    controller.on_feedback(result.verdict.geometric_lengths - 1e-9, now, now)  # holding: 1 nm short
+    assert np.all(controller.correction > 0.0) and np.all(controller.correction <= 1.001e-9)
