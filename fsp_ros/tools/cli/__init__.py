@@ -29,7 +29,7 @@ COMMANDS: dict[str, str] = {
     "train": "train the forward-kinematics network (LM or BP) and save it as .npz",
     "bench": "benchmarks, each against a peer in the same run; prints tables, writes JSON",
     "report": "regenerate the paper's tables and figures (PNGs) with a report.md comparing numbers",
-    "demo": "closed-loop demo: the nodes as processes, nominal then step load, live table and plot",
+    "demo": "closed-loop demo: the nodes as processes against three plants, moves and a load step, table and figure",
     "markers": "draw the platform markers of a recorded run (MCAP bag) as a PNG",
 }
 
