@@ -133,7 +133,7 @@ def judge_segment(recording: Recording, segment: Segment, window: float) -> dict
 def _settling_time(estimates: list[tuple[float, FloatArray, FloatArray]], target: FloatArray,
                    reference: float) -> float | None:
     """Seconds from ``reference`` to the first estimate after which the smoothed estimate stays within
-    the tolerances to the end of the segment; None if the last one is outside."""
+    the tolerances to the end of the segment: 0 if it never left them, None if the last one is outside."""
     after = [entry for entry in estimates if entry[0] >= reference]
     if not after:
         return None
@@ -151,8 +151,9 @@ def _settling_time(estimates: list[tuple[float, FloatArray, FloatArray]], target
     if not inside[-1]:
         return None
     outside = np.flatnonzero(~inside)
-    first = 0 if outside.size == 0 else int(outside[-1]) + 1
-    return float(stamps[first] - reference)
+    if outside.size == 0:  # never left the tolerance
+        return 0.0
+    return float(stamps[int(outside[-1]) + 1] - reference)
 
 
 def summarise(recording: Recording, window: float) -> dict[str, object]:
