@@ -41,6 +41,7 @@ from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
+    Pose,
     Rejected,
     joint_state_message,
     leg_array_message,
@@ -173,6 +174,8 @@ class IkNode(FspNode[IkConfig]):
         self.last_publish_time = -math.inf
         self.held_refusal = ""  # why the last tick held the previous command
         self.planning_time = 0.02  # s, how long the last target took to plan and check
+        self.planned_at = -math.inf  # time.monotonic() when the last planning ended
+        self.waiting_target: Pose | None = None  # the newest valid target not planned yet
         self.last_tick_time: float | None = None  # node clock, s
         self.tick_intervals: deque[float] = deque(maxlen=TIMING_WINDOW)  # s between ticks
         self.tick_computes: deque[float] = deque(maxlen=TIMING_WINDOW)  # s of work per tick
@@ -265,19 +268,27 @@ class IkNode(FspNode[IkConfig]):
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
         config = self.config
-        newest = None
         for item in batch:
             pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
             else:
-                newest = pose
-        if newest is None:
+                self.waiting_target = pose  # a newer target supersedes one not yet planned
+        self.plan_waiting()
+
+    def plan_waiting(self) -> None:
+        """Plan and check the move to the newest target not yet planned, unless the last planning
+        ended less than its own duration ago: planning then takes at most half the node's time and
+        the ticks go on under a target stream faster than planning (the tick plans it later)."""
+        newest = self.waiting_target
+        if newest is None or time.monotonic() - self.planned_at < self.planning_time:
             return
+        self.waiting_target = None
         began = time.monotonic()
         lead = min(max(PLANNING_LEAD_FACTOR * self.planning_time, MIN_PLANNING_LEAD), MAX_PLANNING_LEAD)
         refusal = self.controller.request(newest.position, newest.rotation, self.seconds_now(), lead)
-        self.planning_time = time.monotonic() - began
+        self.planned_at = time.monotonic()
+        self.planning_time = self.planned_at - began
         if refusal is not None:
             self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
 
@@ -306,6 +317,7 @@ class IkNode(FspNode[IkConfig]):
             self.ticks_missed += max(0, round(interval * self.config.controller.control_rate) - 1)
         self.last_tick_time = now
         self.follow_clock()
+        self.plan_waiting()
         try:
             self.tick(now, stamp)
         finally:
