@@ -1,0 +1,377 @@
+"""The leg-length controller: setpoint along a checked trajectory, model compensation, feedback
+correction and load estimation, one tick at a time (ROS-free; ik_node runs it on a timer).
+
+Per tick at time ``t`` (s, the node clock) for the setpoint ``(p_s, R_s)`` of the pivot frame:
+
+- geometric lengths ``ℓ_s`` and forces ``f`` under the load in use (``load_source``: the
+  ``load_wrench`` topic, the estimate below, or nominal gravity), model compression ``δ_m = f / k``;
+- the command ``L = ℓ_s + δ_m + c`` and voltage ``V = (δ_m + c) / (n d33)``, judged by
+  :func:`~fsp_ros.core.command.judge` with the per-leg correction ``c``.
+
+Each command is kept in a :class:`CommandHistory`, so that feedback stamped ``t_f`` is compared
+with what was in force then. For measured lengths ``ℓ_m`` at ``t_f``:
+
+- correction (``integral``): ``c ← c(t_f) + α (ℓ_s(t_f) - ℓ_m)`` with ``α = min(gain · Δt_f, 1)``,
+  ``Δt_f`` the interval between feedback samples (the discrete integrator ``c += g Δt e`` rings
+  beyond ``g Δt = 1`` and diverges beyond 2: the step is tied to the interval it really sees).
+  Starting from the correction in force at ``t_f`` (not the latest) keeps the feedback's latency
+  out of the loop, and starting from the correction a clamped command really applied keeps it from
+  winding up. ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
+  there: the correction is held), and without feedback for ``feedback_timeout`` it is frozen;
+- load estimate: ``f̂ = k (L(t_f) - ℓ_m)``, external wrench ``ŵ = -Jᵀ f̂`` (gravity included,
+  fsp_base axes, about the platform origin), low-passed with ``estimate_time_constant``; its mass
+  ``-ŵ_z / g`` and the horizontal centre-of-mass offset from the moments.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
+from fsp_ros.core.motion import MotionLimits, PathRefusal, Trajectory, check_path, origin_poses, plan
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import FloatArray
+
+#: Choices of ``feedback_correction``.
+CORRECTIONS = ("integral", "off")
+#: Choices of ``load_source``.
+LOAD_SOURCES = ("topic", "estimated", "nominal")
+#: load_wrench samples kept to look up the load at a feedback stamp.
+DISTURBANCE_LOG_LENGTH = 64
+#: Commands the history keeps (at 1 kHz: 4 s of a move, far longer than any feedback latency).
+HISTORY_LENGTH = 4096
+
+
+class MotionState(enum.Enum):
+    """What the setpoint does."""
+
+    IDLE = "idle"  # no target yet: nothing commanded
+    MOVING = "moving"
+    HOLDING = "holding"
+    REFUSED = "refused"  # holding (or still moving) after the last target was refused
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Validated settings of the controller (SI units)."""
+
+    policy: CommandPolicy
+    limits: MotionLimits
+    pivot: FloatArray  # (3,) m, in fsp_platform
+    control_rate: float  # Hz
+    correction: str  # one of CORRECTIONS
+    gain: float  # 1/s
+    correction_limit: float  # m
+    feedback_timeout: float  # s
+    load_source: str  # one of LOAD_SOURCES
+    wrench_timeout: float  # s
+    estimate_time_constant: float  # s
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "pivot", np.asarray(self.pivot, dtype=np.float64).reshape(3))
+        if self.correction not in CORRECTIONS:
+            raise ConfigError(f"feedback_correction must be one of {CORRECTIONS}, got {self.correction!r}")
+        if self.load_source not in LOAD_SOURCES:
+            raise ConfigError(f"load_source must be one of {LOAD_SOURCES}, got {self.load_source!r}")
+        if not np.all(np.isfinite(self.pivot)):
+            raise ConfigError(f"motion.pivot must be finite, got {self.pivot.tolist()}")
+        for name in ("control_rate", "gain", "correction_limit", "feedback_timeout", "wrench_timeout"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+        if not (math.isfinite(self.estimate_time_constant) and self.estimate_time_constant >= 0.0):
+            raise ConfigError(f"estimate_time_constant must be >= 0 s, got {self.estimate_time_constant!r}")
+
+
+@dataclass
+class CommandHistory:
+    """The commands of the last ticks, to look up the one in force at a feedback stamp."""
+
+    capacity: int = HISTORY_LENGTH
+    times: FloatArray = field(init=False)
+    geometric: FloatArray = field(init=False)
+    commanded: FloatArray = field(init=False)
+    corrections: FloatArray = field(init=False)
+    jacobians: FloatArray = field(init=False)
+    disturbances: FloatArray = field(init=False)
+    count: int = 0
+
+    def __post_init__(self) -> None:
+        self.times = np.full(self.capacity, -np.inf)
+        self.geometric = np.zeros((self.capacity, 6))
+        self.commanded = np.zeros((self.capacity, 6))
+        self.corrections = np.zeros((self.capacity, 6))
+        self.jacobians = np.zeros((self.capacity, 6, 6))
+        self.disturbances = np.zeros((self.capacity, 6))
+
+    def append(self, time: float, geometric: FloatArray, commanded: FloatArray, correction: FloatArray,
+               jacobian: FloatArray, disturbance: FloatArray) -> None:
+        """Record the command sent at ``time`` (s; not earlier than the last one) with the correction it
+        applied, the statics Jacobian and the disturbance its model compression was computed for."""
+        index = self.count % self.capacity
+        self.times[index] = time
+        self.geometric[index] = geometric
+        self.commanded[index] = commanded
+        self.corrections[index] = correction
+        self.jacobians[index] = jacobian
+        self.disturbances[index] = disturbance
+        self.count += 1
+
+    def in_force(self, time: float) -> int | None:
+        """Slot of the newest command sent at or before ``time``; None if older than the history."""
+        if self.count == 0:
+            return None
+        newest = (self.count - 1) % self.capacity
+        if time >= self.times[newest]:
+            return newest
+        kept = min(self.count, self.capacity)
+        order = (np.arange(self.count - kept, self.count)) % self.capacity
+        position = int(np.searchsorted(self.times[order], time, side="right")) - 1
+        return None if position < 0 else int(order[position])
+
+
+@dataclass(frozen=True)
+class LoadEstimate:
+    """The external wrench the measured compression implies, and the payload it means."""
+
+    wrench: FloatArray  # (6,) gravity included, fsp_base axes, about the platform origin, N / N·m
+    mass: float  # kg, -ŵ_z / g
+    com_offset: FloatArray  # (2,) horizontal CoM offset from the platform origin, fsp_base x, y, m
+
+
+def estimate_load(platform: Platform, jacobian: FloatArray, commanded: FloatArray, measured: FloatArray) -> LoadEstimate:
+    """Load from the measured compression ``f̂ = k (L - ℓ_m)``: ``ŵ = -Jᵀ f̂``, mass and CoM offset."""
+    forces = platform.stiffness * (np.asarray(commanded, dtype=np.float64) - np.asarray(measured, dtype=np.float64))
+    wrench = np.asarray(-(jacobian.T @ forces), dtype=np.float64)
+    return load_of_wrench(platform, wrench)
+
+
+def load_of_wrench(platform: Platform, wrench: FloatArray) -> LoadEstimate:
+    """Mass and horizontal CoM offset of a wrench taken as weight: ``M = (R c) × (0, 0, -m g)``."""
+    weight = -float(wrench[2])
+    mass = weight / platform.gravity
+    if weight == 0.0:
+        return LoadEstimate(wrench, mass, np.full(2, np.nan))
+    return LoadEstimate(wrench, mass, np.array([wrench[4] / weight, -wrench[3] / weight]))
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """What one tick gives: the setpoint, and the command or why the last one is held."""
+
+    position: FloatArray  # (3,) setpoint of the pivot point, m
+    rotation: FloatArray  # (3, 3)
+    verdict: Command | Refusal
+
+
+class Controller:
+    """Setpoint, correction and load estimate of the platform; the command of each tick."""
+
+    def __init__(self, platform: Platform, settings: ControllerSettings) -> None:
+        self.platform = platform
+        self.settings = settings
+        self.state = MotionState.IDLE
+        self.trajectory: Trajectory | None = None
+        self.pending: tuple[Trajectory, float] | None = None  # an accepted move and its start time (s)
+        self.move_start = 0.0  # s
+        self.hold_position = platform.home_position + settings.pivot  # the pivot at home
+        self.hold_rotation = np.eye(3)
+        self.correction = np.zeros(6)
+        self.history = CommandHistory()
+        self.command: Command | None = None  # the command in force
+        self.disturbance = np.zeros(6)  # latest load_wrench (topic), N / N·m
+        self.disturbance_log: list[tuple[float, FloatArray]] = []  # (valid from, wrench), oldest first
+        self.disturbance_time: float | None = None
+        self.estimate: LoadEstimate | None = None
+        self.feedback_time: float | None = None  # node clock of the latest feedback, s
+        self.feedback_stamp: float | None = None  # its stamp, s
+        self.last_error = np.full(6, np.nan)  # ℓ_s(t_f) - ℓ_m of the latest feedback, m
+        self.moves = 0
+        self.refused = 0
+        self.last_refusal = ""
+        self.tick_refusals = 0
+        self.feedback_unmatched = 0
+
+    # -- inputs -----------------------------------------------------------------------------------
+    def configure(self, platform: Platform, settings: ControllerSettings) -> None:
+        """New parameters: they apply from the next tick (the move in progress goes on)."""
+        self.platform, self.settings = platform, settings
+
+    def set_disturbance(self, wrench: ArrayLike, now: float, stamp: float | None = None) -> None:
+        """The latest ``load_wrench`` (the disturbance on top of gravity), received at ``now`` and
+        valid from ``stamp`` (s, its header; default ``now``)."""
+        self.disturbance = np.asarray(wrench, dtype=np.float64)
+        self.disturbance_time = now
+        self.disturbance_log.append((now if stamp is None else stamp, self.disturbance))
+        del self.disturbance_log[:-DISTURBANCE_LOG_LENGTH]
+
+    def disturbance_at(self, stamp: float) -> FloatArray:
+        """The load_wrench valid at ``stamp`` (the newest stamped at or before it; else the oldest kept)."""
+        for valid_from, wrench in reversed(self.disturbance_log):
+            if valid_from <= stamp:
+                return wrench
+        return self.disturbance_log[0][1] if self.disturbance_log else np.zeros(6)
+
+    def wrench_age(self, now: float) -> float | None:
+        """Seconds since the last load_wrench, None if none arrived."""
+        return None if self.disturbance_time is None else now - self.disturbance_time
+
+    def load_in_use(self, rotation: FloatArray, now: float) -> FloatArray:
+        """The disturbance (on top of the model's gravity) the statics use now."""
+        source = self.settings.load_source
+        if source == "topic":
+            age = self.wrench_age(now)
+            return self.disturbance if age is not None and age <= self.settings.wrench_timeout else np.zeros(6)
+        if source == "estimated" and self.estimate is not None:
+            return np.asarray(self.estimate.wrench - gravity_wrench(self.platform, rotation), dtype=np.float64)
+        return np.zeros(6)
+
+    def load_at(self, stamp: float, now: float) -> FloatArray:
+        """The disturbance the plant was under at ``stamp`` as far as the load source tells."""
+        if self.settings.load_source != "topic":
+            return self.load_in_use(self.setpoint(stamp)[1], now)
+        age = self.wrench_age(now)
+        return self.disturbance_at(stamp) if age is not None and age <= self.settings.wrench_timeout else np.zeros(6)
+
+    def setpoint(self, now: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Pivot position, rotation, linear and angular velocity of the setpoint at ``now``."""
+        if self.trajectory is None:
+            return self.hold_position, self.hold_rotation, np.zeros(3), np.zeros(3)
+        if now - self.move_start >= self.trajectory.duration:
+            end = self.trajectory
+            return end.target_position, end.target_rotation, np.zeros(3), np.zeros(3)
+        samples = self.trajectory.sample(now - self.move_start)
+        return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
+
+    def request(self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0) -> PathRefusal | None:
+        """Start a move of the pivot frame to a target at ``now + lead`` (s), from the setpoint and its
+        velocity then (``lead``: longer than planning and checking take, so the switch is seamless).
+
+        The whole path is checked first (under the load and correction in use); a refused path
+        changes nothing: the current move, if any, goes on.
+        """
+        start = now + lead
+        self._activate(start)
+        end = self._judge_end(np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64), now)
+        if end is not None:
+            return self._refuse(end)
+        p, r, v, w = self.setpoint(start)
+        trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
+        refusal = check_path(
+            self.platform, trajectory, self.settings.pivot, self.settings.policy, self.load_in_use(r, now),
+            self.correction if self.settings.correction == "integral" else None, 1.0 / self.settings.control_rate,
+        )
+        if refusal is not None:
+            return self._refuse(refusal)
+        self.pending = (trajectory, start)
+        self.moves += 1
+        return None
+
+    def _judge_end(self, position: FloatArray, rotation: FloatArray, now: float) -> PathRefusal | None:
+        """The target itself judged first: an end point that fails refuses the move without planning it."""
+        settings = self.settings
+        origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
+        solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
+                                 compensate=settings.policy.compensate)
+        verdict = judge(self.platform, solution, settings.policy,
+                        self.correction if settings.correction == "integral" else None)[0]
+        if isinstance(verdict, Refusal):
+            return PathRefusal(math.inf, verdict.category, verdict.leg, f"at the end of the move: {verdict.reason}")
+        return None
+
+    def _refuse(self, refusal: PathRefusal) -> PathRefusal:
+        self.refused += 1
+        self.last_refusal = refusal.reason
+        if self.state is not MotionState.MOVING:
+            self.state = MotionState.REFUSED
+        return refusal
+
+    def _activate(self, now: float) -> None:
+        """Switch to the accepted move once its start time has come."""
+        if self.pending is None or now < self.pending[1]:
+            return
+        (self.trajectory, self.move_start), self.pending = self.pending, None
+        # the setpoint before the switch stays on the old move; after it, the new one's end is held
+        self.state = MotionState.MOVING
+
+    def on_feedback(self, measured: ArrayLike, stamp: float, now: float) -> bool:
+        """Measured geometric lengths (m) sampled at ``stamp`` (s); False if no command matches it."""
+        slot = self.history.in_force(stamp)
+        if slot is None:
+            self.feedback_unmatched += 1
+            return False
+        lengths = np.asarray(measured, dtype=np.float64)
+        settings = self.settings
+        interval = settings.feedback_timeout if self.feedback_stamp is None else stamp - self.feedback_stamp
+        if interval <= 0.0 and self.feedback_stamp is not None:
+            self.feedback_unmatched += 1  # out of order or repeated
+            return False
+        self.feedback_stamp, self.feedback_time = stamp, now
+        history = self.history
+        error = history.geometric[slot] - lengths
+        self.last_error = error
+        if settings.correction == "integral":
+            # what the model explains of the error, the load that changed since that command, the
+            # next command adds anyway: the integrator gets only what the model cannot explain
+            jacobian = history.jacobians[slot]
+            change = self.load_at(stamp, now) - history.disturbances[slot]
+            explained = np.linalg.solve(jacobian.T, -change) / self.platform.stiffness if np.any(change) else 0.0
+            step = min(settings.gain * min(interval, settings.feedback_timeout), 1.0)
+            # from the correction really applied then (a clamped command applied less): no windup
+            updated = history.corrections[slot] + step * (error - explained)
+            self.correction = np.clip(updated, -settings.correction_limit, settings.correction_limit)
+        raw = estimate_load(self.platform, history.jacobians[slot], history.commanded[slot], lengths)
+        if self.estimate is None or settings.estimate_time_constant == 0.0:
+            wrench = raw.wrench
+        else:
+            weight = 1.0 - math.exp(-interval / settings.estimate_time_constant)
+            wrench = self.estimate.wrench + weight * (raw.wrench - self.estimate.wrench)
+        self.estimate = load_of_wrench(self.platform, np.asarray(wrench, dtype=np.float64))
+        return True
+
+    def feedback_age(self, now: float) -> float | None:
+        """Seconds since the latest feedback arrived (node clock), None if none did."""
+        return None if self.feedback_time is None else now - self.feedback_time
+
+    def correction_frozen(self, now: float) -> bool:
+        """True while the correction is on but feedback is missing or older than the timeout."""
+        age = self.feedback_age(now)
+        return self.settings.correction == "integral" and (age is None or age > self.settings.feedback_timeout)
+
+    def at_limit(self) -> FloatArray:
+        """Per leg: the correction sits at ``correction_limit`` (held there)."""
+        return np.asarray(np.abs(self.correction) >= self.settings.correction_limit, dtype=np.bool_)
+
+    # -- the tick ---------------------------------------------------------------------------------
+    def tick(self, now: float) -> TickResult | None:
+        """The command at ``now``; None while idle (no target yet)."""
+        self._activate(now)
+        if self.state is MotionState.IDLE:
+            return None
+        if self.trajectory is not None and now - self.move_start >= self.trajectory.duration:
+            self.hold_position, self.hold_rotation = self.trajectory.target_position, self.trajectory.target_rotation
+            self.trajectory = None
+            if self.state is MotionState.MOVING:
+                self.state = MotionState.HOLDING
+        position, rotation, _, _ = self.setpoint(now)
+        settings = self.settings
+        origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
+        disturbance = self.load_in_use(rotation, now)
+        solution = solve_inverse(self.platform, origin, rotation, disturbance, compensate=settings.policy.compensate)
+        correction = self.correction if settings.correction == "integral" else None
+        verdict = judge(self.platform, solution, settings.policy, correction)[0]
+        if isinstance(verdict, Refusal):
+            self.tick_refusals += 1
+            return TickResult(position, rotation, verdict)
+        self.command = verdict
+        applied = verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate else np.zeros(6)
+        self.history.append(now, verdict.geometric_lengths, verdict.lengths, applied,
+                            solution.jacobian.reshape(-1, 6, 6)[0], disturbance)
+        return TickResult(position, rotation, verdict)
