@@ -15,7 +15,7 @@ from pathlib import Path
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.core.errors import ConfigError, FspError
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
-from fsp_ros.tools.report import figures_fk, figures_ik
+from fsp_ros.tools.report import figures_fk, figures_ik, figures_plant
 from fsp_ros.tools.report.content import Section
 from fsp_ros.tools.report.context import FULL, QUICK, ReportContext
 from fsp_ros.tools.report.document import NUMBERS_NAME, REPORT_NAME, render_report, write_numbers
@@ -46,6 +46,7 @@ STEPS: tuple[Step, ...] = (
     Step("Figs 21-23 (LM network)", figures_fk.figures_lm),
     Step("Hybrid solver (beyond the paper)", figures_fk.figures_hybrid),
     Step("Table 6 (FK computation time)", figures_fk.table_timing),
+    Step("Plant mismatch (beyond the paper)", figures_plant.figure_plant_mismatch),
 )
 
 
