@@ -25,8 +25,11 @@ of the nodes. The run starts with the target requested at ``t = 0`` from home, s
 The reached-pose error of each sample is the true reached pose (the plant's equilibrium, not the
 sensor's reading) against the target pose of the platform origin: position ``‖Δp‖`` (m) and the
 angle of ``R_targetᵀ R_reached`` (rad). :func:`compare_corrections` runs one scenario with the
-correction ``off`` (compensation from the model alone) and ``integral``, the comparison of the
-README's demo table and the report's plant figure.
+correction ``off`` (compensation from the model alone) and ``integral`` (the report's plant figure);
+:func:`plant_comparison` gives the README demo table's three runs (exact plant; a mismatched plant
+from load_simulator's parameters, model only and corrected) with ik_node's parameters, each
+:class:`HoldResult` carrying the table's columns: steady-state RMS and max (m, rad), settling time
+(s) and peak voltage (V).
 """
 
 from __future__ import annotations
@@ -294,4 +297,37 @@ def compare_corrections(
     return {
         mode: simulate_hold(platform, mismatch, dataclasses.replace(settings, correction=mode), scenario)
         for mode in corrections
+    }
+
+
+def plant_comparison(
+    platform: Platform,
+    controller_parameters: Mapping[str, Any],
+    plant_parameters: Mapping[str, Any],
+    scenario: HoldScenario | None = None,
+    limits: MotionLimits | None = None,
+) -> dict[str, HoldResult]:
+    """The README demo's three runs of one held target: ``exact`` (the plant of the paper, correction
+    off), ``model_only`` and ``corrected`` (the plant of ``plant_parameters``, correction off and integral).
+
+    ``controller_parameters`` are ik_node's flat parameters (:func:`controller_settings`, with
+    ``limits`` if given); ``plant_parameters`` load_simulator's (``plant.*``, ``noise_std``, and
+    ``feedback_rate`` as the sensor rate when it streams), e.g. the ``/**/load_simulator`` section of
+    ``config/realistic_plant.yaml``. The scenario's command deadband and hold rate are ik_node's.
+    """
+    base = HoldScenario() if scenario is None else scenario
+    changes: dict[str, Any] = {}
+    for name in ("command_deadband", "hold_rate"):
+        if name in controller_parameters:
+            changes[name] = float(controller_parameters[name])
+    if plant_parameters.get("feedback_stream", False) and "feedback_rate" in plant_parameters:
+        changes["sensor_rate"] = float(plant_parameters["feedback_rate"])
+    run = dataclasses.replace(base, **changes)
+    settings = controller_settings(controller_parameters, limits=limits)
+    mismatch = PlantMismatch.from_parameters(plant_parameters)
+    compared = compare_corrections(platform, mismatch, settings, run)
+    return {
+        "exact": simulate_hold(platform, PlantMismatch(), dataclasses.replace(settings, correction="off"), run),
+        "model_only": compared["off"],
+        "corrected": compared["integral"],
     }

@@ -42,6 +42,7 @@ class MismatchKind:
     key: str  # numbers.json name
     title: str
     axis: str  # x-axis label, with the unit shown
+    unit: str  # the unit shown, after a size in the text
     shown: float  # factor from the SI size to the unit shown
     realistic: float  # the config/realistic_plant.yaml value (SI)
     full: tuple[float, ...]  # SI sizes of the full report
@@ -54,16 +55,17 @@ class MismatchKind:
 
 
 KINDS = (
-    MismatchKind("stiffness", "stack stiffness error", "largest stiffness error of a leg (%)", 100.0, 0.08,
+    MismatchKind("stiffness", "stack stiffness error", "largest stiffness error of a leg (%)", "%", 100.0, 0.08,
                  (0.02, 0.04, 0.08, 0.12, 0.16, 0.2), (0.08, 0.2),
                  lambda size: PlantMismatch(stiffness_scale=tuple(1.0 + size * np.asarray(STIFFNESS_PATTERN)))),
-    MismatchKind("payload", "payload error", "payload mass the model does not know (kg)", 1.0, 10.0,
+    MismatchKind("payload", "payload error", "payload mass the model does not know (kg)", "kg", 1.0, 10.0,
                  (1.0, 2.5, 5.0, 10.0, 15.0, 20.0), (10.0, 20.0),
                  lambda size: PlantMismatch(mass_offset=size)),
-    MismatchKind("hysteresis", "PZT hysteresis", "hysteresis loop width (fraction of the free stroke)", 1.0, 0.12,
+    MismatchKind("hysteresis", "PZT hysteresis", "hysteresis loop width (fraction of the free stroke)",
+                 "of the free stroke", 1.0, 0.12,
                  (0.02, 0.05, 0.08, 0.12, 0.16, 0.2), (0.12, 0.2),
                  lambda size: PlantMismatch(hysteresis=HysteresisShape(fraction=size))),
-    MismatchKind("noise", "sensor noise", "leg-length sensor noise σ (nm)", 1e9, 0.5e-9,
+    MismatchKind("noise", "sensor noise", "leg-length sensor noise σ (nm)", "nm", 1e9, 0.5e-9,
                  (0.1e-9, 0.2e-9, 0.5e-9, 1e-9, 2e-9, 5e-9), (0.5e-9, 5e-9),
                  lambda size: PlantMismatch(noise_std=size)),
 )
@@ -150,7 +152,7 @@ def figure_plant_mismatch(context: ReportContext) -> Section:
                          f"{integral.orientation_rms * 1e9:.3g}"))
         off, integral = (dict(sweeps[kind.key])[kind.realistic][mode] for mode in ("off", "integral"))
         section.paragraphs.append(
-            f"- {kind.title} {kind.realistic * kind.shown:g} ({kind.axis.split('(')[-1].rstrip(')')}): "
+            f"- {kind.title} {kind.realistic * kind.shown:g} {kind.unit}: "
             f"{_nm(off.position_rms)} nm / {off.orientation_rms * 1e9:.3g} nrad model only, "
             f"{_nm(integral.position_rms)} nm / {integral.orientation_rms * 1e9:.3g} nrad with the correction."
         )

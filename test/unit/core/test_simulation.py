@@ -20,6 +20,7 @@ from fsp_ros.core.simulation import (
     HoldScenario,
     compare_corrections,
     controller_settings,
+    plant_comparison,
     settling_time,
     simulate_hold,
 )
@@ -171,3 +172,16 @@ def test_controller_settings_name_a_missing_parameter() -> None:
 def test_a_refused_target_is_an_error(platform, settings) -> None:
     with pytest.raises(ValueError, match="refused"):
         simulate_hold(platform, PlantMismatch(), settings, HoldScenario(target_offset=(0.0, 0.0, 0.2, 0.0, 0.0, 0.0)))
+
+
+def test_the_demo_comparison_runs_the_shipped_realistic_plant(platform) -> None:
+    config = default_config_path()
+    plant = load_parameters_file(config, "/**/load_simulator")
+    plant.update(load_parameters_file(config.parent / "realistic_plant.yaml", "/**/load_simulator"))
+    runs = plant_comparison(platform, load_parameters_file(config, "/**/ik_node"), plant,
+                            HoldScenario(duration=0.3, window=0.05), limits=FAST)
+    assert set(runs) == {"exact", "model_only", "corrected"}
+    np.testing.assert_allclose(np.diff(runs["corrected"].times), 1.0 / plant["feedback_rate"], rtol=1e-9)
+    assert runs["exact"].position_max < 1e-14
+    assert runs["model_only"].position_rms > 1e-9
+    assert runs["corrected"].position_rms < runs["model_only"].position_rms / 10.0
