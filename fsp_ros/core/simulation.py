@@ -15,8 +15,8 @@ anything changed), each sample stamped with its instant and delivered ``feedback
    hold rate);
 4. the sensor's sample of that instant, if any: :meth:`Plant.advance`, :meth:`Plant.settle` under the
    true payload plus the disturbance, :meth:`Plant.measure`. While the legs' free lengths and the
-   disturbance are those of the last equilibrium (and the legs do not lag), that equilibrium is the
-   answer again and is not solved anew; the sensor still reads it afresh.
+   disturbance are exactly those of the last equilibrium, that equilibrium is the answer again and is
+   not solved anew; the sensor still reads it afresh.
 
 A sample taken at a tick's instant is therefore seen by the next tick: the one-tick transport delay
 of the nodes. The run starts with the target requested at ``t = 0`` from home, so the move to it
@@ -192,7 +192,6 @@ def simulate_hold(
     applied_at = -math.inf  # s
     hold_period = 1.0 / scenario.hold_rate
     settled: tuple[FloatArray, FloatArray, PlantState] | None = None  # free lengths, disturbance, equilibrium
-    lagging = mismatch.actuator_time_constant > 0.0
     reached_pose = np.full(6, np.nan)
     reached_lengths = np.full(6, np.nan)
     peak_voltage = -math.inf
@@ -225,7 +224,7 @@ def simulate_hold(
             continue
         plant.advance(sample_time)
         free, wrench = plant.free_lengths(), disturbance(sample_time)
-        if settled is not None and not lagging and np.array_equal(free, settled[0]) and np.array_equal(wrench, settled[1]):
+        if settled is not None and np.array_equal(free, settled[0]) and np.array_equal(wrench, settled[1]):
             state = settled[2]
         else:
             state = plant.settle(wrench)
