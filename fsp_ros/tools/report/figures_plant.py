@@ -56,17 +56,17 @@ class MismatchKind:
 
 KINDS = (
     MismatchKind("stiffness", "stack stiffness error", "largest stiffness error of a leg (%)", "%", 100.0, 0.08,
-                 (0.02, 0.04, 0.08, 0.12, 0.16, 0.2), (0.08, 0.2),
+                 (0.02, 0.04, 0.08, 0.12, 0.16, 0.2), (0.02, 0.08, 0.2),
                  lambda size: PlantMismatch(stiffness_scale=tuple(1.0 + size * np.asarray(STIFFNESS_PATTERN)))),
     MismatchKind("payload", "payload error", "payload mass the model does not know (kg)", "kg", 1.0, 10.0,
-                 (1.0, 2.5, 5.0, 10.0, 15.0, 20.0), (10.0, 20.0),
+                 (1.0, 2.5, 5.0, 10.0, 15.0, 20.0), (1.0, 10.0, 20.0),
                  lambda size: PlantMismatch(mass_offset=size)),
     MismatchKind("hysteresis", "PZT hysteresis", "hysteresis loop width (fraction of the free stroke)",
                  "of the free stroke", 1.0, 0.12,
-                 (0.02, 0.05, 0.08, 0.12, 0.16, 0.2), (0.12, 0.2),
+                 (0.02, 0.05, 0.08, 0.12, 0.16, 0.2), (0.02, 0.12, 0.2),
                  lambda size: PlantMismatch(hysteresis=HysteresisShape(fraction=size))),
     MismatchKind("noise", "sensor noise", "leg-length sensor noise σ (nm)", "nm", 1e9, 0.5e-9,
-                 (0.1e-9, 0.2e-9, 0.5e-9, 1e-9, 2e-9, 5e-9), (0.5e-9, 5e-9),
+                 (0.1e-9, 0.2e-9, 0.5e-9, 1e-9, 2e-9, 5e-9), (0.1e-9, 0.5e-9, 5e-9),
                  lambda size: PlantMismatch(noise_std=size)),
 )
 
@@ -115,11 +115,12 @@ def figure_plant_mismatch(context: ReportContext) -> Section:
         panel.set_yscale("log")
         panel.set_xticks(sizes * kind.shown, [f"{value:g}" for value in sizes * kind.shown])
         panel.xaxis.set_minor_formatter(NullFormatter())
+        panel.set_xlim(sizes[0] * kind.shown / 1.25, sizes[-1] * kind.shown * 1.25)
         panel.set_xlabel(kind.axis)
         panel.set_ylabel("steady-state position error, RMS (nm)")
         panel.set_title(kind.title)
         panel.grid(alpha=0.3, which="both")
-        panel.legend(fontsize=8, loc="best", framealpha=0.9)
+        panel.legend(fontsize=8, loc="center right", framealpha=0.9)
     figure.suptitle("Reached-pose error of a held target against each plant mismatch alone", fontsize=12)
     name = save_figure(figure, context.out_dir, "plant_mismatch.png")
 
