@@ -1,0 +1,81 @@
+"""The four node processes against the mismatched plant of ``config/realistic_plant.yaml`` (stiffness,
+payload, hysteresis, lag, a noisy, quantising, late sensor streaming at 1 kHz): with the integral
+correction the estimate holds the target within 3x the sensor noise (RMS), without it misses by
+several times that (about 7 nm of pose with this plant; the legs' corrections are 10-15 nm)."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from ros_harness import Harness, colcon_install, ros_context, target_message
+
+from fsp_ros.core.platform import default_config_path, load_parameters_file
+from fsp_ros.nodes.messages import stamp_seconds
+from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses
+
+START = 120.0  # s; four Python processes starting on a loaded 2-core machine
+TARGET = np.array([0.002, -0.001, 0.271, 0.004, -0.003, 0.006])
+WINDOW = 1.0  # s of estimates judged per mode
+
+
+def _now(rig: Harness) -> float:
+    return rig.probe.get_clock().now().nanoseconds * 1e-9
+
+
+def _set(rig: Harness, node: str, name: str, value: object) -> float:
+    client = rig.probe.create_client(SetParameters, f"/{node}/set_parameters")
+    assert rig.spin_until(client.service_is_ready)
+    future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+    assert rig.spin_until(future.done)
+    assert future.result().results[0].successful, future.result().results[0].reason
+    return _now(rig)
+
+
+def _errors(estimates: list[PoseStamped], start: float, end: float) -> np.ndarray:
+    errors = []
+    for estimate in estimates:
+        if start <= stamp_seconds(estimate.header.stamp) <= end:
+            p = estimate.pose.position
+            errors.append(np.linalg.norm(np.array([p.x, p.y, p.z]) - TARGET[:3]))
+    return np.array(errors)
+
+
+def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_install, fk_model_file, tmp_path) -> None:
+    realistic = default_config_path(colcon_install).with_name("realistic_plant.yaml")
+    noise = float(load_parameters_file(realistic, "/**/load_simulator")["noise_std"])
+    with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
+        nodes.start("ik_node")
+        nodes.start("load_simulator", ["--params-file", str(realistic)])
+        nodes.start("fk_node", ["-p", f"model_path:={fk_model_file}"])
+        nodes.start("saturation_monitor")
+        rig = Harness(context)
+        try:
+            estimates = rig.collect(PoseStamped, "estimated_pose", 5000)
+            targets = rig.publisher(PoseStamped, "target_pose")
+            seen = {f"/{name}" for name in NODE_EXECUTABLES}
+            assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
+                nodes.exited(), {n: nodes.log_tail(n) for n in NODE_EXECUTABLES})
+            rig.wait_connected(targets, "estimated_pose", timeout=START)
+            targets.publish(target_message(TARGET, 1.0))
+            status = rig.fresh_status("/ik_node", lambda s: any(v.key == "motion state" and v.value == "holding"
+                                                                  for v in s.values), timeout=60.0)
+            settled = _now(rig) + 0.5
+            rig.spin_until(lambda: _now(rig) > settled + WINDOW, timeout=30.0)
+            held = _errors(estimates, settled, settled + WINDOW)
+            switched = _set(rig, "ik_node", "feedback_correction", "off")
+            rig.spin_until(lambda: _now(rig) > switched + 0.5 + WINDOW, timeout=30.0)
+            missed = _errors(estimates, switched + 0.5, switched + 0.5 + WINDOW)
+            status = rig.fresh_status("/ik_node")
+        finally:
+            rig.close()
+    rms = float(np.sqrt(np.mean(held**2)))
+    print(f"mismatched plant, sensor noise {noise * 1e9:.2f} nm: integral holds the estimate at RMS "
+          f"{rms * 1e9:.3f} nm (median {np.median(held) * 1e9:.3f}, max {np.max(held) * 1e9:.3f} nm, "
+          f"{held.size} estimates); off misses by {np.median(missed) * 1e9:.1f} nm (median, {missed.size} estimates)")
+    print("ik_node's status with the correction off:", {v.key: v.value for v in status.values
+                                                         if "estimated" in v.key or "correction" in v.key})
+    assert held.size > 100 and missed.size > 100
+    assert rms < 3 * noise
+    assert np.median(missed) > 5e-9 and np.median(missed) > 4 * rms
