@@ -47,7 +47,7 @@ from fsp_ros.core.controller import CORRECTIONS, Controller, ControllerSettings
 from fsp_ros.core.errors import ConfigError, PoseError
 from fsp_ros.core.loads import LoadProfile
 from fsp_ros.core.motion import MotionLimits, origin_poses
-from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState, pose_error
+from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, matrix_to_rpy, rpy_to_matrix
 
@@ -186,8 +186,7 @@ def simulate_hold(
     last_tick = round(scenario.duration * settings.control_rate)
     last_sample = math.floor(scenario.duration * scenario.sensor_rate + 1e-9)
     times: list[float] = []
-    positions: list[float] = []
-    angles: list[float] = []
+    poses: list[FloatArray] = []  # reached pose of each sample, NaN where there was no equilibrium
     applied: FloatArray | None = None
     applied_at = -math.inf  # s
     hold_period = 1.0 / scenario.hold_rate
@@ -232,18 +231,14 @@ def simulate_hold(
         times.append(sample_time)
         if not state.converged[0]:
             failed += 1
-            positions.append(math.nan)
-            angles.append(math.nan)
+            poses.append(np.full(6, np.nan))
             continue
         reached_pose, reached_lengths = state.poses[0], state.lengths[0]
-        position_error, angle_error = pose_error(reached_pose, target_pose)
-        positions.append(position_error)
-        angles.append(angle_error)
+        poses.append(reached_pose)
         delay.push(sample_time, plant.measure(state, rng))
 
     sample_times = np.asarray(times, dtype=np.float64)
-    position_errors = np.asarray(positions, dtype=np.float64)
-    orientation_errors = np.asarray(angles, dtype=np.float64)
+    position_errors, orientation_errors = pose_errors(np.reshape(poses, (-1, 6)), target_pose)
     steady = sample_times >= scenario.duration - scenario.window - 1e-12
     return HoldResult(
         times=sample_times,
@@ -266,6 +261,18 @@ def simulate_hold(
         unmatched_feedback=controller.feedback_unmatched,
         failed_samples=failed,
     )
+
+
+def pose_errors(reached: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Position errors ``‖Δp‖`` (m) and rotation angles of ``R_targetᵀ R_reached`` (rad), ``(N,)`` each,
+    of reached poses ``(N, 6)`` against one target pose ``(6,)`` (NaN rows give NaN)."""
+    positions = np.linalg.norm(reached[:, :3] - target[:3], axis=1)
+    relative = np.matmul(rpy_to_matrix(target[3:]).T, rpy_to_matrix(reached[:, 3:]))
+    skew = np.stack([relative[:, 2, 1] - relative[:, 1, 2], relative[:, 0, 2] - relative[:, 2, 0],
+                     relative[:, 1, 0] - relative[:, 0, 1]], axis=1)
+    trace = relative[:, 0, 0] + relative[:, 1, 1] + relative[:, 2, 2]
+    angles = np.arctan2(0.5 * np.linalg.norm(skew, axis=1), (trace - 1.0) / 2.0)
+    return np.asarray(positions, dtype=np.float64), np.asarray(angles, dtype=np.float64)
 
 
 def _rms(values: FloatArray) -> float:

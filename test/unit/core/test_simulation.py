@@ -21,6 +21,7 @@ from fsp_ros.core.simulation import (
     compare_corrections,
     controller_settings,
     plant_comparison,
+    pose_errors,
     settling_time,
     simulate_hold,
 )
@@ -151,6 +152,18 @@ def test_the_samples_follow_the_sensor_rate(platform, settings) -> None:
     result = simulate_hold(platform, PlantMismatch(), settings, HoldScenario(duration=0.2, window=0.05, sensor_rate=250.0))
     np.testing.assert_allclose(np.diff(result.times), 1 / 250.0, rtol=1e-9)
     assert len(result.times) == 51  # t = 0 ... 0.2 s, the first sample after the first tick
+
+
+def test_pose_errors_are_distances_and_rotation_angles(rng) -> None:
+    target = np.array([0.01, -0.02, 0.27, 0.1, -0.2, 0.3])
+    reached = target + rng.normal(0.0, 1e-3, (20, 6))
+    reached[3] = np.nan
+    positions, angles = pose_errors(reached, target)
+    np.testing.assert_allclose(positions[[0, 5]], np.linalg.norm(reached[[0, 5], :3] - target[:3], axis=1), rtol=1e-14)
+    keep = np.arange(20) != 3
+    relative = Rotation.from_euler("xyz", target[3:]).inv() * Rotation.from_euler("xyz", reached[keep, 3:])
+    np.testing.assert_allclose(angles[keep], relative.magnitude(), rtol=1e-9)
+    assert np.isnan(positions[3]) and np.isnan(angles[3])
 
 
 def test_settling_time_is_the_start_of_the_last_stretch_within_the_band() -> None:
