@@ -222,6 +222,19 @@ class Controller:
                 return wrench
         return self.disturbance_log[0][1] if self.disturbance_log else np.zeros(6)
 
+    def expire_inputs(self) -> None:
+        """The clock jumped: the wrench and the feedback received so far are stale, the command history
+        (times of the old clock) is forgotten, the move's clock restarts its tick count."""
+        if self.disturbance_time is not None:
+            self.disturbance_time = -math.inf
+        if self.feedback_time is not None:
+            self.feedback_time = -math.inf
+        self.disturbance_log.clear()
+        self.history = CommandHistory()
+        self.feedback_stamp = None
+        self.last_tick = None
+        self._held = None
+
     def wrench_age(self, now: float) -> float | None:
         """Seconds since the last load_wrench, None if none arrived."""
         return None if self.disturbance_time is None else now - self.disturbance_time

@@ -36,9 +36,9 @@ from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import MotionLimits
-from fsp_ros.core.platform import Platform
+from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion
-from fsp_ros.nodes.base import FspNode, run
+from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
@@ -196,10 +196,13 @@ class IkNode(FspNode[IkConfig]):
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
         self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
         self.timer: Timer = self.create_timer(1.0 / self.config.controller.control_rate, self.on_tick)
+        self.wrench_received: Reception | None = None
+        self.clock_epoch_seen = self.clock_epoch
         self.description = DescriptionPublisher(self)
 
     def build_config(self, values: dict[str, Any]) -> IkConfig:
         platform = Platform.from_parameters(values)
+        check_home_condition(platform, values["max_condition_number"])
         return IkConfig(
             platform=platform,
             frame_id=values["frame_id"],
@@ -241,6 +244,8 @@ class IkNode(FspNode[IkConfig]):
         if isinstance(wrench, Rejected):
             self.reject("load_wrench", wrench)
             return
+        self.follow_clock()
+        self.wrench_received = self.received_now()
         self.controller.set_disturbance(wrench, self.seconds_now(), stamp_seconds(message.header.stamp))
 
     def on_feedback(self, message: JointState) -> None:
@@ -248,12 +253,15 @@ class IkNode(FspNode[IkConfig]):
         if isinstance(arrays, Rejected):
             self.reject("leg_length_feedback", arrays)
             return
+        self.follow_clock()
         now = self.seconds_now()
         if self.controller.on_feedback(arrays["position"], stamp_seconds(message.header.stamp), now):
             self.feedbacks += 1
             estimate = self.controller.estimate
             if estimate is not None:  # the load this feedback implies, stamped with its sampling time
-                self.estimate_publisher.publish(wrench_message(message.header.stamp, self.config.frame_id, estimate.wrench))
+                self.publish_checked(
+                    (self.estimate_publisher, wrench_message(message.header.stamp, self.config.frame_id, estimate.wrench))
+                )
             if self.feedback_arrived is None:
                 self.feedback_arrived = now
 
@@ -278,6 +286,19 @@ class IkNode(FspNode[IkConfig]):
         if refusal is not None:
             self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
 
+    def follow_clock(self) -> None:
+        """After the node clock jumped back or changed source, every input and command time is from
+        before: the wrench and feedback are stale, the command history is forgotten."""
+        if self.clock_epoch != self.clock_epoch_seen:
+            self.clock_epoch_seen = self.clock_epoch
+            self.controller.expire_inputs()
+
+    def current_disturbance(self) -> np.ndarray:
+        """The disturbance the statics use now (the load_source's, nominal when stale)."""
+        self.follow_clock()
+        rotation = self.controller.setpoint(self.seconds_now())[1]
+        return self.controller.load_in_use(rotation, self.seconds_now())
+
     # -- the loop ---------------------------------------------------------------------------------
     def on_tick(self) -> None:
         """One control tick: the command now; published when it changed or the hold period passed."""
@@ -289,6 +310,7 @@ class IkNode(FspNode[IkConfig]):
             self.tick_intervals.append(interval)
             self.ticks_missed += max(0, round(interval * self.config.controller.control_rate) - 1)
         self.last_tick_time = now
+        self.follow_clock()
         try:
             self.tick(now, stamp)
         finally:
@@ -315,15 +337,17 @@ class IkNode(FspNode[IkConfig]):
         changed = previous is None or float(np.max(np.abs(command.lengths - previous.lengths))) > deadband
         if not changed and now - self.last_publish_time < 1.0 / self.config.hold_rate:
             return
-        if command.clamped and command is not previous:
+        if command.clamped:  # every clamped command published, a held one each time it is
             self.clamped += 1
             self.warn_throttled("saturation/clamp", f"clamped command published: {command.clamped}", error=True)
-        self.leg_publisher.publish(joint_state_message(stamp, command.lengths, command.forces))
-        self.voltage_publisher.publish(leg_array_message(command.voltages))
-        self.compensation_publisher.publish(leg_array_message(command.compression))
-        self.setpoint_publisher.publish(
-            pose_message(stamp, self.config.frame_id, result.position, matrix_to_quaternion(result.rotation))
-        )
+        if not self.publish_checked(
+            (self.leg_publisher, joint_state_message(stamp, command.lengths, command.forces)),
+            (self.voltage_publisher, leg_array_message(command.voltages)),
+            (self.compensation_publisher, leg_array_message(command.compression)),
+            (self.setpoint_publisher,
+             pose_message(stamp, self.config.frame_id, result.position, matrix_to_quaternion(result.rotation))),
+        ):
+            return
         self.last_published, self.last_publish_time = command, now
         self.published += 1
         if self.feedback_arrived is not None:
@@ -331,6 +355,7 @@ class IkNode(FspNode[IkConfig]):
             self.feedback_arrived = None
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
+        self.follow_clock()
         controller, now = self.controller, self.seconds_now()
         config = self.config.controller
         values: dict[str, Any] = {

@@ -13,9 +13,10 @@ from ros_harness import Harness, colcon_install, ros_context, target_message
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
 from fsp_ros.nodes.messages import stamp_seconds
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses
+from fsp_ros.tools.processes import NodeProcesses
 
 START = 120.0  # s; four Python processes starting on a loaded 2-core machine
+NODES = ("ik_node", "load_simulator", "fk_node", "saturation_monitor")
 TARGET = np.array([0.002, -0.001, 0.271, 0.004, -0.003, 0.006])
 WINDOW = 1.0  # s of estimates judged per mode
 
@@ -54,9 +55,9 @@ def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_inst
         try:
             estimates = rig.collect(PoseStamped, "estimated_pose", 5000)
             targets = rig.publisher(PoseStamped, "target_pose")
-            seen = {f"/{name}" for name in NODE_EXECUTABLES}
+            seen = {f"/{name}" for name in NODES}
             assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
-                nodes.exited(), {n: nodes.log_tail(n) for n in NODE_EXECUTABLES})
+                nodes.exited(), {n: nodes.log_tail(n) for n in NODES})
             rig.wait_connected(targets, "estimated_pose", timeout=START)
             targets.publish(target_message(TARGET, 1.0))
             status = rig.fresh_status("/ik_node", lambda s: any(v.key == "motion state" and v.value == "holding"

@@ -11,8 +11,10 @@ import numpy as np
 from fsp_ros.core.errors import ConfigError, ModelFileError
 from fsp_ros.core.platform import Platform, default_config_path, load_parameters_file
 from fsp_ros.learning.dataset import Workspace, make_test_sets, workspaces_from_parameters
+from fsp_ros.learning.model_cache import TrainingSettings, check_fits_in_memory
 from fsp_ros.learning.network import FkNetwork, TrainingHistory, pose_errors
 from fsp_ros.learning.training import EPOCHS, train_bp, train_lm
+from fsp_ros.tools.cli.report import goal_value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,13 +27,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--method", choices=("lm", "bp"), default="lm",
         help="lm: Levenberg-Marquardt (default); bp: gradient descent with momentum (baseline)",
     )
+    parser.add_argument(
+        "--goal", type=goal_value, default=None,
+        help="stop once the training MSE (normalised units) is at or below this, as MATLAB's goal; "
+             "the paper uses 1e-6 (and 1e-4 in one place). Default: none",
+    )
     parser.add_argument("--every", type=int, default=50, help="print progress every N epochs")
     parser.add_argument("--config", help="parameters YAML (default: the shipped config)")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.every < 1:
-        raise ConfigError(f"--every must be >= 1, got {args.every}")
+        raise ConfigError(f"--every must be >= 1, got {_short(args.every)}")
+    try:
+        settings = TrainingSettings(
+            samples=args.samples, hidden=args.hidden, epochs=args.epochs, seed=args.seed, method=args.method
+        )
+    except ConfigError as error:  # the same bounds as fk_node's training.* parameters
+        raise ConfigError(str(error).replace("training.", "--", 1)) from error
+    check_fits_in_memory(settings)
     out = Path(args.out)
     if not out.parent.is_dir():
         raise ModelFileError(f"cannot write {out}: directory {out.parent} does not exist")
@@ -47,11 +61,17 @@ def run(args: argparse.Namespace) -> int:
     trainer = train_lm if args.method == "lm" else train_bp
     network, history = trainer(
         platform, workspaces["nominal"], samples=args.samples, hidden=args.hidden, seed=args.seed,
-        epochs=args.epochs, progress=progress,
+        epochs=args.epochs, progress=progress, goal=args.goal,
     )
     network.save(out)
     print(summary(platform, workspaces, network, history, out))
     return 0
+
+
+def _short(number: int) -> str:
+    """An integer as text, at most about 20 characters."""
+    text = str(number)
+    return text if len(text) <= 20 else f"{text[:8]}... ({len(text)} digits)"
 
 
 def summary(
