@@ -16,6 +16,7 @@ from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import PlantMismatch
 from fsp_ros.core.platform import default_config_path, load_parameters_file
 from fsp_ros.core.simulation import HoldResult, HoldScenario, compare_corrections, controller_settings
+from fsp_ros.tools.api import IK_SECTION
 from fsp_ros.tools.report.content import FigureFile, Section, Table
 from fsp_ros.tools.report.context import ReportContext
 from fsp_ros.tools.report.plotting import new_figure, save_figure
@@ -32,7 +33,6 @@ DURATION = 0.4
 #: Curves of the figure: correction mode, label, colour, marker.
 MODES = (("off", "model only (correction off)", "#d62728", "o"),
          ("integral", "integral correction", "#2ca02c", "s"))
-IK_SECTION = "/**/ik_node"
 
 
 @dataclass(frozen=True)
