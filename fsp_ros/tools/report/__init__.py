@@ -23,6 +23,7 @@ from fsp_ros.tools.report import (
     figures_fk,
     figures_ik,
     figures_noise,
+    figures_plant,
     figures_saturation,
     paper,
     singular,
@@ -65,6 +66,7 @@ STEPS: tuple[Step, ...] = (
     Step("Hybrid solver (beyond the paper)", figures_fk.figures_hybrid),
     Step("FK under sensor noise (beyond the paper)", figures_noise.figure_sensor_noise),
     Step("Table 6 (FK computation time, training time)", figures_fk.table_timing),
+    Step("Plant mismatch (beyond the paper)", figures_plant.figure_plant_mismatch),
 )
 
 
