@@ -287,6 +287,12 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def node_parameters(path: str | Path, section: str) -> dict[str, Any]:
+    """The flat parameters a node gets from a parameters file: the shared ``/**`` section's and
+    those of its own ``section`` (e.g. ``/**/ik_node``)."""
+    return {**load_parameters_file(path), **load_parameters_file(path, section)}
+
+
 def flatten_parameters(nested: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``, the way rclpy names nested YAML parameters."""
     flat: dict[str, Any] = {}

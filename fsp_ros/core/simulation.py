@@ -63,7 +63,7 @@ CONTROLLER_PARAMETERS = (
 def controller_settings(
     parameters: Mapping[str, Any], correction: str | None = None, limits: MotionLimits | None = None
 ) -> ControllerSettings:
-    """ik_node's controller settings from its flat parameters (``load_parameters_file(path, "/**/ik_node")``).
+    """ik_node's controller settings from its flat parameters (``node_parameters(path, "/**/ik_node")``).
 
     ``correction`` (one of ``integral``, ``off``) replaces ``feedback_correction``; ``limits``
     replaces the ``motion.*`` limits. A missing parameter is a ConfigError naming it.

@@ -14,7 +14,7 @@ from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.hysteresis import HysteresisShape
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import PlantMismatch
-from fsp_ros.core.platform import default_config_path, load_parameters_file
+from fsp_ros.core.platform import default_config_path, load_parameters_file, node_parameters
 from fsp_ros.core.simulation import HoldResult, HoldScenario, compare_corrections, controller_settings
 from fsp_ros.tools.api import IK_SECTION
 from fsp_ros.tools.report.content import FigureFile, Section, Table
@@ -74,9 +74,9 @@ KINDS = (
 def _ik_parameters(context: ReportContext) -> tuple[dict[str, Any], str]:
     """ik_node's parameters from the report's configuration, else from the shipped one (and which)."""
     try:
-        return load_parameters_file(context.config_path, IK_SECTION), context.config_path.name
+        return node_parameters(context.config_path, IK_SECTION), context.config_path.name
     except ConfigError:
-        return load_parameters_file(default_config_path(), IK_SECTION), default_config_path().name
+        return node_parameters(default_config_path(), IK_SECTION), default_config_path().name
 
 
 def _nm(value: float) -> str:

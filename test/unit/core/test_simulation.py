@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import PlantMismatch
-from fsp_ros.core.platform import default_config_path, load_parameters_file
+from fsp_ros.core.platform import default_config_path, load_parameters_file, node_parameters
 from fsp_ros.core.simulation import (
     CONTROLLER_PARAMETERS,
     HoldScenario,
@@ -35,7 +35,7 @@ NOISE = 0.5e-9  # m
 
 @pytest.fixture(scope="module")
 def settings():
-    return controller_settings(load_parameters_file(default_config_path(), "/**/ik_node"), limits=FAST)
+    return controller_settings(node_parameters(default_config_path(), "/**/ik_node"), limits=FAST)
 
 
 def _target(platform, scenario: HoldScenario) -> tuple[np.ndarray, np.ndarray]:
@@ -133,8 +133,10 @@ def test_ik_nodes_deadband_bounds_what_the_correction_leaves(platform, settings)
     for mismatch in (PlantMismatch(), PlantMismatch(mass_offset=10.0)):
         result = simulate_hold(platform, mismatch, settings, HoldScenario(command_deadband=deadband))
         assert result.position_max < 5 * deadband
-    # without the deadband the same payload error is corrected to round-off
-    free = simulate_hold(platform, PlantMismatch(mass_offset=10.0), settings, HoldScenario(command_deadband=0.0))
+    # without the deadband the same payload error is corrected to round-off (the correction learns
+    # from the end of the move on: it is held while the setpoint moves)
+    scenario = HoldScenario(command_deadband=0.0, duration=0.8)
+    free = simulate_hold(platform, PlantMismatch(mass_offset=10.0), settings, scenario)
     assert free.position_max < 1e-14
 
 
@@ -175,7 +177,7 @@ def test_settling_time_is_the_start_of_the_last_stretch_within_the_band() -> Non
 
 
 def test_controller_settings_name_a_missing_parameter() -> None:
-    parameters = load_parameters_file(default_config_path(), "/**/ik_node")
+    parameters = node_parameters(default_config_path(), "/**/ik_node")
     assert all(name in parameters for name in CONTROLLER_PARAMETERS)
     del parameters["correction.gain"]
     with pytest.raises(ConfigError, match="correction.gain"):
@@ -191,7 +193,7 @@ def test_the_demo_comparison_runs_the_shipped_realistic_plant(platform) -> None:
     config = default_config_path()
     plant = load_parameters_file(config, "/**/load_simulator")
     plant.update(load_parameters_file(config.parent / "realistic_plant.yaml", "/**/load_simulator"))
-    runs = plant_comparison(platform, load_parameters_file(config, "/**/ik_node"), plant,
+    runs = plant_comparison(platform, node_parameters(config, "/**/ik_node"), plant,
                             HoldScenario(duration=0.3, window=0.05), limits=FAST)
     assert set(runs) == {"exact", "model_only", "corrected"}
     np.testing.assert_allclose(np.diff(runs["corrected"].times), 1.0 / plant["feedback_rate"], rtol=1e-9)
