@@ -16,6 +16,7 @@
     frame_id: fsp_base
     control_rate: 1000.0        # Hz, the control loop
     hold_rate: 10.0             # Hz, an unchanged command is published again at this rate
+    planning_share: 0.5         # largest share of the time spent planning under a fast target stream
     command_deadband: 1.0e-11   # m, a tick publishes when a commanded length changed by more
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point

@@ -102,6 +102,13 @@ SPECS = (
     ),
     ParameterSpec("control_rate", 1000.0, "rate of the control loop (Hz)", read_only=True, bounds=(1.0, 10000.0)),
     ParameterSpec(
+        "planning_share", 0.5,
+        "largest share of the node's time spent planning moves under a target stream faster than "
+        "planning: the newest target waits (for the tick) while the last planning ended less than "
+        "(1/share - 1) planning times ago; 1.0 plans every target at once",
+        bounds=(0.01, 1.0),
+    ),
+    ParameterSpec(
         "hold_rate", 10.0, "rate at which an unchanged command is published again, for late joiners (Hz)",
         bounds=(0.1, 10000.0),
     ),
@@ -157,6 +164,7 @@ class IkConfig:
     quaternion_tolerance: float
     hold_rate: float  # Hz
     command_deadband: float  # m
+    planning_share: float  # largest share of the time spent planning
 
 
 class IkNode(FspNode[IkConfig]):
@@ -166,6 +174,7 @@ class IkNode(FspNode[IkConfig]):
         super().__init__("ik_node", SPECS, **kwargs)
         self.controller = Controller(self.config.platform, self.config.controller)
         self.targets = 0
+        self.valid_targets = 0  # taken to plan: the newest of them is planned, older ones are superseded
         self.published = 0
         self.clamped = 0
         self.ticks = 0
@@ -229,6 +238,7 @@ class IkNode(FspNode[IkConfig]):
             quaternion_tolerance=values["quaternion_tolerance"],
             hold_rate=values["hold_rate"],
             command_deadband=values["command_deadband"],
+            planning_share=values["planning_share"],
         )
 
     def apply_config(self, config: IkConfig) -> None:
@@ -273,15 +283,17 @@ class IkNode(FspNode[IkConfig]):
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
             else:
+                self.valid_targets += 1
                 self.waiting_target = pose  # a newer target supersedes one not yet planned
         self.plan_waiting()
 
     def plan_waiting(self) -> None:
         """Plan and check the move to the newest target not yet planned, unless the last planning
-        ended less than its own duration ago: planning then takes at most half the node's time and
+        ended too recently: planning then takes at most ``planning_share`` of the node's time and
         the ticks go on under a target stream faster than planning (the tick plans it later)."""
         newest = self.waiting_target
-        if newest is None or time.monotonic() - self.planned_at < self.planning_time:
+        pause = self.planning_time * (1.0 / self.config.planning_share - 1.0)
+        if newest is None or time.monotonic() - self.planned_at < pause:
             return
         self.waiting_target = None
         began = time.monotonic()
@@ -368,6 +380,7 @@ class IkNode(FspNode[IkConfig]):
         values: dict[str, Any] = {
             "motion state": controller.state.value,
             "targets received": self.targets,
+            "valid targets (planned, or superseded by a newer one first)": self.valid_targets,
             "moves started": controller.moves,
             "moves refused": controller.refused,
             "last planning time (s)": self.planning_time,
