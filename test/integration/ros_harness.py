@@ -20,6 +20,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from domain_coordinator import domain_id
 from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -110,6 +111,21 @@ class Harness:
 
     def publisher(self, message_type: type, topic: str, qos: QoSProfile | int = 10) -> Any:
         return self.probe.create_publisher(message_type, topic, qos)
+
+    def now(self) -> float:
+        """The probe's clock (s)."""
+        return self.probe.get_clock().now().nanoseconds * 1e-9
+
+    def set_parameter(self, node: str, name: str, value: object) -> float:
+        """Set a parameter of node ``/node`` (in any process) over its service; the probe's clock
+        when it was accepted (s)."""
+        client = self.probe.create_client(SetParameters, f"/{node}/set_parameters")
+        assert self.spin_until(client.service_is_ready)
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        assert self.spin_until(future.done)
+        result = future.result().results[0]
+        assert result.successful, result.reason
+        return self.now()
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = WAIT) -> bool:
         """Spin until ``condition()`` holds; False on timeout."""

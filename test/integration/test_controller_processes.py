@@ -7,8 +7,6 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.srv import SetParameters
-from rclpy.parameter import Parameter
 from ros_harness import Harness, colcon_install, ros_context, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
@@ -23,15 +21,6 @@ CONTROL_RATE = 1000.0  # Hz, the shipped control_rate
 #: 10 mm along x and 3 degrees about z from home.
 MOVE = np.array([0.010, 0.0, 0.270, 0.0, 0.0, math.radians(3.0)])
 
-
-def _set(rig: Harness, node: str, name: str, value: object) -> float:
-    """Set a parameter of a node process over its service; the probe's clock when it was accepted (s)."""
-    client = rig.probe.create_client(SetParameters, f"/{node}/set_parameters")
-    assert rig.spin_until(client.service_is_ready)
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
-    assert rig.spin_until(future.done)
-    assert future.result().results[0].successful, future.result().results[0].reason
-    return rig.probe.get_clock().now().nanoseconds * 1e-9
 
 
 def _errors(estimates: list[PoseStamped], target: np.ndarray, start: float, end: float) -> np.ndarray:
@@ -84,12 +73,12 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
                   f"{platform.max_leg_velocity / CONTROL_RATE * 1e9:.1f} nm per tick; {len(moved)} commands")
 
             # then the step profile: 200 N at 1 s; back within 1 nm within 0.5 s; then the sine
-            switched = _set(rig, "load_simulator", "profile.kind", "step")
+            switched = rig.set_parameter("load_simulator", "profile.kind", "step")
             step = switched + 1.0
             rig.spin_until(lambda: rig.probe.get_clock().now().nanoseconds * 1e-9 > step + 1.0, timeout=30.0)
             after = _errors(estimates, MOVE, step + 0.5, step + 1.0)
             assert len(after) >= 3 and np.max(after) < 1e-9, after
-            switched = _set(rig, "load_simulator", "profile.kind", "sine")
+            switched = rig.set_parameter("load_simulator", "profile.kind", "sine")
             rig.spin_until(lambda: rig.probe.get_clock().now().nanoseconds * 1e-9 > switched + 2.5, timeout=30.0)
             swinging = _errors(estimates, MOVE, switched + 0.5, switched + 2.5)
             print(f"held: after the step {np.max(after) * 1e9:.3f} nm; under the sine median "

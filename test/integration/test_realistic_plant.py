@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.srv import SetParameters
-from rclpy.parameter import Parameter
 from ros_harness import Harness, colcon_install, ros_context, target_message
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
@@ -21,17 +19,6 @@ TARGET = np.array([0.002, -0.001, 0.271, 0.004, -0.003, 0.006])
 WINDOW = 1.0  # s of estimates judged per mode
 
 
-def _now(rig: Harness) -> float:
-    return rig.probe.get_clock().now().nanoseconds * 1e-9
-
-
-def _set(rig: Harness, node: str, name: str, value: object) -> float:
-    client = rig.probe.create_client(SetParameters, f"/{node}/set_parameters")
-    assert rig.spin_until(client.service_is_ready)
-    future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
-    assert rig.spin_until(future.done)
-    assert future.result().results[0].successful, future.result().results[0].reason
-    return _now(rig)
 
 
 def _errors(estimates: list[PoseStamped], start: float, end: float) -> np.ndarray:
@@ -62,11 +49,11 @@ def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_inst
             targets.publish(target_message(TARGET, 1.0))
             status = rig.fresh_status("/ik_node", lambda s: any(v.key == "motion state" and v.value == "holding"
                                                                   for v in s.values), timeout=60.0)
-            settled = _now(rig) + 0.5
-            rig.spin_until(lambda: _now(rig) > settled + WINDOW, timeout=30.0)
+            settled = rig.now() + 0.5
+            rig.spin_until(lambda: rig.now() > settled + WINDOW, timeout=30.0)
             held = _errors(estimates, settled, settled + WINDOW)
-            switched = _set(rig, "ik_node", "feedback_correction", "off")
-            rig.spin_until(lambda: _now(rig) > switched + 0.5 + WINDOW, timeout=30.0)
+            switched = rig.set_parameter("ik_node", "feedback_correction", "off")
+            rig.spin_until(lambda: rig.now() > switched + 0.5 + WINDOW, timeout=30.0)
             missed = _errors(estimates, switched + 0.5, switched + 0.5 + WINDOW)
             status = rig.fresh_status("/ik_node")
         finally:
