@@ -16,7 +16,6 @@ import json
 import math
 import os
 import signal
-import subprocess
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -33,6 +32,7 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 
 from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes import NODE_EXECUTABLES
+from fsp_ros.tools.benchmarks.ros_pipeline import probe_context as ros_context
 from fsp_ros.tools.processes import NodeProcess, find_install_prefix
 
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -68,17 +68,6 @@ def isolated_domain() -> Iterator[int]:
                     os.environ.pop(name, None)
                 else:
                     os.environ[name] = value
-
-
-@contextlib.contextmanager
-def ros_context(domain: int) -> Iterator[Context]:
-    """An initialised rclpy Context on ``domain``, shut down on exit."""
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        yield context
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float, step: float = 0.01) -> bool:
