@@ -6,8 +6,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "fsp_ros"
-#: The node executables, from the one list in fsp_ros/nodes/__init__.py (which imports nothing).
-NODES = runpy.run_path(f"{PACKAGE}/nodes/__init__.py")["NODES"]
+#: The executables, from the one list in fsp_ros/nodes/__init__.py (which imports nothing).
+EXECUTABLES = runpy.run_path(f"{PACKAGE}/nodes/__init__.py")["EXECUTABLES"]
 
 setup(
     name=PACKAGE,
@@ -24,5 +24,5 @@ setup(
     maintainer_email="maintainers@fsp-ros.org",
     description="Kinematics, piezo compensation and ROS 2 nodes for a flexible Stewart platform",
     license="Apache-2.0",
-    entry_points={"console_scripts": [f"{name} = {target}" for name, target in NODES.items()]},
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
 )

@@ -1,9 +1,9 @@
-"""The rclpy nodes: one node class per module, a ``main()`` each.
+"""The rclpy nodes: one node class per module, a ``main()`` each, and the control suite.
 
-This file imports nothing, so ``setup.py`` can read :data:`NODES` without ROS installed.
+This file imports nothing, so ``setup.py`` can read :data:`EXECUTABLES` without ROS installed.
 """
 
-#: executable name -> entry point; the one list of the package's nodes.
+#: node executable name (the node's own name) -> entry point; the one list of the package's nodes.
 NODES = {
     "ik_node": "fsp_ros.nodes.ik_node:main",
     "fk_node": "fsp_ros.nodes.fk_node:main",
@@ -13,3 +13,7 @@ NODES = {
 }
 #: The node executables, in start-up order.
 NODE_EXECUTABLES = tuple(NODES)
+#: The nodes of the control loop, in start-up order: what ``control_suite`` runs by default.
+CONTROL_LOOP = ("ik_node", "load_simulator", "fk_node", "saturation_monitor")
+#: Every executable the package installs: the nodes, and the suite that runs several in one process.
+EXECUTABLES = {**NODES, "control_suite": "fsp_ros.nodes.control_suite:main"}

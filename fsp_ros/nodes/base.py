@@ -380,39 +380,50 @@ def _plain(value: Any) -> Any:
     return list(value)
 
 
-def spin(node: Node, executor: str = "events", stop: threading.Event | None = None) -> None:
-    """Spin ``node`` with one of :data:`EXECUTORS` until its context shuts down or ``stop`` is set.
+def spin(nodes: Node | Sequence[Node], executor: str = "events", stop: threading.Event | None = None) -> None:
+    """Spin ``nodes`` (one, or several of one context) in one executor of :data:`EXECUTORS` until
+    their context shuts down or ``stop`` is set.
 
     Every wait is bounded by :data:`SPIN_PERIOD`, so the loop sees ``stop`` (set by a signal
     handler) within that time; an unbounded ``spin_once()`` of the events executor never returned
     in a node process here, not even on SIGINT.
     """
+    served = [nodes] if isinstance(nodes, Node) else list(nodes)
+    context = served[0].context
     spinner: Executor
-    spinner = EventsExecutor(context=node.context) if executor == "events" else SingleThreadedExecutor(context=node.context)
-    spinner.add_node(node)
+    spinner = EventsExecutor(context=context) if executor == "events" else SingleThreadedExecutor(context=context)
+    for node in served:
+        spinner.add_node(node)
     try:
-        while node.context.ok() and not (stop is not None and stop.is_set()):
+        while context.ok() and not (stop is not None and stop.is_set()):
             spinner.spin_once(timeout_sec=SPIN_PERIOD)
     except ExternalShutdownException:
         pass  # the context was shut down while waiting
     finally:
-        spinner.remove_node(node)
+        for node in served:
+            spinner.remove_node(node)
 
 
-def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
-    """Create the node, spin until SIGINT / SIGTERM / external shutdown, clean up; the exit code.
+NodeFactory = Callable[[], Node]
+
+
+def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | None = None) -> int:
+    """Create the node (or the nodes, spun by one executor in this process), spin until SIGINT /
+    SIGTERM / external shutdown, clean up; the exit code.
 
     ``--help`` (also after ``--ros-args``) prints the usage, topics and parameters and returns 0.
     Every ``--params-file`` is checked first (a regular UTF-8 file of bounded size, valid YAML
     without duplicate keys), so rcl never blocks on a FIFO or reads a device. Whatever stops the
-    start-up (a bad file, a malformed ``-p``, an unwritable log directory, invalid parameters) is
-    one line on stderr and exit code 2; so is a fatal error later, also one raised in a background
-    thread. SIGINT and SIGTERM only ask the spin loop to stop (rclpy's own handlers are not
-    installed): the node is then destroyed and the context shut down from the main thread.
+    start-up (a bad file, a malformed ``-p``, an unwritable log directory, invalid parameters of
+    any node) is one line on stderr and exit code 2; so is a fatal error of any node later, also
+    one raised in a background thread. SIGINT and SIGTERM only ask the spin loop to stop (rclpy's
+    own handlers are not installed): the nodes are then destroyed and the context shut down from
+    the main thread. The first node's ``executor`` parameter chooses the executor.
     """
+    factories = list(factories) if isinstance(factories, Sequence) else [factories]
     arguments = list(sys.argv[1:] if args is None else args)
     if "--help" in arguments or "-h" in arguments:
-        print(usage(factory))
+        print(usage(factories[0]))
         return 0
     # Every output is checked for finiteness and refused with a reason; numpy's own warnings about
     # overflow in garbage input would only add noise to the log.
@@ -433,29 +444,21 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     except Exception as error:  # rcl's errors (RCLError and friends) share no base but Exception
         print(f"error: cannot start: {_first_line(error)}", file=sys.stderr)
         return START_FAILURE
-    node: Node | None = None
+    nodes: list[Node] = []
     previous_hook = threading.excepthook
     try:
-        try:
-            node = factory()
-        except InvalidParameterTypeException as error:
-            print(
-                f"error: {bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
-                "50.0, not 50)",
-                file=sys.stderr,
-            )
-            return START_FAILURE
-        except (FspError, ParameterException) as error:
-            print(f"error: {bounded(str(error), MAX_TEXT)}", file=sys.stderr)
-            return START_FAILURE
-        except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
-            print(f"error: cannot start: {_first_line(error)}", file=sys.stderr)
-            return START_FAILURE
-        threading.excepthook = _thread_failure_hook(node)
-        if getattr(node, "ready_when_built", False) and isinstance(node, FspNode):
-            node.announce_ready()
-        executor = node.get_parameter("executor").value if node.has_parameter("executor") else EXECUTORS[0]
-        spin(node, executor, stop)
+        for factory in factories:
+            problem = _create(factory, nodes)
+            if problem is not None:
+                print(f"error: {problem}", file=sys.stderr)
+                return START_FAILURE
+        threading.excepthook = _thread_failure_hook(nodes)
+        for node in nodes:
+            if getattr(node, "ready_when_built", False) and isinstance(node, FspNode):
+                node.announce_ready()
+        first = nodes[0]
+        executor = first.get_parameter("executor").value if first.has_parameter("executor") else EXECUTORS[0]
+        spin(nodes, executor, stop)
     except RuntimeError:
         # fail() shuts the context down from the network thread; a wait or a publish in flight
         # then fails with RCLError. The node stops with its fatal error, below.
@@ -463,14 +466,27 @@ def run(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
             raise
     finally:
         threading.excepthook = previous_hook
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
-    failure = getattr(node, "fatal_error", None)
-    if failure:
+    failures = [failure for node in nodes if (failure := getattr(node, "fatal_error", None))]
+    for failure in failures:
         print(f"error: {failure}", file=sys.stderr)
-        return START_FAILURE
-    return 0
+    return START_FAILURE if failures else 0
+
+
+def _create(factory: NodeFactory, nodes: list[Node]) -> str | None:
+    """Build one node and append it to ``nodes``; the one-line reason it could not start, or None."""
+    try:
+        nodes.append(factory())
+    except InvalidParameterTypeException as error:
+        return (f"{bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
+                "50.0, not 50)")
+    except (FspError, ParameterException) as error:
+        return bounded(str(error), MAX_TEXT)
+    except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
+        return f"cannot start: {_first_line(error)}"
+    return None
 
 
 def _first_line(error: BaseException | str) -> str:
@@ -481,14 +497,16 @@ def _first_line(error: BaseException | str) -> str:
     return bounded(first.split(", at /", 1)[0], MAX_TEXT)  # rcl's source locations say nothing to a user
 
 
-def _thread_failure_hook(node: Node) -> Callable[[threading.ExceptHookArgs], None]:
-    """A ``threading.excepthook`` that turns an exception escaping any thread into a fatal error."""
+def _thread_failure_hook(nodes: Sequence[Node]) -> Callable[[threading.ExceptHookArgs], None]:
+    """A ``threading.excepthook`` that turns an exception escaping any thread into a fatal error
+    (of the process's first node: the nodes share one context, so all of them stop)."""
     def hook(failure: threading.ExceptHookArgs) -> None:
         if failure.exc_type is SystemExit:
             return
         detail = f"{failure.exc_type.__name__}: {failure.exc_value}" if failure.exc_value else failure.exc_type.__name__
         name = failure.thread.name if failure.thread is not None else "a background thread"
         reason = f"thread {name} failed: {_first_line(detail)}"
+        node = nodes[0]
         if isinstance(node, FspNode):
             node.fail(reason)
         else:

@@ -24,9 +24,11 @@ from types import TracebackType
 
 from fsp_ros.core.errors import FspError
 from fsp_ros.core.platform import default_config_path
-from fsp_ros.nodes import NODE_EXECUTABLES
+from fsp_ros.nodes import CONTROL_LOOP, EXECUTABLES
 
 PACKAGE = "fsp_ros"
+#: How the control loop's nodes can run: each in its own process, or all in one ``control_suite``.
+LAYOUTS = ("processes", "suite")
 #: Seconds a node gets to exit after each of SIGINT and SIGTERM.
 STOP_GRACE = 10.0
 
@@ -41,7 +43,7 @@ def find_install_prefix(explicit: str | Path | None = None) -> Path:
         candidates += [Path(entry) for entry in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if entry]
         candidates.append(Path(__file__).resolve().parents[2] / "install" / PACKAGE)
     for prefix in candidates:
-        if all((prefix / "lib" / PACKAGE / name).is_file() for name in NODE_EXECUTABLES):
+        if all((prefix / "lib" / PACKAGE / name).is_file() for name in EXECUTABLES):
             return prefix.resolve()
     where = ", ".join(str(c) for c in candidates) or "(none)"
     raise FspError(f"no fsp_ros install with the node executables found in {where}; run `make build` first")
@@ -76,10 +78,11 @@ def node_environment(
 
 @dataclass
 class NodeProcess:
-    """One installed node running in its own process (the PID is the node's Python).
+    """One installed executable running in its own process (the PID is the nodes' Python).
 
-    ``arguments`` follow ``--ros-args``; ``environment`` adds to :func:`node_environment`. Its
-    stdout and stderr go to ``<name>.log`` in ``workdir``, appended across restarts.
+    ``arguments`` follow ``--ros-args``, ``options`` come before it; ``environment`` adds to
+    :func:`node_environment`. Its stdout and stderr go to ``<name>.log`` in ``workdir``, appended
+    across restarts.
     """
 
     name: str
@@ -91,6 +94,7 @@ class NodeProcess:
     ros_home: Path | None = None  # private ROS_HOME; workdir/ros_home when None
     process: subprocess.Popen[bytes] | None = None
     starts: int = 0
+    options: list[str] = field(default_factory=list)
 
     def start(self) -> NodeProcess:
         """Start (or restart) the node."""
@@ -99,7 +103,7 @@ class NodeProcess:
         prefix = self.prefix or find_install_prefix()
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.starts += 1
-        command = [str(prefix / "lib" / PACKAGE / self.name)]
+        command = [str(prefix / "lib" / PACKAGE / self.name), *self.options]
         if self.arguments:
             command += ["--ros-args", *self.arguments]
         environment = node_environment(
@@ -185,12 +189,25 @@ class NodeProcesses:
         self.nodes: dict[str, NodeProcess] = {}
         self.exit_codes: dict[str, int] = {}
 
-    def start(self, name: str, ros_arguments: Sequence[str] = (), parameters: Path | None = None) -> int:
-        """Start node ``name`` with the install's (or the given) parameters file; returns its PID."""
+    def start(self, name: str, ros_arguments: Sequence[str] = (), parameters: Path | None = None,
+              options: Sequence[str] = ()) -> int:
+        """Start executable ``name`` (``options`` before its ROS arguments) with the install's (or the
+        given) parameters file; returns its PID."""
         arguments = ["--params-file", str(parameters or default_config_path(self.prefix)), *ros_arguments]
-        node = NodeProcess(name, self.domain, self.log_directory, arguments, prefix=self.prefix)
+        node = NodeProcess(name, self.domain, self.log_directory, arguments, prefix=self.prefix, options=list(options))
         self.nodes[name] = node.start()
         return node.pid
+
+    def start_control_loop(self, layout: str, ros_arguments: Sequence[str] = ()) -> None:
+        """Start the nodes of :data:`CONTROL_LOOP` in one of :data:`LAYOUTS`, each with ``ros_arguments``."""
+        if layout not in LAYOUTS:
+            raise FspError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        for name in CONTROL_LOOP if layout == "processes" else ("control_suite",):
+            self.start(name, ros_arguments)
+
+    def log_tails(self, lines: int = 15) -> dict[str, str]:
+        """The last lines each started process wrote."""
+        return {name: self.log_tail(name, lines) for name in self.nodes}
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         """The last lines a node wrote."""

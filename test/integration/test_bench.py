@@ -133,3 +133,14 @@ def test_ros_pipeline_counts_the_targets_ik_node_received_in_a_stream_and_a_swee
     assert sweep["highest sustained rate (Hz)"] == (max(clean) if clean else 0.0), sweep
     # the sweep goes on while no target is lost and stops at the first rate that loses one
     assert all(drops == 0 for drops in list(tried.values())[:-1]), sweep
+
+
+def test_controller_compares_four_processes_with_one_suite_process(quick_bench: tuple[dict, str]) -> None:
+    rows = rows_of(quick_bench[0], "controller")
+    assert matching(rows, "case", "bare rclpy node")
+    for layout in ("4 processes", "1 control_suite process"):
+        moving = matching(rows, "case", f"{layout}, moving")
+        assert len(moving) == 1 and moving[0]["ticks"] > 0, rows
+        assert moving[0]["tick interval p50 (ms)"] > 0.0
+        rest = matching(rows, "case", f"{layout} at rest")
+        assert len(rest) == 1 and rest[0]["suite (% of a core)"] > 0.0, rows

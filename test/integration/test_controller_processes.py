@@ -1,22 +1,24 @@
-"""The controller with the four installed nodes as processes, the shipped parameters: a limited move,
-then one target published once held through the step and the sine profiles."""
+"""The controller with the four installed nodes, as four processes and as one control_suite process,
+the shipped parameters: a limited move, then one target published once held through the step and the
+sine profiles."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import PoseStamped
 from ros_harness import Harness, colcon_install, ros_context, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.motion import MotionLimits
+from fsp_ros.nodes import CONTROL_LOOP
 from fsp_ros.nodes.messages import stamp_seconds
-from fsp_ros.tools.processes import NodeProcesses
+from fsp_ros.tools.processes import LAYOUTS, NodeProcesses
 
 START = 120.0  # s; four Python processes starting on a loaded 2-core machine
-NODES = ("ik_node", "load_simulator", "fk_node", "saturation_monitor")
 CONTROL_RATE = 1000.0  # Hz, the shipped control_rate
 #: 10 mm along x and 3 degrees about z from home.
 MOVE = np.array([0.010, 0.0, 0.270, 0.0, 0.0, math.radians(3.0)])
@@ -33,28 +35,26 @@ def _errors(estimates: list[PoseStamped], target: np.ndarray, start: float, end:
     return np.array(errors)
 
 
+@pytest.mark.parametrize("layout", LAYOUTS)
 def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, colcon_install, fk_model_file,
-                                                                  tmp_path) -> None:
+                                                                  tmp_path, layout) -> None:
     with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
-        nodes.start("ik_node")
-        nodes.start("load_simulator")
-        nodes.start("fk_node", ["-p", f"model_path:={fk_model_file}"])
-        nodes.start("saturation_monitor")
+        nodes.start_control_loop(layout, ["-p", f"model_path:={fk_model_file}"])
         rig = Harness(context)
         try:
             commands = rig.collect(JointState, "leg_lengths", 5000)
             estimates = rig.collect(PoseStamped, "estimated_pose", 5000)
             targets = rig.publisher(PoseStamped, "target_pose")
-            seen = {f"/{name}" for name in NODES}
+            seen = {f"/{name}" for name in CONTROL_LOOP}
             assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
-                nodes.exited(), {n: nodes.log_tail(n) for n in NODES})
+                nodes.exited(), nodes.log_tails())
             rig.wait_connected(targets, "leg_lengths", "estimated_pose", timeout=START)
 
             # a 10 mm, 3 degree move: at least the time the limits imply, no leg faster than its limit
             sent = rig.probe.get_clock().now().nanoseconds * 1e-9
             targets.publish(target_message(MOVE, 1.0))
             assert rig.spin_until(lambda: bool(estimates) and _errors(estimates[-1:], MOVE, 0.0, math.inf)[0] < 1e-9,
-                                  timeout=60.0), {n: nodes.log_tail(n) for n in NODES}
+                                  timeout=60.0), nodes.log_tails()
             moved = [m for m in commands if stamp_seconds(m.header.stamp) > sent]
             lengths = np.array([m.position for m in moved])
             times = np.array([stamp_seconds(m.header.stamp) for m in moved])
@@ -68,7 +68,7 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             ticks = np.maximum(np.round(np.diff(times) * CONTROL_RATE), 1.0)  # a tick that published nothing
             assert np.max(steps / ticks) <= platform.max_leg_velocity / CONTROL_RATE * 1.01
             assert np.max(steps) <= platform.max_leg_velocity / CONTROL_RATE * 1.01 * np.max(ticks)
-            print(f"10 mm / 3 deg move: {took:.3f} s (limits imply {max(linear, angular):.3f} s), largest step "
+            print(f"{layout}: 10 mm / 3 deg move: {took:.3f} s (limits imply {max(linear, angular):.3f} s), largest step "
                   f"{np.max(steps) * 1e9:.1f} nm per {int(np.max(ticks))} tick(s), limit "
                   f"{platform.max_leg_velocity / CONTROL_RATE * 1e9:.1f} nm per tick; {len(moved)} commands")
 
@@ -81,7 +81,7 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             switched = rig.set_parameter("load_simulator", "profile.kind", "sine")
             rig.spin_until(lambda: rig.probe.get_clock().now().nanoseconds * 1e-9 > switched + 2.5, timeout=30.0)
             swinging = _errors(estimates, MOVE, switched + 0.5, switched + 2.5)
-            print(f"held: after the step {np.max(after) * 1e9:.3f} nm; under the sine median "
+            print(f"{layout}: held: after the step {np.max(after) * 1e9:.3f} nm; under the sine median "
                   f"{np.median(swinging) * 1e9:.3f} nm, p99 {np.percentile(swinging, 99) * 1e9:.3f} nm, "
                   f"max {np.max(swinging) * 1e9:.3f} nm over {len(swinging)} estimates")
             assert len(swinging) > 20 and np.median(swinging) < 1e-9 and np.percentile(swinging, 99) < 2e-9
@@ -92,4 +92,4 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             assert angle < 1e-8
         finally:
             rig.close()
-    assert set(nodes.exit_codes.values()) == {0}, {n: nodes.log_tail(n) for n in NODES}
+    assert set(nodes.exit_codes.values()) == {0}, nodes.log_tails()

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from ros_harness import colcon_install
 
-from fsp_ros.nodes import NODE_EXECUTABLES
+from fsp_ros.nodes import EXECUTABLES
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +20,7 @@ def install(colcon_install: Path) -> Path:
 
 
 def test_executables_are_where_ros2_run_looks(install: Path) -> None:
-    for name in NODE_EXECUTABLES:
+    for name in EXECUTABLES:
         executable = install / "fsp_ros" / "lib" / "fsp_ros" / name
         assert executable.is_file(), name
         assert os.access(executable, os.X_OK), name

@@ -22,7 +22,8 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import default_config_path
-from fsp_ros.tools.processes import NODE_EXECUTABLES, NodeProcesses
+from fsp_ros.nodes import NODE_EXECUTABLES
+from fsp_ros.tools.processes import NodeProcesses
 
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 START = 120.0  # s; five Python processes starting on a loaded 2-core machine

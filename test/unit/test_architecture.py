@@ -115,8 +115,8 @@ def test_the_import_graph_has_no_cycle() -> None:
 
 def executable_imports() -> set[str]:
     """Third-party top-level modules the node executables import, through the package's modules."""
-    nodes = runpy.run_path(str(PACKAGE / "nodes" / "__init__.py"))["NODES"]
-    pending = [target.split(":")[0] for target in nodes.values()]
+    executables = runpy.run_path(str(PACKAGE / "nodes" / "__init__.py"))["EXECUTABLES"]
+    pending = [target.split(":")[0] for target in executables.values()]
     seen: set[str] = set()
     external: set[str] = set()
     while pending:

@@ -1,12 +1,13 @@
-"""The controller's loop: one tick against a bare rclpy timer, 1 kHz with the four node processes, CPU at rest.
+"""The controller's loop: one tick against a bare rclpy timer; 1 kHz with the four nodes as four
+processes and as one control_suite process; CPU at rest.
 
 In one process (rclpy's events executor, as the nodes run): a bare node whose 1 kHz timer does
 nothing (the peer: rclpy's own timer cost and jitter) and ik_node holding and moving (its tick's
-compute time from its own counters). Then the four installed node processes with the shipped
-parameters: a target starts a move; ik_node's status, read while it moves, gives the ticks missed,
-the tick interval p50 / p99, the tick's compute time and feedback -> next command; the probe gives
-target -> first command. At rest (holding, nominal load) each process's CPU time over a window, in
-% of one core.
+compute time from its own counters). Then the four installed nodes with the shipped parameters,
+in each layout of :data:`~fsp_ros.tools.processes.LAYOUTS`, one after the other: a target starts a
+move; ik_node's status, read while it moves, gives the ticks missed, the tick interval p50 / p99,
+the tick's compute time and feedback -> next command; the probe gives target -> first command. At
+rest (holding, nominal load) each process's CPU time over a window, in % of one core.
 """
 
 from __future__ import annotations
@@ -31,12 +32,13 @@ from fsp_ros.core.platform import default_config_path, load_parameters_file, loa
 from fsp_ros.core.rotations import rpy_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
+from fsp_ros.nodes import CONTROL_LOOP
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import pose_message
 from fsp_ros.tools.benchmarks.ros_pipeline import probe_context
-from fsp_ros.tools.processes import NodeProcesses, find_install_prefix
+from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
 
-TITLE = "Controller: one tick vs a bare rclpy timer, the 1 kHz loop with four node processes, CPU at rest"
+TITLE = "Controller: one tick vs a bare rclpy timer, the 1 kHz loop as four processes vs one suite process, CPU at rest"
 
 RATE = 1000.0  # Hz, the shipped control_rate
 HOME_Z = 0.270  # m
@@ -161,18 +163,15 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def process_rows(prefix: Path, move_seconds: float, rest_seconds: float, model: Path,
+def process_rows(prefix: Path, layout: str, move_seconds: float, rest_seconds: float, model: Path,
                  log_directory: Path) -> list[dict[str, object]]:
-    """The four node processes: the loop while moving, then the CPU at rest."""
-    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory) as nodes:
-        nodes.start("ik_node")
-        nodes.start("load_simulator")
-        nodes.start("fk_node", ["-p", "method:=hybrid", "-p", f"model_path:={model}"])
-        nodes.start("saturation_monitor")
+    """The four nodes in ``layout``: the loop while moving, then the CPU at rest."""
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory / layout) as nodes:
+        nodes.start_control_loop(layout, ["-p", "method:=hybrid", "-p", f"model_path:={model}"])
         with probe_context(domain) as context:
             probe = Probe(context)
-            names = {f"/{name}" for name in nodes.nodes}  # the four started, not every executable
-            assert probe.spin_until(lambda: names <= probe.statuses, 120.0), "the node processes did not start"
+            names = {f"/{name}" for name in CONTROL_LOOP}
+            assert probe.spin_until(lambda: names <= probe.statuses, 120.0), "the nodes did not start"
             assert probe.spin_until(lambda: probe.targets.get_subscription_count() > 0, 30.0)
             position, quaternion = _target(0.005 * move_seconds)
             sent = time.perf_counter()
@@ -187,14 +186,16 @@ def process_rows(prefix: Path, move_seconds: float, rest_seconds: float, model: 
         before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
         time.sleep(rest_seconds)
         cpu = {name: (_cpu_seconds(pid) - before[name]) / rest_seconds * 100.0 for name, pid in pids.items()}
-    row: dict[str, object] = {"case": "4 processes, moving at 1 kHz (ik_node's status while it moves)"}
+    what = "4 processes" if layout == "processes" else "1 control_suite process"
+    row: dict[str, object] = {"case": f"{what}, moving at 1 kHz (ik_node's status while it moves)"}
     for key in ("ticks", "ticks missed (total)", "tick interval p50 (ms)", "tick interval p99 (ms)",
                 "tick compute p50 (us)", "tick compute p99 (us)", "feedback -> next command p50 (ms)",
                 "feedback -> next command p99 (ms)"):
         row[key] = float(moving[key]) if key in moving else float("nan")
     row["target -> first command (ms)"] = float("nan") if first is None else (first - sent) * 1e3
-    rest: dict[str, object] = {"case": f"4 processes at rest (holding, nominal load), CPU over {rest_seconds:g} s"}
-    rest.update({f"{name} (% of a core)": value for name, value in cpu.items()})
+    rest: dict[str, object] = {"case": f"{what} at rest (holding, nominal load), CPU over {rest_seconds:g} s"}
+    if layout == "processes":
+        rest.update({f"{name} (% of a core)": value for name, value in cpu.items()})
     rest["suite (% of a core)"] = sum(cpu.values())
     return [row, rest]
 
@@ -218,5 +219,6 @@ def run(quick: bool) -> list[dict[str, object]]:
         directory = Path(scratch)
         model = _model(quick, directory)
         rows = in_process_rows(seconds)
-        rows += process_rows(find_install_prefix(), seconds, 3.0 if quick else 10.0, model, directory / "logs")
+        for layout in LAYOUTS:
+            rows += process_rows(find_install_prefix(), layout, seconds, 3.0 if quick else 10.0, model, directory / "logs")
     return rows
