@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import Enum
 from typing import Any
 
 import numpy as np
@@ -38,23 +39,64 @@ def bounded(text: str, limit: int = MAX_ECHO) -> str:
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
-def non_finite_field(message: Any) -> str | None:
-    """The first field (dotted path) of a ROS message holding a NaN or an infinity, or None."""
-    for name, kind in message.get_fields_and_field_types().items():
-        value = getattr(message, name)
+class _FieldKind(Enum):
+    """How :func:`non_finite_field` checks one field of a message class."""
+
+    FLOAT = "float"  # a floating-point scalar
+    FLOATS = "floats"  # a fixed array or sequence of floating-point values
+    MESSAGE = "message"  # a nested message
+    MESSAGES = "messages"  # a fixed array or sequence of nested messages
+
+
+#: Per message class, the fields that can hold a float (directly or nested) and how to check each;
+#: parsed once from the class's ``get_fields_and_field_types()`` (fixed for a class).
+_FLOAT_LAYOUTS: dict[type, tuple[tuple[str, _FieldKind], ...]] = {}
+#: Float arrays up to this length are checked value by value (cheaper than a numpy round trip).
+_SHORT_FLOATS = 64
+
+
+def _float_layout(message_type: type) -> tuple[tuple[str, _FieldKind], ...]:
+    """The fields of ``message_type`` that :func:`non_finite_field` looks at, in declaration order."""
+    layout: list[tuple[str, _FieldKind]] = []
+    for name, kind in message_type.get_fields_and_field_types().items():  # type: ignore[attr-defined]
         base = kind.split("<", 1)[-1].split("[", 1)[0].rstrip(">").split(",", 1)[0]
         if base in _FLOAT_TYPES:
-            if kind in _FLOAT_TYPES:
-                if not math.isfinite(value):
-                    return name
-            elif len(value) and not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
+            layout.append((name, _FieldKind.FLOAT if kind in _FLOAT_TYPES else _FieldKind.FLOATS))
+        elif "/" in base:
+            many = kind.startswith("sequence<") or kind.endswith("]")
+            layout.append((name, _FieldKind.MESSAGES if many else _FieldKind.MESSAGE))
+    return tuple(layout)
+
+
+def non_finite_field(message: Any) -> str | None:
+    """The first field (dotted path) of a ROS message holding a NaN or an infinity, or None.
+
+    Nested messages and arrays or sequences of them are searched too (``field[index].inner``).
+    """
+    message_type = type(message)
+    layout = _FLOAT_LAYOUTS.get(message_type)
+    if layout is None:
+        layout = _FLOAT_LAYOUTS[message_type] = _float_layout(message_type)
+    for name, kind in layout:
+        value = getattr(message, name)
+        if kind is _FieldKind.FLOAT:
+            if not math.isfinite(value):
                 return name
-        elif "/" in base:  # a nested message, or a sequence / array of them
-            items = value if (kind.startswith("sequence<") or kind.endswith("]")) else [value]
-            for index, item in enumerate(items):
+        elif kind is _FieldKind.FLOATS:
+            if len(value) <= _SHORT_FLOATS:
+                if not all(map(math.isfinite, value)):
+                    return name
+            elif not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
+                return name
+        elif kind is _FieldKind.MESSAGE:
+            inner = non_finite_field(value)
+            if inner is not None:
+                return f"{name}.{inner}"
+        else:
+            for index, item in enumerate(value):
                 inner = non_finite_field(item)
                 if inner is not None:
-                    return f"{name}[{index}].{inner}" if item is not value else f"{name}.{inner}"
+                    return f"{name}[{index}].{inner}"
     return None
 
 

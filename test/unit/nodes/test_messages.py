@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Point, Point32, PolygonStamped, PoseStamped, PoseWithCovariance
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import ColorRGBA, Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
 
 from fsp_ros.nodes.messages import (
     LEG_NAMES,
@@ -16,6 +18,7 @@ from fsp_ros.nodes.messages import (
     Rejected,
     joint_state_message,
     leg_array_message,
+    non_finite_field,
     parse_joint_state,
     parse_leg_array,
     parse_pose,
@@ -150,3 +153,74 @@ def test_builders() -> None:
     pose = pose_message(stamp(1.0), "fsp_base", np.array([1.0, 2.0, 3.0]), q)
     assert pose.header.frame_id == "fsp_base"
     assert [pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z, pose.pose.orientation.w] == list(q)
+
+
+def _markers() -> MarkerArray:
+    """Two markers of three points and two colours each, every number finite."""
+    markers = []
+    for index in range(2):
+        marker = Marker(id=index)
+        marker.pose.position.z = 0.27
+        marker.points = [Point(x=0.01 * i, y=-0.02, z=0.3) for i in range(3)]
+        marker.colors = [ColorRGBA(r=0.5, g=0.5, b=0.5, a=1.0) for _ in range(2)]
+        markers.append(marker)
+    return MarkerArray(markers=markers)
+
+
+def _polygon() -> PolygonStamped:
+    """A triangle (float32 points), every number finite."""
+    message = PolygonStamped()
+    message.polygon.points = [Point32(x=float(i), y=1.0, z=2.0) for i in range(3)]
+    return message
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_field_finds_a_value_nested_in_sequences_once_the_layout_is_cached(bad: float) -> None:
+    # the first calls on finite messages parse and cache each class's layout
+    assert non_finite_field(_markers()) is None
+    assert non_finite_field(_polygon()) is None
+    markers = _markers()
+    markers.markers[1].points[2].y = bad
+    assert non_finite_field(markers) == "markers[1].points[2].y"
+    markers = _markers()
+    markers.markers[0].colors[1].a = bad  # float32 inside a sequence of messages inside a sequence
+    assert non_finite_field(markers) == "markers[0].colors[1].a"
+    markers = _markers()
+    markers.markers[1].pose.orientation.w = bad  # nested messages inside a sequence
+    assert non_finite_field(markers) == "markers[1].pose.orientation.w"
+    polygon = _polygon()
+    polygon.polygon.points[1].z = bad
+    assert non_finite_field(polygon) == "polygon.points[1].z"
+
+
+def test_non_finite_field_reports_the_first_field_in_declaration_order() -> None:
+    markers = _markers()
+    markers.markers[1].points[0].x = np.nan
+    markers.markers[0].scale.x = np.inf  # marker 0 comes first, and scale before points
+    markers.markers[0].points[1].z = np.nan
+    assert non_finite_field(markers) == "markers[0].scale.x"
+
+
+@pytest.mark.parametrize("count", [1, 64, 65, 500])  # value by value up to 64, numpy beyond
+def test_non_finite_field_checks_float_arrays_of_any_length(count: int) -> None:
+    finite = np.linspace(-1.0, 1.0, count)
+    point = JointTrajectoryPoint(positions=finite.tolist(), velocities=[])
+    trajectory = JointTrajectory(points=[point, JointTrajectoryPoint(positions=finite.tolist())])
+    assert non_finite_field(trajectory) is None
+    bad = finite.copy()
+    bad[count - 1] = np.nan
+    trajectory.points[1].velocities = bad.tolist()
+    assert non_finite_field(trajectory) == "points[1].velocities"
+    covariance = PoseWithCovariance()
+    assert non_finite_field(covariance) is None
+    covariance.covariance[35] = -np.inf  # a fixed-size float64 array (numpy on the message)
+    assert non_finite_field(covariance) == "covariance"
+
+
+def test_non_finite_field_on_the_published_messages() -> None:
+    assert non_finite_field(joint_state_message(stamp(1.0), np.full(6, 0.27), np.zeros(6))) is None
+    assert non_finite_field(joint_state_message(stamp(1.0), np.full(6, 0.27), np.array([0, 0, 0, np.nan, 0, 0]))) == "effort"
+    assert non_finite_field(leg_array_message(np.array([1.0, 2, 3, 4, 5, np.inf]))) == "data"
+    pose = _pose(quaternion=(0.0, 0.0, 0.0, np.nan))
+    assert non_finite_field(pose) == "pose.orientation.w"
+    assert non_finite_field(_pose()) is None
