@@ -14,6 +14,7 @@ dimensions, and returns the same leading shape.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -50,8 +51,14 @@ def quaternion_to_matrix(quaternion: ArrayLike) -> FloatArray:
 
 
 def matrix_to_quaternion(matrix: ArrayLike) -> FloatArray:
-    """Unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order with ``w >= 0``."""
+    """Unit quaternions ``(..., 4)`` in ``(x, y, z, w)`` order with ``w >= 0``.
+
+    A single ``(3, 3)`` matrix (ik_node's setpoint, every tick) takes :func:`_matrix_to_quaternion_one`,
+    the same arithmetic on Python floats without the batch's numpy overhead.
+    """
     m = np.asarray(matrix, dtype=np.float64)
+    if m.shape == (3, 3):
+        return _matrix_to_quaternion_one(m)
     m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
     m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
     m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
@@ -70,6 +77,20 @@ def matrix_to_quaternion(matrix: ArrayLike) -> FloatArray:
     q = np.take_along_axis(rows, choice[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.asarray(np.where(q[..., 3:4] < 0.0, -q, q), dtype=np.float64)
+
+
+def _matrix_to_quaternion_one(matrix: FloatArray) -> FloatArray:
+    """:func:`matrix_to_quaternion` of one ``(3, 3)`` matrix: the same rows, choice and sign, in floats."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = matrix.tolist()
+    rows = (
+        (1.0 + m00 - m11 - m22, m01 + m10, m02 + m20, m21 - m12),
+        (m01 + m10, 1.0 - m00 + m11 - m22, m12 + m21, m02 - m20),
+        (m02 + m20, m12 + m21, 1.0 - m00 - m11 + m22, m10 - m01),
+        (m21 - m12, m02 - m20, m10 - m01, 1.0 + m00 + m11 + m22),
+    )
+    row = rows[int(np.argmax([row[k] for k, row in enumerate(rows)]))]  # NaN and ties as the batch
+    q = np.array(row) / math.sqrt(row[0] * row[0] + row[1] * row[1] + row[2] * row[2] + row[3] * row[3])
+    return -q if q[3] < 0.0 else q
 
 
 def rpy_to_quaternion(rpy: ArrayLike) -> FloatArray:

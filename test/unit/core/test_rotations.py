@@ -36,6 +36,25 @@ def test_matrix_to_quaternion_near_half_turns() -> None:
     np.testing.assert_allclose(recovered, half_turns.as_matrix(), atol=1e-12)
 
 
+def test_matrix_to_quaternion_of_one_matrix_agrees_with_the_batch_and_scipy(random_rotations: Rotation) -> None:
+    # half turns about x, y and z pick the rows built from x, y and z; the random ones mostly w
+    half_turns = Rotation.from_rotvec(np.pi * np.eye(3) * (1 - 1e-9))
+    matrices = np.concatenate([random_rotations.as_matrix(), half_turns.as_matrix(), np.eye(3)[None]])
+    batch = rotations.matrix_to_quaternion(matrices)
+    one_by_one = np.array([rotations.matrix_to_quaternion(matrix) for matrix in matrices])
+    assert one_by_one.shape == batch.shape == (len(matrices), 4)
+    np.testing.assert_allclose(one_by_one, batch, rtol=0.0, atol=1e-15)
+    theirs = Rotation.from_matrix(matrices).as_quat()
+    np.testing.assert_allclose(one_by_one, np.where(theirs[:, 3:4] < 0, -theirs, theirs), atol=1e-13)
+    chosen = {int(np.argmax(np.abs(q))) for q in one_by_one}
+    assert chosen == {0, 1, 2, 3}  # every one of the four rows was used
+    # not rotations: the same arithmetic still gives the same numbers (NaN where the batch has NaN)
+    for matrix in ([[np.nan] * 3] * 3, [[np.inf, 0, 0], [0, 1, 0], [0, 0, 1]], [[2.0, 0.1, 0], [0, 1, 0], [0, 0, 0.5]]):
+        with np.errstate(invalid="ignore"):
+            np.testing.assert_array_equal(rotations.matrix_to_quaternion(matrix),
+                                          rotations.matrix_to_quaternion(np.array([matrix]))[0])
+
+
 def test_rpy_is_fixed_axis_xyz(rng: np.random.Generator) -> None:
     angles = rng.uniform([-np.pi, -np.pi / 2, -np.pi], [np.pi, np.pi / 2, np.pi], size=(500, 3))
     expected = Rotation.from_euler("xyz", angles).as_matrix()  # lower case: extrinsic
