@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
+from typing import TypeVar
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from fsp_ros.core.command import CommandPolicy, Refusal, judge
 from fsp_ros.core.errors import ConfigError
@@ -43,15 +45,24 @@ PROFILE_ACCELERATION_SHARE = 0.5
 BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 #: Samples :func:`peak_usage` takes along a trajectory.
 USAGE_SAMPLES = 501
+_IDENTITY = np.eye(3)
+_Number = TypeVar("_Number", np.float64, np.intp)
+_IDENTITY.flags.writeable = False
+
+
+def _clip(values: NDArray[_Number], low: float, high: float) -> NDArray[_Number]:
+    """``np.clip(values, low, high)`` (NaN stays NaN) at a third of its cost on the one-element arrays of a tick."""
+    return np.minimum(np.maximum(values, low), high)
 
 
 def skew(vectors: FloatArray) -> FloatArray:
     """Cross-product matrices ``(..., 3, 3)`` of vectors ``(..., 3)``."""
     x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
-    zero = np.zeros_like(x)
-    return np.stack([
-        np.stack([zero, -z, y], axis=-1), np.stack([z, zero, -x], axis=-1), np.stack([-y, x, zero], axis=-1)
-    ], axis=-2)
+    matrices = np.zeros(vectors.shape + (3,), dtype=vectors.dtype)
+    matrices[..., 0, 1], matrices[..., 0, 2] = -z, y
+    matrices[..., 1, 0], matrices[..., 1, 2] = z, -x
+    matrices[..., 2, 0], matrices[..., 2, 1] = -y, x
+    return matrices
 
 
 def rotation_exp(rotation_vectors: ArrayLike) -> FloatArray:
@@ -66,15 +77,33 @@ def rotation_exp(rotation_vectors: ArrayLike) -> FloatArray:
     return np.asarray(np.eye(3) + a * k + b * (k @ k), dtype=np.float64)
 
 
+@dataclass(frozen=True)
+class _Axis:
+    """A rotation vector split for Rodrigues' formula: its angle (rad), ``K`` and ``K²`` of its unit axis."""
+
+    angle: float
+    cross: FloatArray  # (3, 3) K, zero when the angle is 0
+    cross_squared: FloatArray  # (3, 3) K @ K
+
+    @classmethod
+    def of(cls, vector: FloatArray) -> _Axis:
+        """The axis of a rotation vector ``(3,)`` (rad)."""
+        angle = float(np.linalg.norm(vector))
+        k = skew(vector / angle) if angle != 0.0 else np.zeros((3, 3))
+        return cls(angle, k, k @ k)
+
+    def rotations(self, scales: FloatArray) -> FloatArray:
+        """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``."""
+        if self.angle == 0.0:
+            return np.broadcast_to(_IDENTITY, (len(scales), 3, 3)).copy()
+        turned = scales * self.angle
+        return np.asarray(_IDENTITY + np.sin(turned)[:, None, None] * self.cross
+                          + (1.0 - np.cos(turned))[:, None, None] * self.cross_squared, dtype=np.float64)
+
+
 def rotations_about(vector: FloatArray, scales: FloatArray) -> FloatArray:
     """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``: rotations about one fixed axis (Rodrigues)."""
-    angle = float(np.linalg.norm(vector))
-    if angle == 0.0:
-        return np.broadcast_to(np.eye(3), (len(scales), 3, 3)).copy()
-    k = skew(vector / angle)
-    turned = scales * angle
-    return np.asarray(np.eye(3) + np.sin(turned)[:, None, None] * k + (1.0 - np.cos(turned))[:, None, None] * (k @ k),
-                      dtype=np.float64)
+    return _Axis.of(vector).rotations(scales)
 
 
 def rotation_log(matrix: ArrayLike) -> FloatArray:
@@ -121,28 +150,34 @@ class Profile:
     durations: FloatArray  # (K,) s
     accelerations: FloatArray  # (K,) 1/s²
 
-    @property
+    @cached_property
     def duration(self) -> float:
         """Total time (s)."""
         return float(np.sum(self.durations))
 
-    def evaluate(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Position ``s``, speed ``s'`` and acceleration ``s''`` at ``times`` (s; held after the end)."""
-        t = np.clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
+    @cached_property
+    def _knots(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Start time (s), ``s`` and ``s'`` of each piece, and after the last one ``(K + 1,)``."""
         starts = np.concatenate([[0.0], np.cumsum(self.durations)])
         speeds = [self.initial_speed]
         positions = [0.0]
         for duration, acceleration in zip(self.durations, self.accelerations, strict=True):
             positions.append(positions[-1] + speeds[-1] * duration + 0.5 * acceleration * duration**2)
             speeds.append(speeds[-1] + acceleration * duration)
-        piece = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, max(len(self.durations) - 1, 0))
+        return starts, np.asarray(positions, dtype=np.float64), np.asarray(speeds, dtype=np.float64)
+
+    def evaluate(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Position ``s``, speed ``s'`` and acceleration ``s''`` at ``times`` (s; held after the end)."""
+        t = _clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
         if len(self.durations) == 0:
             zeros = np.zeros_like(t)
             return zeros, zeros + self.initial_speed, zeros
+        starts, positions, speeds = self._knots
+        piece = _clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.durations) - 1)
         tau = t - starts[piece]
         a = self.accelerations[piece]
-        v0 = np.asarray(speeds)[piece]
-        s = np.asarray(positions)[piece] + v0 * tau + 0.5 * a * tau**2
+        v0 = speeds[piece]
+        s = positions[piece] + v0 * tau + 0.5 * a * tau**2
         speed = v0 + a * tau
         acceleration = np.where(t < self.duration, a, 0.0)
         return s, speed, acceleration
@@ -219,10 +254,18 @@ class Trajectory:
     blend_angular: FloatArray  # (3,) ω⊥, rad/s
     blend_time: float  # τ, s
 
-    @property
+    @cached_property
     def duration(self) -> float:
         """Time until the setpoint rests at the target (s)."""
         return max(self.profile.duration, self.blend_time)
+
+    @cached_property
+    def _path_axis(self) -> _Axis:
+        return _Axis.of(self.rotation_vector)
+
+    @cached_property
+    def _blend_axis(self) -> _Axis:
+        return _Axis.of(self.blend_angular)
 
     @property
     def target_position(self) -> FloatArray:
@@ -237,16 +280,16 @@ class Trajectory:
         t = np.atleast_1d(np.asarray(times, dtype=np.float64))
         s, speed, _ = self.profile.evaluate(t)
         if self.blend_time > 0.0:
-            inside = np.clip(t, 0.0, self.blend_time) / self.blend_time
+            inside = _clip(t, 0.0, self.blend_time) / self.blend_time
             h = np.where(t < self.blend_time, t * (1.0 - inside) ** 2, 0.0)
             h_rate = np.where(t < self.blend_time, (1.0 - inside) * (1.0 - 3.0 * inside), 0.0)
         else:
             h = h_rate = np.zeros_like(t)
-        path_rotation = rotations_about(self.rotation_vector, s) @ self.start_rotation
+        path_rotation = self._path_axis.rotations(s) @ self.start_rotation
         positions = self.start_position + s[:, None] * self.displacement + h[:, None] * self.blend_linear
         linear = speed[:, None] * self.displacement + h_rate[:, None] * self.blend_linear
         if self.blend_time > 0.0:
-            blend_rotation = rotations_about(self.blend_angular, h)
+            blend_rotation = self._blend_axis.rotations(h)
             turned = np.einsum("nij,j->ni", blend_rotation, self.rotation_vector)
             angular = h_rate[:, None] * self.blend_angular + turned * speed[:, None]
             rotations = blend_rotation @ path_rotation

@@ -17,6 +17,8 @@ from fsp_ros.core.motion import (
     plan,
     rotation_exp,
     rotation_log,
+    rotations_about,
+    skew,
     time_optimal_profile,
 )
 
@@ -125,6 +127,50 @@ def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platfo
     assert peaks["linear acceleration"] <= LIMITS.max_linear_acceleration * 1.01
     assert peaks["angular acceleration"] <= LIMITS.max_angular_acceleration * 1.01
     assert peaks["leg rate"] <= platform.max_leg_velocity * 1.001
+
+
+def test_skew_and_rotations_about_match_cross_products_and_scipy(rng) -> None:
+    vectors, others = rng.normal(size=(20, 3)), rng.normal(size=(20, 3))
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", skew(vectors), others), np.cross(vectors, others), atol=1e-15)
+    np.testing.assert_array_equal(skew(vectors[0]), skew(vectors)[0])
+    scales = np.array([0.0, 0.25, -0.7, 1.0, 2.5])
+    for vector in (*vectors[:5], ZERO):
+        expected = Rotation.from_rotvec(scales[:, None] * vector).as_matrix()
+        np.testing.assert_allclose(rotations_about(vector, scales), expected, atol=1e-14)
+
+
+def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_closed_forms(platform) -> None:
+    # a replanned move carries a blend: both axes (path and blend) and the profile's knots are cached
+    start = platform.home_position
+    first = plan(platform, LIMITS, ZERO, start, np.eye(3), start + [0.010, 0.0, 0.0],
+                 Rotation.from_euler("z", 3, degrees=True).as_matrix())
+    now = first.sample([0.6])
+    move = plan(platform, LIMITS, ZERO, now.positions[0], now.rotations[0], start + [0.0, 0.008, 0.004],
+                Rotation.from_euler("x", -2, degrees=True).as_matrix(), now.linear_velocities[0],
+                now.angular_velocities[0])
+    assert move.blend_time > 0.0 and np.any(move.rotation_vector) and np.any(move.blend_angular)
+    times = np.linspace(-0.1, move.duration + 0.1, 157)
+    batch = move.sample(times)
+    for index, time in enumerate(times):
+        one = move.sample(time)
+        for field in ("positions", "rotations", "linear_velocities", "angular_velocities"):
+            np.testing.assert_allclose(getattr(one, field)[0], getattr(batch, field)[index], rtol=1e-15, atol=1e-18)
+    # independently: the rotation is exp(h ω⊥) exp(s θ) R0 (scipy), the position p0 + s Δp + h v⊥
+    s, _, _ = move.profile.evaluate(times)
+    inside = np.clip(times, 0.0, move.blend_time) / move.blend_time
+    h = np.where(times < move.blend_time, times * (1.0 - inside) ** 2, 0.0)
+    blend = Rotation.from_rotvec(h[:, None] * move.blend_angular)
+    path = Rotation.from_rotvec(s[:, None] * move.rotation_vector)
+    expected = (blend * path * Rotation.from_matrix(move.start_rotation)).as_matrix()
+    np.testing.assert_allclose(batch.rotations, expected, atol=1e-14)
+    np.testing.assert_allclose(batch.positions, move.start_position + s[:, None] * move.displacement
+                               + h[:, None] * move.blend_linear, atol=1e-15)
+    # the profile's cached knots: s is continuous across the pieces and reaches 1 at the end
+    knots = np.concatenate([[0.0], np.cumsum(move.profile.durations)])
+    before, _, _ = move.profile.evaluate(knots - 1e-12)
+    after, _, _ = move.profile.evaluate(knots + 1e-12)
+    np.testing.assert_allclose(before, after, atol=1e-10)
+    assert move.profile.evaluate([move.profile.duration])[0][0] == pytest.approx(1.0, abs=1e-12)
 
 
 def test_rotations_turn_about_the_pivot(platform) -> None:
