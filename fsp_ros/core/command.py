@@ -119,9 +119,10 @@ def judge(
         saturated = over_force | (off_voltage if policy.compensate else False)
         stroke_room = np.minimum(commanded - platform.min_length, platform.max_length - commanded)
     # per pose, once for the batch (a path check judges thousands of poses)
-    finite_forces = np.all(np.isfinite(forces), axis=1)
-    within_stroke = np.all(stroke_room >= 0.0, axis=1)
-    any_saturated = np.any(saturated, axis=1)
+    # array methods: np.all / np.any add wrapper overhead that dominates for the one pose of a tick
+    finite_forces = np.asarray(np.isfinite(forces).all(axis=1))
+    within_stroke = np.asarray((stroke_room >= 0.0).all(axis=1))
+    any_saturated = np.asarray(saturated.any(axis=1))
     verdicts: list[Verdict] = []
     for i in range(lengths.shape[0]):
         kappa = float(conditions[i])

@@ -103,7 +103,7 @@ def leg_lengths(platform: Platform, positions: ArrayLike, rotations: ArrayLike) 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """Cross product along the last axis (faster than ``np.cross`` for small batches)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
@@ -147,7 +147,9 @@ def axial_forces(jacobian: FloatArray, external_wrench: ArrayLike) -> FloatArray
 
     An exactly singular pose gets NaN forces; the other poses of its batch are still solved.
     """
-    wrench = np.broadcast_to(np.asarray(external_wrench, dtype=np.float64), jacobian.shape[:-1])
+    wrench = np.asarray(external_wrench, dtype=np.float64)
+    if wrench.shape != jacobian.shape[:-1]:  # one wrench for a batch (broadcast_to costs more than the solve of one pose)
+        wrench = np.broadcast_to(wrench, jacobian.shape[:-1])
     transposed = np.swapaxes(jacobian, -1, -2)
     try:
         forces = np.asarray(np.linalg.solve(transposed, -wrench[..., None])[..., 0], dtype=np.float64)

@@ -146,6 +146,19 @@ def test_single_pose_equals_batch_row(platform: Platform, rng: np.random.Generat
     np.testing.assert_allclose(single.forces, batch.forces[3], rtol=1e-13)
 
 
+def test_one_disturbance_for_a_batch_equals_it_given_per_pose(platform: Platform, rng: np.random.Generator) -> None:
+    positions, rotations = random_poses(rng, 7)
+    load = rng.normal(scale=20.0, size=6)
+    shared = solve_inverse(platform, positions, rotations, disturbance=load)
+    per_pose = solve_inverse(platform, positions, rotations, disturbance=np.tile(load, (7, 1)))
+    np.testing.assert_array_equal(shared.forces, per_pose.forces)
+    for index in (0, 6):
+        single = solve_inverse(platform, positions[index], rotations[index], disturbance=load)
+        np.testing.assert_allclose(single.forces, shared.forces[index], rtol=1e-13)
+        # equilibrium of the one pose: Jᵀ f = -(gravity + load)
+        np.testing.assert_allclose(single.jacobian.T @ single.forces, -single.external_wrench, atol=1e-9)
+
+
 def test_bad_shapes_are_pose_errors(platform: Platform) -> None:
     with pytest.raises(PoseError):
         solve_inverse(platform, np.zeros((4, 2)), np.tile(np.eye(3), (4, 1, 1)))
