@@ -10,9 +10,10 @@ take numpy values and return the message objects the nodes publish.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -44,28 +45,41 @@ class _FieldKind(Enum):
 
     FLOAT = "float"  # a floating-point scalar
     FLOATS = "floats"  # a fixed array or sequence of floating-point values
-    MESSAGE = "message"  # a nested message
-    MESSAGES = "messages"  # a fixed array or sequence of nested messages
+    MESSAGES = "messages"  # a fixed array or sequence of nested messages (each searched in turn)
 
 
-#: Per message class, the fields that can hold a float (directly or nested) and how to check each;
-#: parsed once from the class's ``get_fields_and_field_types()`` (fixed for a class).
-_FLOAT_LAYOUTS: dict[type, tuple[tuple[str, _FieldKind], ...]] = {}
+#: A field :func:`non_finite_field` looks at: its dotted path through nested messages, a getter of
+#: that path and how to check the value.
+_Field = tuple[str, Callable[[Any], Any], _FieldKind]
+#: Per message class, its fields that hold floats or sequences of messages, in declaration order,
+#: nested messages flattened into them. Parsed once from ``get_fields_and_field_types()``.
+_FLOAT_LAYOUTS: dict[type, tuple[_Field, ...]] = {}
 #: Float arrays up to this length are checked value by value (cheaper than a numpy round trip).
 _SHORT_FLOATS = 64
 
 
-def _float_layout(message_type: type) -> tuple[tuple[str, _FieldKind], ...]:
-    """The fields of ``message_type`` that :func:`non_finite_field` looks at, in declaration order."""
-    layout: list[tuple[str, _FieldKind]] = []
-    for name, kind in message_type.get_fields_and_field_types().items():  # type: ignore[attr-defined]
+def _float_layout(message: Any) -> tuple[_Field, ...]:
+    """The fields of ``message``'s class that :func:`non_finite_field` looks at, cached per class.
+
+    A nested message (a single one, always present) contributes its own fields under its name;
+    one without any float field contributes nothing.
+    """
+    message_type = type(message)
+    layout = _FLOAT_LAYOUTS.get(message_type)
+    if layout is not None:
+        return layout
+    fields: list[_Field] = []
+    for name, kind in message.get_fields_and_field_types().items():
         base = kind.split("<", 1)[-1].split("[", 1)[0].rstrip(">").split(",", 1)[0]
         if base in _FLOAT_TYPES:
-            layout.append((name, _FieldKind.FLOAT if kind in _FLOAT_TYPES else _FieldKind.FLOATS))
+            fields.append((name, attrgetter(name), _FieldKind.FLOAT if kind in _FLOAT_TYPES else _FieldKind.FLOATS))
+        elif "/" in base and (kind.startswith("sequence<") or kind.endswith("]")):
+            fields.append((name, attrgetter(name), _FieldKind.MESSAGES))
         elif "/" in base:
-            many = kind.startswith("sequence<") or kind.endswith("]")
-            layout.append((name, _FieldKind.MESSAGES if many else _FieldKind.MESSAGE))
-    return tuple(layout)
+            fields += [(f"{name}.{path}", attrgetter(f"{name}.{path}"), inner)
+                       for path, _, inner in _float_layout(getattr(message, name))]
+    layout = _FLOAT_LAYOUTS[message_type] = tuple(fields)
+    return layout
 
 
 def non_finite_field(message: Any) -> str | None:
@@ -73,30 +87,22 @@ def non_finite_field(message: Any) -> str | None:
 
     Nested messages and arrays or sequences of them are searched too (``field[index].inner``).
     """
-    message_type = type(message)
-    layout = _FLOAT_LAYOUTS.get(message_type)
-    if layout is None:
-        layout = _FLOAT_LAYOUTS[message_type] = _float_layout(message_type)
-    for name, kind in layout:
-        value = getattr(message, name)
+    for path, get, kind in _float_layout(message):
+        value = get(message)
         if kind is _FieldKind.FLOAT:
             if not math.isfinite(value):
-                return name
+                return path
         elif kind is _FieldKind.FLOATS:
             if len(value) <= _SHORT_FLOATS:
                 if not all(map(math.isfinite, value)):
-                    return name
+                    return path
             elif not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
-                return name
-        elif kind is _FieldKind.MESSAGE:
-            inner = non_finite_field(value)
-            if inner is not None:
-                return f"{name}.{inner}"
+                return path
         else:
             for index, item in enumerate(value):
                 inner = non_finite_field(item)
                 if inner is not None:
-                    return f"{name}[{index}].{inner}"
+                    return f"{path}[{index}].{inner}"
     return None
 
 
