@@ -17,6 +17,7 @@ long enough for the acceleration limits. Limits are shared between the profile a
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -100,6 +101,14 @@ class _Axis:
         return np.asarray(_IDENTITY + np.sin(turned)[:, None, None] * self.cross
                           + (1.0 - np.cos(turned))[:, None, None] * self.cross_squared, dtype=np.float64)
 
+    def rotation(self, scale: float) -> FloatArray:
+        """``exp(scale · vector)`` ``(3, 3)``: :meth:`rotations` of one scale, the same arithmetic."""
+        if self.angle == 0.0:
+            return _IDENTITY.copy()
+        turned = scale * self.angle
+        return np.asarray(_IDENTITY + math.sin(turned) * self.cross + (1.0 - math.cos(turned)) * self.cross_squared,
+                          dtype=np.float64)
+
 
 def rotations_about(vector: FloatArray, scales: FloatArray) -> FloatArray:
     """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``: rotations about one fixed axis (Rodrigues)."""
@@ -181,6 +190,23 @@ class Profile:
         speed = v0 + a * tau
         acceleration = np.where(t < self.duration, a, 0.0)
         return s, speed, acceleration
+
+    @cached_property
+    def _knot_floats(self) -> tuple[list[float], list[float], list[float], list[float]]:
+        """:attr:`_knots` and the accelerations as lists of floats, for :meth:`position_speed`."""
+        starts, positions, speeds = self._knots
+        return starts.tolist(), positions.tolist(), speeds.tolist(), self.accelerations.tolist()
+
+    def position_speed(self, time: float) -> tuple[float, float]:
+        """``s`` and ``s'`` at one time (s): :meth:`evaluate`'s arithmetic on floats (a control tick's case)."""
+        t = min(max(time, 0.0), self.duration)
+        if len(self.durations) == 0:
+            return 0.0, self.initial_speed
+        starts, positions, speeds, accelerations = self._knot_floats
+        piece = min(max(bisect.bisect_right(starts, t) - 1, 0), len(accelerations) - 1)
+        tau = t - starts[piece]
+        a, v0 = accelerations[piece], speeds[piece]
+        return positions[piece] + v0 * tau + 0.5 * a * (tau * tau), v0 + a * tau
 
 
 def time_optimal_profile(distance: float, initial_speed: float, max_speed: float, max_acceleration: float) -> Profile:
@@ -276,8 +302,14 @@ class Trajectory:
         return np.asarray(rotation_exp(self.rotation_vector) @ self.start_rotation, dtype=np.float64)
 
     def sample(self, times: ArrayLike) -> Samples:
-        """The pivot frame at ``times`` (s since the start; held at the target after the end)."""
+        """The pivot frame at ``times`` (s since the start; held at the target after the end).
+
+        One time (the controller's tick) takes :meth:`_sample_one`: the same formulas on floats
+        and 3-vectors, without the batch's per-array overhead.
+        """
         t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        if t.shape == (1,):
+            return self._sample_one(t)
         s, speed, _ = self.profile.evaluate(t)
         if self.blend_time > 0.0:
             inside = _clip(t, 0.0, self.blend_time) / self.blend_time
@@ -302,6 +334,29 @@ class Trajectory:
             linear_velocities=np.asarray(linear, dtype=np.float64),
             angular_velocities=np.asarray(angular, dtype=np.float64),
         )
+
+
+    def _sample_one(self, t: FloatArray) -> Samples:
+        """:meth:`sample` at the one time ``t`` ``(1,)``, term by term as the batch computes it."""
+        time = float(t[0])
+        s, speed = self.profile.position_speed(time)
+        blend_time = self.blend_time
+        h = h_rate = 0.0
+        if blend_time > 0.0 and time < blend_time:
+            inside = max(time, 0.0) / blend_time
+            h, h_rate = time * ((1.0 - inside) * (1.0 - inside)), (1.0 - inside) * (1.0 - 3.0 * inside)
+        path_rotation = self._path_axis.rotation(s) @ self.start_rotation
+        position = self.start_position + s * self.displacement + h * self.blend_linear
+        linear = speed * self.displacement + h_rate * self.blend_linear
+        if blend_time > 0.0:
+            blend_rotation = self._blend_axis.rotation(h)
+            turned = np.einsum("ij,j->i", blend_rotation, self.rotation_vector)  # as the batch sums it
+            angular = h_rate * self.blend_angular + turned * speed
+            rotation = blend_rotation @ path_rotation
+        else:
+            angular, rotation = speed * self.rotation_vector, path_rotation
+        return Samples(times=t, positions=position[None], rotations=rotation[None],
+                       linear_velocities=linear[None], angular_velocities=angular[None])
 
 
 def origin_poses(positions: FloatArray, rotations: FloatArray, pivot: FloatArray) -> FloatArray:

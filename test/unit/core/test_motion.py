@@ -13,6 +13,7 @@ from fsp_ros.core.command import CommandPolicy
 from fsp_ros.core.kinematics import leg_lengths
 from fsp_ros.core.motion import (
     MotionLimits,
+    Profile,
     check_path,
     plan,
     rotation_exp,
@@ -36,6 +37,11 @@ def _finite_difference_limits(samples, platform, pivot=ZERO):
         "angular acceleration": np.max(np.linalg.norm(np.diff(samples.angular_velocities, axis=0) / step, axis=1)),
         "leg rate": np.max(np.abs(np.diff(lengths, axis=0)) / step),
     }
+
+
+def _agree_to_round_off(one, batch) -> None:
+    """Equal to 1e-15 of the largest component (a component that cancels is not compared relatively)."""
+    np.testing.assert_allclose(one, batch, rtol=0.0, atol=1e-15 * max(float(np.max(np.abs(batch))), 1e-300))
 
 
 def test_rotation_exp_and_log_match_scipy(rng) -> None:
@@ -154,7 +160,7 @@ def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_close
     for index, time in enumerate(times):
         one = move.sample(time)
         for field in ("positions", "rotations", "linear_velocities", "angular_velocities"):
-            np.testing.assert_allclose(getattr(one, field)[0], getattr(batch, field)[index], rtol=1e-15, atol=1e-18)
+            _agree_to_round_off(getattr(one, field)[0], getattr(batch, field)[index])
     # independently: the rotation is exp(h ω⊥) exp(s θ) R0 (scipy), the position p0 + s Δp + h v⊥
     s, _, _ = move.profile.evaluate(times)
     inside = np.clip(times, 0.0, move.blend_time) / move.blend_time
@@ -171,6 +177,33 @@ def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_close
     after, _, _ = move.profile.evaluate(knots + 1e-12)
     np.testing.assert_allclose(before, after, atol=1e-10)
     assert move.profile.evaluate([move.profile.duration])[0][0] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_a_profile_at_one_time_agrees_with_its_batch_evaluation() -> None:
+    profiles = [time_optimal_profile(1.0, speed, 0.8, 2.0) for speed in (0.0, 0.5, 1.5, -0.7)]
+    profiles.append(Profile(0.3, np.zeros(0), np.zeros(0)))  # no pieces: only a blend moves
+    for profile in profiles:
+        times = np.concatenate([np.linspace(-0.2, profile.duration + 0.2, 301),
+                                np.concatenate([[0.0], np.cumsum(profile.durations)])])  # the knots themselves
+        positions, speeds, _ = profile.evaluate(times)
+        for time, position, speed in zip(times, positions, speeds, strict=True):
+            one = profile.position_speed(float(time))
+            np.testing.assert_allclose(one, (position, speed), rtol=1e-15, atol=1e-18)
+
+
+@pytest.mark.parametrize("target", [(0.004, 0.0, 0.0), (0.0, 0.0, 0.0)])  # a straight move, a turn in place
+def test_a_move_from_rest_sampled_one_time_at_a_time_agrees_with_its_batch(platform, target) -> None:
+    start = platform.home_position
+    turn = np.eye(3) if any(target) else Rotation.from_euler("y", 2, degrees=True).as_matrix()
+    move = plan(platform, LIMITS, ZERO, start, np.eye(3), start + np.asarray(target), turn)
+    assert move.blend_time == 0.0
+    times = np.linspace(-0.05, move.duration + 0.05, 97)
+    batch = move.sample(times)
+    for index, time in enumerate(times):
+        one = move.sample([time])
+        assert one.positions.shape == (1, 3) and one.rotations.shape == (1, 3, 3)
+        for field in ("positions", "rotations", "linear_velocities", "angular_velocities"):
+            _agree_to_round_off(getattr(one, field)[0], getattr(batch, field)[index])
 
 
 def test_rotations_turn_about_the_pivot(platform) -> None:
