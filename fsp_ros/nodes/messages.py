@@ -245,9 +245,9 @@ def pose_message(stamp: Time, frame_id: str, position: FloatArray, quaternion: F
     message = PoseStamped()
     message.header.stamp = stamp
     message.header.frame_id = frame_id
-    x, y, z = (float(value) for value in position)
+    x, y, z = _floats(position)
     message.pose.position.x, message.pose.position.y, message.pose.position.z = x, y, z
-    qx, qy, qz, qw = (float(value) for value in quaternion)
+    qx, qy, qz, qw = _floats(quaternion)
     orientation = message.pose.orientation
     orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
     return message
@@ -258,7 +258,7 @@ def wrench_message(stamp: Time, frame_id: str, wrench: FloatArray) -> WrenchStam
     message = WrenchStamped()
     message.header.stamp = stamp
     message.header.frame_id = frame_id
-    fx, fy, fz, mx, my, mz = (float(value) for value in wrench)
+    fx, fy, fz, mx, my, mz = _floats(wrench)
     message.wrench.force.x, message.wrench.force.y, message.wrench.force.z = fx, fy, fz
     message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = mx, my, mz
     return message
