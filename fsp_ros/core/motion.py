@@ -47,8 +47,8 @@ BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 #: Samples :func:`peak_usage` takes along a trajectory.
 USAGE_SAMPLES = 501
 _IDENTITY = np.eye(3)
-_Number = TypeVar("_Number", np.float64, np.intp)
 _IDENTITY.flags.writeable = False
+_Number = TypeVar("_Number", np.float64, np.intp)
 
 
 def _clip(values: NDArray[_Number], low: float, high: float) -> NDArray[_Number]:
@@ -334,7 +334,6 @@ class Trajectory:
             linear_velocities=np.asarray(linear, dtype=np.float64),
             angular_velocities=np.asarray(angular, dtype=np.float64),
         )
-
 
     def _sample_one(self, t: FloatArray) -> Samples:
         """:meth:`sample` at the one time ``t`` ``(1,)``, term by term as the batch computes it."""
