@@ -10,8 +10,10 @@ take numpy values and return the message objects the nodes publish.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from enum import Enum
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -38,23 +40,69 @@ def bounded(text: str, limit: int = MAX_ECHO) -> str:
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
-def non_finite_field(message: Any) -> str | None:
-    """The first field (dotted path) of a ROS message holding a NaN or an infinity, or None."""
+class _FieldKind(Enum):
+    """How :func:`non_finite_field` checks one field of a message class."""
+
+    FLOAT = "float"  # a floating-point scalar
+    FLOATS = "floats"  # a fixed array or sequence of floating-point values
+    MESSAGES = "messages"  # a fixed array or sequence of nested messages (each searched in turn)
+
+
+#: A field :func:`non_finite_field` looks at: its dotted path through nested messages, a getter of
+#: that path and how to check the value.
+_Field = tuple[str, Callable[[Any], Any], _FieldKind]
+#: Per message class, its fields that hold floats or sequences of messages, in declaration order,
+#: nested messages flattened into them. Parsed once from ``get_fields_and_field_types()``.
+_FLOAT_LAYOUTS: dict[type, tuple[_Field, ...]] = {}
+#: Float arrays up to this length are checked value by value (cheaper than a numpy round trip).
+_SHORT_FLOATS = 64
+
+
+def _float_layout(message: Any) -> tuple[_Field, ...]:
+    """The fields of ``message``'s class that :func:`non_finite_field` looks at, cached per class.
+
+    A nested message (a single one, always present) contributes its own fields under its name;
+    one without any float field contributes nothing.
+    """
+    message_type = type(message)
+    layout = _FLOAT_LAYOUTS.get(message_type)
+    if layout is not None:
+        return layout
+    fields: list[_Field] = []
     for name, kind in message.get_fields_and_field_types().items():
-        value = getattr(message, name)
         base = kind.split("<", 1)[-1].split("[", 1)[0].rstrip(">").split(",", 1)[0]
         if base in _FLOAT_TYPES:
-            if kind in _FLOAT_TYPES:
-                if not math.isfinite(value):
-                    return name
-            elif len(value) and not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
-                return name
-        elif "/" in base:  # a nested message, or a sequence / array of them
-            items = value if (kind.startswith("sequence<") or kind.endswith("]")) else [value]
-            for index, item in enumerate(items):
+            fields.append((name, attrgetter(name), _FieldKind.FLOAT if kind in _FLOAT_TYPES else _FieldKind.FLOATS))
+        elif "/" in base and (kind.startswith("sequence<") or kind.endswith("]")):
+            fields.append((name, attrgetter(name), _FieldKind.MESSAGES))
+        elif "/" in base:
+            fields += [(f"{name}.{path}", attrgetter(f"{name}.{path}"), inner)
+                       for path, _, inner in _float_layout(getattr(message, name))]
+    layout = _FLOAT_LAYOUTS[message_type] = tuple(fields)
+    return layout
+
+
+def non_finite_field(message: Any) -> str | None:
+    """The first field (dotted path) of a ROS message holding a NaN or an infinity, or None.
+
+    Nested messages and arrays or sequences of them are searched too (``field[index].inner``).
+    """
+    for path, get, kind in _float_layout(message):
+        value = get(message)
+        if kind is _FieldKind.FLOAT:
+            if not math.isfinite(value):
+                return path
+        elif kind is _FieldKind.FLOATS:
+            if len(value) <= _SHORT_FLOATS:
+                if not all(map(math.isfinite, value)):
+                    return path
+            elif not np.all(np.isfinite(np.asarray(value, dtype=np.float64))):
+                return path
+        else:
+            for index, item in enumerate(value):
                 inner = non_finite_field(item)
                 if inner is not None:
-                    return f"{name}[{index}].{inner}" if item is not value else f"{name}.{inner}"
+                    return f"{path}[{index}].{inner}"
     return None
 
 
@@ -197,9 +245,9 @@ def pose_message(stamp: Time, frame_id: str, position: FloatArray, quaternion: F
     message = PoseStamped()
     message.header.stamp = stamp
     message.header.frame_id = frame_id
-    x, y, z = (float(value) for value in position)
+    x, y, z = _floats(position)
     message.pose.position.x, message.pose.position.y, message.pose.position.z = x, y, z
-    qx, qy, qz, qw = (float(value) for value in quaternion)
+    qx, qy, qz, qw = _floats(quaternion)
     orientation = message.pose.orientation
     orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
     return message
@@ -210,7 +258,7 @@ def wrench_message(stamp: Time, frame_id: str, wrench: FloatArray) -> WrenchStam
     message = WrenchStamped()
     message.header.stamp = stamp
     message.header.frame_id = frame_id
-    fx, fy, fz, mx, my, mz = (float(value) for value in wrench)
+    fx, fy, fz, mx, my, mz = _floats(wrench)
     message.wrench.force.x, message.wrench.force.y, message.wrench.force.z = fx, fy, fz
     message.wrench.torque.x, message.wrench.torque.y, message.wrench.torque.z = mx, my, mz
     return message
