@@ -17,7 +17,7 @@
     control_rate: 1000.0        # Hz, the control loop
     hold_rate: 10.0             # Hz, an unchanged command is published again at this rate
     planning_share: 0.5         # largest share of the time spent planning under a fast target stream
-    command_deadband: 1.0e-11   # m, a tick publishes when a commanded length changed by more
+    command_deadband: 1.0e-11   # m, a tick publishes when a commanded length moved more than this since the last published one
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point
       max_linear_acceleration: 0.05    # m/s^2

@@ -6,17 +6,25 @@ Per tick at time ``t`` (s, the node clock) for the setpoint ``(p_s, R_s)`` of th
 - geometric lengths ``ℓ_s`` and forces ``f`` under the load in use (``load_source``: the
   ``load_wrench`` topic, the estimate below, or nominal gravity), model compression ``δ_m = f / k``;
 - the command ``L = ℓ_s + δ_m + c`` and voltage ``V = (δ_m + c) / (n d33)``, judged by
-  :func:`~fsp_ros.core.command.judge` with the per-leg correction ``c``.
+  :func:`~fsp_ros.core.command.judge` with the per-leg correction ``c``;
+- whether it is sent: when a commanded length differs by more than ``command_deadband`` from the
+  command in force, or ``1 / hold_rate`` has passed since the last one was sent (a refused tick
+  sends the held command again at that rate). The tick's :attr:`TickResult.sent` says what to send.
 
-Each command is kept in a :class:`CommandHistory`, so that feedback stamped ``t_f`` is compared
-with what was in force then. For measured lengths ``ℓ_m`` at ``t_f``:
+Each sent command is kept in a :class:`CommandHistory`, so that feedback stamped ``t_f`` is compared
+with what was in force at the plant then (a command computed but not sent never reached it). For
+measured lengths ``ℓ_m`` at ``t_f``:
 
-- correction (``integral``): ``c ← c(t_f) + α (ℓ_s(t_f) - ℓ_m)`` with ``α = min(gain · Δt_f, 1)``,
-  ``Δt_f`` the interval between feedback samples (the discrete integrator ``c += g Δt e`` rings
-  beyond ``g Δt = 1`` and diverges beyond 2: the step is tied to the interval it really sees).
-  Starting from the correction in force at ``t_f`` (not the latest) keeps the feedback's latency
-  out of the loop, and starting from the correction a clamped command really applied keeps it from
-  winding up; while the setpoint moves ``c`` is held (the error then is mostly the legs' lag).
+- correction (``integral``): ``c ← c(t_f) + Σ α_i e_i / max(1, Σ α_i)`` over the samples ``i`` taken
+  under the command in force at ``t_f`` (this one and the earlier ones), ``e_i = ℓ_s(t_f) - ℓ_m``,
+  ``α_i = min(gain · Δt_i, 1)``, ``Δt_i`` the interval between feedback samples (the discrete integrator
+  ``c += g Δt e`` rings beyond ``g Δt = 1`` and diverges beyond 2: the step is tied to the interval it
+  really sees). One sample per command is ``c(t_f) + α e``; while a command stays in force (its change
+  is within the deadband) the error it leaves is integrated up to once in full, not beyond, so the
+  loop neither stops short by ``deadband / α`` nor overshoots into a cycle. Starting from the
+  correction in force at ``t_f`` (not the latest) keeps the feedback's latency out of the loop, and
+  starting from the correction a clamped command really applied keeps it from winding up; while the
+  setpoint moves ``c`` is held (the error then is mostly the legs' lag).
   ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
   there: the correction is held), and without feedback for ``feedback_timeout`` it is frozen;
 - load estimate: ``f̂ = k (L(t_f) - ℓ_m)``, external wrench ``ŵ = -Jᵀ f̂`` (gravity included,
@@ -28,7 +36,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -37,7 +47,7 @@ from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
 from fsp_ros.core.motion import MotionLimits, PathRefusal, Trajectory, check_path, origin_poses, plan
-from fsp_ros.core.platform import Platform
+from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
 
 #: Choices of ``feedback_correction``.
@@ -48,6 +58,19 @@ LOAD_SOURCES = ("topic", "estimated", "nominal")
 DISTURBANCE_LOG_LENGTH = 64
 #: Commands the history keeps (at 1 kHz: 4 s of a move, far longer than any feedback latency).
 HISTORY_LENGTH = 4096
+#: ik_node's default: a command is sent when a length changed by more than this since the one in force, m.
+COMMAND_DEADBAND = 1e-11
+#: ik_node's default: an unchanged command is sent again at this rate, Hz.
+HOLD_RATE = 10.0
+#: s, the round-off of tick times allowed when the hold period is due (ticks at k / control_rate).
+HOLD_TOLERANCE = 1e-9
+#: ik_node's flat parameters (as in the parameters YAML) :meth:`ControllerSettings.from_parameters` reads.
+CONTROLLER_PARAMETERS = (
+    "compensate", "saturation_policy", "max_condition_number", "motion.max_linear_velocity",
+    "motion.max_linear_acceleration", "motion.max_angular_velocity", "motion.max_angular_acceleration",
+    "motion.pivot", "control_rate", "feedback_correction", "correction.gain", "correction.limit",
+    "feedback_timeout", "load_source", "wrench_timeout", "estimate_time_constant", "command_deadband", "hold_rate",
+)
 
 
 class MotionState(enum.Enum):
@@ -74,26 +97,65 @@ class ControllerSettings:
     load_source: str  # one of LOAD_SOURCES
     wrench_timeout: float  # s
     estimate_time_constant: float  # s
+    command_deadband: float = COMMAND_DEADBAND  # m
+    hold_rate: float = HOLD_RATE  # Hz
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "pivot", np.asarray(self.pivot, dtype=np.float64).reshape(3))
+        object.__setattr__(self, "pivot", pivot_of(self.pivot))
         if self.correction not in CORRECTIONS:
             raise ConfigError(f"feedback_correction must be one of {CORRECTIONS}, got {self.correction!r}")
         if self.load_source not in LOAD_SOURCES:
             raise ConfigError(f"load_source must be one of {LOAD_SOURCES}, got {self.load_source!r}")
-        if not np.all(np.isfinite(self.pivot)):
-            raise ConfigError(f"motion.pivot must be finite, got {self.pivot.tolist()}")
-        for name in ("control_rate", "gain", "correction_limit", "feedback_timeout", "wrench_timeout"):
+        for name in ("control_rate", "gain", "correction_limit", "feedback_timeout", "wrench_timeout", "hold_rate"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-        if not (math.isfinite(self.estimate_time_constant) and self.estimate_time_constant >= 0.0):
-            raise ConfigError(f"estimate_time_constant must be >= 0 s, got {self.estimate_time_constant!r}")
+        for name in ("estimate_time_constant", "command_deadband"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def from_parameters(
+        cls, values: Mapping[str, Any], correction: str | None = None, limits: MotionLimits | None = None
+    ) -> ControllerSettings:
+        """The settings from ik_node's flat parameters (:data:`CONTROLLER_PARAMETERS`; the node's, or
+        ``node_parameters(path, "/**/ik_node")`` of a parameters file).
+
+        ``correction`` (one of ``integral``, ``off``) replaces ``feedback_correction``; ``limits``
+        replaces the ``motion.*`` limits. A missing parameter is a ConfigError naming it.
+        """
+        missing = [name for name in CONTROLLER_PARAMETERS if name not in values]
+        if missing:
+            raise ConfigError(f"ik_node parameters missing for the controller: {', '.join(missing)}")
+        if limits is None:
+            limits = MotionLimits(
+                max_linear_velocity=float(values["motion.max_linear_velocity"]),
+                max_linear_acceleration=float(values["motion.max_linear_acceleration"]),
+                max_angular_velocity=float(values["motion.max_angular_velocity"]),
+                max_angular_acceleration=float(values["motion.max_angular_acceleration"]),
+            )
+        return cls(
+            policy=CommandPolicy(compensate=bool(values["compensate"]), saturation_policy=str(values["saturation_policy"]),
+                                 max_condition=float(values["max_condition_number"])),
+            limits=limits,
+            pivot=pivot_of(values["motion.pivot"]),
+            control_rate=float(values["control_rate"]),
+            correction=str(values["feedback_correction"] if correction is None else correction),
+            gain=float(values["correction.gain"]),
+            correction_limit=float(values["correction.limit"]),
+            feedback_timeout=float(values["feedback_timeout"]),
+            load_source=str(values["load_source"]),
+            wrench_timeout=float(values["wrench_timeout"]),
+            estimate_time_constant=float(values["estimate_time_constant"]),
+            command_deadband=float(values["command_deadband"]),
+            hold_rate=float(values["hold_rate"]),
+        )
 
 
 @dataclass
 class CommandHistory:
-    """The commands of the last ticks, to look up the one in force at a feedback stamp."""
+    """The last commands sent, to look up the one in force at a feedback stamp."""
 
     capacity: int = HISTORY_LENGTH
     times: FloatArray = field(init=False)
@@ -165,11 +227,31 @@ def load_of_wrench(platform: Platform, wrench: FloatArray) -> LoadEstimate:
 
 @dataclass(frozen=True)
 class TickResult:
-    """What one tick gives: the setpoint, and the command or why the last one is held."""
+    """What one tick gives: the setpoint, its command or why the last one is held, and what to send."""
 
     position: FloatArray  # (3,) setpoint of the pivot point, m
     rotation: FloatArray  # (3, 3)
     verdict: Command | Refusal
+    sent: Command | None  # the command to send now (the verdict, or the held one again); None: send nothing
+
+
+@dataclass(frozen=True)
+class _Entry:
+    """What the history keeps of a command besides its time and lengths (m; Jacobian (6, 6); N / N·m)."""
+
+    correction: FloatArray  # the correction it applies (less than c when clamped)
+    jacobian: FloatArray
+    disturbance: FloatArray  # the disturbance its model compression was computed for
+
+
+@dataclass(frozen=True)
+class _Computed:
+    """A tick's setpoint and verdict, with its history entry if it is a command."""
+
+    position: FloatArray
+    rotation: FloatArray
+    verdict: Command | Refusal
+    entry: _Entry | None
 
 
 class Controller:
@@ -188,7 +270,9 @@ class Controller:
         self.hold_rotation = np.eye(3)
         self.correction = np.zeros(6)
         self.history = CommandHistory()
-        self.command: Command | None = None  # the command in force
+        self.command: Command | None = None  # the command in force: the last one sent
+        self._in_force: _Entry | None = None  # its history entry
+        self.sent_at = -math.inf  # s, when a command was last sent
         self.disturbance = np.zeros(6)  # latest load_wrench (topic), N / N·m
         self.disturbance_log: list[tuple[float, FloatArray]] = []  # (valid from, wrench), oldest first
         self.disturbance_time: float | None = None
@@ -196,7 +280,9 @@ class Controller:
         self.feedback_time: float | None = None  # node clock of the latest feedback, s
         self.feedback_stamp: float | None = None  # its stamp, s
         self.last_error = np.full(6, np.nan)  # ℓ_s(t_f) - ℓ_m of the latest feedback, m
-        self._held: tuple[tuple[int, int, bytes, bytes], TickResult] | None = None  # the held command and its inputs
+        # the samples integrated under one command: its send time, Σ α_i (capped use), Σ α_i e_i (m)
+        self._integrated: tuple[float, float, FloatArray] | None = None
+        self._held: tuple[tuple[int, int, bytes, bytes], _Computed] | None = None  # the held verdict and its inputs
         self.moves = 0
         self.refused = 0
         self.last_refusal = ""
@@ -225,13 +311,16 @@ class Controller:
 
     def expire_inputs(self) -> None:
         """The clock jumped: the wrench and the feedback received so far are stale, the command history
-        (times of the old clock) is forgotten, the move's clock restarts its tick count."""
+        (times of the old clock) is forgotten and the next tick sends its command, the move's clock
+        restarts its tick count."""
         if self.disturbance_time is not None:
             self.disturbance_time = -math.inf
         if self.feedback_time is not None:
             self.feedback_time = -math.inf
         self.disturbance_log.clear()
         self.history = CommandHistory()
+        self.sent_at = -math.inf
+        self._integrated = None
         self.feedback_stamp = None
         self.last_tick = None
         self._held = None
@@ -366,8 +455,13 @@ class Controller:
             change = self.load_at(stamp, now) - history.disturbances[slot]
             explained = np.linalg.solve(jacobian.T, -change) / self.platform.stiffness if np.any(change) else 0.0
             step = min(settings.gain * min(interval, settings.feedback_timeout), 1.0)
+            sent_at = float(history.times[slot])
+            weight, summed = (0.0, np.zeros(6)) if self._integrated is None or self._integrated[0] != sent_at \
+                else self._integrated[1:]
+            weight, summed = weight + step, summed + step * (error - explained)
+            self._integrated = (sent_at, weight, summed)
             # from the correction really applied then (a clamped command applied less): no windup
-            updated = history.corrections[slot] + step * (error - explained)
+            updated = history.corrections[slot] + summed / max(weight, 1.0)
             self.correction = np.clip(updated, -settings.correction_limit, settings.correction_limit)
         raw = estimate_load(self.platform, history.jacobians[slot], history.commanded[slot], lengths)
         if self.estimate is None or settings.estimate_time_constant == 0.0:
@@ -393,30 +487,57 @@ class Controller:
 
     # -- the tick ---------------------------------------------------------------------------------
     def tick(self, now: float) -> TickResult | None:
-        """The command at ``now``; None while idle (no target yet)."""
+        """The command at ``now`` and whether it is sent; None while idle (no target yet)."""
         self._advance(now)
         if self.state is MotionState.IDLE:
             return None
+        computed = self._compute(now)
+        verdict = computed.verdict
+        if isinstance(verdict, Refusal):
+            self.tick_refusals += 1
+            candidate, entry = self.command, self._in_force  # the held command, sent again at hold_rate
+        else:
+            candidate, entry = verdict, computed.entry
+        sent = candidate if candidate is not None and self._due(candidate, now) else None
+        if sent is not None and entry is not None:
+            self._send(sent, entry, now)
+        return TickResult(computed.position, computed.rotation, verdict, sent)
+
+    def _due(self, command: Command, now: float) -> bool:
+        """Send ``command`` at ``now``: a length differs from the command in force by more than the
+        deadband, or the hold period has passed since the last one was sent."""
+        settings = self.settings
+        if self.command is None or now - self.sent_at >= 1.0 / settings.hold_rate - HOLD_TOLERANCE:
+            return True
+        return float(np.max(np.abs(command.lengths - self.command.lengths))) > settings.command_deadband
+
+    def _send(self, command: Command, entry: _Entry, now: float) -> None:
+        """``command`` is sent at ``now``: it is in force from then on. A command already in force is
+        not recorded again (the history's newest entry is it), unless the history was forgotten."""
+        if command is not self.command or self.history.count == 0:
+            self.history.append(now, command.geometric_lengths, command.lengths, entry.correction, entry.jacobian,
+                                entry.disturbance)
+        self.command, self._in_force, self.sent_at = command, entry, now
+
+    def _compute(self, now: float) -> _Computed:
+        """The setpoint and verdict of this tick; the held one while holding with nothing new (load,
+        correction, parameters)."""
         position, rotation, _, _ = self._state(self.move_clock)
         settings = self.settings
         disturbance = self.load_in_use(rotation, now)
-        # holding with nothing new (load, correction, parameters): the same command as the last tick
         key = (id(self.platform), id(settings), disturbance.tobytes(), self.correction.tobytes())
         if self.trajectory is None and self._held is not None and self._held[0] == key:
-            if isinstance(self._held[1].verdict, Refusal):
-                self.tick_refusals += 1
             return self._held[1]
         origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         solution = solve_inverse(self.platform, origin, rotation, disturbance, compensate=settings.policy.compensate)
         correction = self.correction if settings.correction == "integral" else None
         verdict = judge(self.platform, solution, settings.policy, correction)[0]
-        result = TickResult(position, rotation, verdict)
-        self._held = (key, result) if self.trajectory is None else None
-        if isinstance(verdict, Refusal):
-            self.tick_refusals += 1
-            return result
-        self.command = verdict
-        applied = verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate else np.zeros(6)
-        self.history.append(now, verdict.geometric_lengths, verdict.lengths, applied,
-                            solution.jacobian.reshape(-1, 6, 6)[0], disturbance)
-        return result
+        entry = None
+        if isinstance(verdict, Command):
+            applied = (verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate
+                       else np.zeros(6))
+            entry = _Entry(np.asarray(applied, dtype=np.float64), solution.jacobian.reshape(-1, 6, 6)[0],
+                           disturbance)
+        computed = _Computed(position, rotation, verdict, entry)
+        self._held = (key, computed) if self.trajectory is None else None
+        return computed

@@ -293,6 +293,16 @@ def node_parameters(path: str | Path, section: str) -> dict[str, Any]:
     return {**load_parameters_file(path), **load_parameters_file(path, section)}
 
 
+def pivot_of(value: Any) -> FloatArray:
+    """``motion.pivot`` as a finite (3,) array (m); :class:`ConfigError` otherwise."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 3:
+        raise ConfigError(f"motion.pivot must be [x, y, z] (m), got {echo(value)}")
+    pivot = np.asarray([float(item) for item in value], dtype=np.float64)
+    if not np.all(np.isfinite(pivot)):
+        raise ConfigError(f"motion.pivot must be finite, got {pivot.tolist()}")
+    return pivot
+
+
 def flatten_parameters(nested: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``, the way rclpy names nested YAML parameters."""
     flat: dict[str, Any] = {}

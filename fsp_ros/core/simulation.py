@@ -9,10 +9,9 @@ anything changed), each sample stamped with its instant and delivered ``feedback
 1. the feedback delivered by then goes to :meth:`Controller.on_feedback` (stamp = sampling instant);
 2. the load_wrench of that instant (the disturbance the plant is under, as a force sensor reports
    it) goes to :meth:`Controller.set_disturbance`;
-3. the tick; its command acts on the plant at once (lengths ``L`` and voltages ``V`` together) if a
-   length changed by more than ``command_deadband`` since the last one that acted, or ``1 / hold_rate``
-   has passed since then (ik_node's publishing rule: changes below the deadband reach the plant at the
-   hold rate);
+3. the tick; the command it sends (:attr:`TickResult.sent`, the controller's ``command_deadband`` and
+   ``hold_rate`` rule that ik_node publishes by) acts on the plant at once (lengths ``L`` and voltages
+   ``V`` together);
 4. the sensor's sample of that instant, if any: :meth:`Plant.advance`, :meth:`Plant.settle` under the
    true payload plus the disturbance, :meth:`Plant.measure`. While the legs' free lengths and the
    disturbance are exactly those of the last equilibrium, that equilibrium is the answer again and is
@@ -42,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from fsp_ros.core.command import CommandPolicy, Refusal
+from fsp_ros.core.command import Refusal
 from fsp_ros.core.controller import CORRECTIONS, Controller, ControllerSettings
 from fsp_ros.core.errors import ConfigError, PoseError
 from fsp_ros.core.loads import LoadProfile
@@ -50,49 +49,6 @@ from fsp_ros.core.motion import MotionLimits, origin_poses
 from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, matrix_to_rpy, rpy_to_matrix
-
-#: ik_node's parameters :func:`controller_settings` reads (flat, dotted, as in the parameters YAML).
-CONTROLLER_PARAMETERS = (
-    "compensate", "saturation_policy", "max_condition_number", "motion.max_linear_velocity",
-    "motion.max_linear_acceleration", "motion.max_angular_velocity", "motion.max_angular_acceleration",
-    "motion.pivot", "control_rate", "feedback_correction", "correction.gain", "correction.limit",
-    "feedback_timeout", "load_source", "wrench_timeout", "estimate_time_constant",
-)
-
-
-def controller_settings(
-    parameters: Mapping[str, Any], correction: str | None = None, limits: MotionLimits | None = None
-) -> ControllerSettings:
-    """ik_node's controller settings from its flat parameters (``node_parameters(path, "/**/ik_node")``).
-
-    ``correction`` (one of ``integral``, ``off``) replaces ``feedback_correction``; ``limits``
-    replaces the ``motion.*`` limits. A missing parameter is a ConfigError naming it.
-    """
-    missing = [name for name in CONTROLLER_PARAMETERS if name not in parameters]
-    if missing:
-        raise ConfigError(f"ik_node parameters missing for the controller: {', '.join(missing)}")
-    values = parameters
-    if limits is None:
-        limits = MotionLimits(
-            max_linear_velocity=float(values["motion.max_linear_velocity"]),
-            max_linear_acceleration=float(values["motion.max_linear_acceleration"]),
-            max_angular_velocity=float(values["motion.max_angular_velocity"]),
-            max_angular_acceleration=float(values["motion.max_angular_acceleration"]),
-        )
-    return ControllerSettings(
-        policy=CommandPolicy(compensate=bool(values["compensate"]), saturation_policy=str(values["saturation_policy"]),
-                             max_condition=float(values["max_condition_number"])),
-        limits=limits,
-        pivot=np.asarray(values["motion.pivot"], dtype=np.float64),
-        control_rate=float(values["control_rate"]),
-        correction=str(values["feedback_correction"] if correction is None else correction),
-        gain=float(values["correction.gain"]),
-        correction_limit=float(values["correction.limit"]),
-        feedback_timeout=float(values["feedback_timeout"]),
-        load_source=str(values["load_source"]),
-        wrench_timeout=float(values["wrench_timeout"]),
-        estimate_time_constant=float(values["estimate_time_constant"]),
-    )
 
 
 @dataclass(frozen=True)
@@ -106,21 +62,17 @@ class HoldScenario:
     window: float = 0.1  # s, the last part of the run the steady-state error is taken over
     sensor_rate: float = 1000.0  # Hz, the sensor stream's rate
     settle_band: float = 1e-9  # m, position error the settling time waits for
-    command_deadband: float = 1e-11  # m, ik_node's: a command acts when a length changed by more than this
-    hold_rate: float = 10.0  # Hz, ik_node's: an unchanged (within the deadband) command acts again at this rate
     seed: int = 0  # the sensor noise's generator
 
     def __post_init__(self) -> None:
         if len(self.target_offset) != 6 or not all(math.isfinite(value) for value in self.target_offset):
             raise ConfigError(f"target_offset must be 6 finite numbers, got {self.target_offset!r}")
-        for name in ("duration", "window", "sensor_rate", "settle_band", "hold_rate"):
+        for name in ("duration", "window", "sensor_rate", "settle_band"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
         if not self.window <= self.duration:
             raise ConfigError(f"window {self.window} s must not be longer than duration {self.duration} s")
-        if not (math.isfinite(self.command_deadband) and self.command_deadband >= 0.0):
-            raise ConfigError(f"command_deadband must be >= 0 m, got {self.command_deadband!r}")
 
 
 @dataclass(frozen=True)
@@ -188,8 +140,6 @@ def simulate_hold(
     times: list[float] = []
     poses: list[FloatArray] = []  # reached pose of each sample, NaN where there was no equilibrium
     applied: FloatArray | None = None
-    applied_at = -math.inf  # s
-    hold_period = 1.0 / scenario.hold_rate
     settled: tuple[FloatArray, FloatArray, PlantState] | None = None  # free lengths, disturbance, equilibrium
     reached_pose = np.full(6, np.nan)
     reached_lengths = np.full(6, np.nan)
@@ -207,15 +157,13 @@ def simulate_hold(
             tick += 1
             if result is None:
                 continue
-            verdict = result.verdict
-            if isinstance(verdict, Refusal):
+            if isinstance(result.verdict, Refusal):
                 refused += 1
-                continue
-            changed = applied is None or float(np.max(np.abs(verdict.lengths - applied))) > scenario.command_deadband
-            if changed or tick_time - applied_at >= hold_period - 1e-12:
-                plant.command(verdict.lengths, verdict.voltages, tick_time)
-                applied, applied_at = verdict.lengths, tick_time
-                peak_voltage = max(peak_voltage, float(np.max(verdict.voltages)))
+            sent = result.sent
+            if sent is not None:
+                plant.command(sent.lengths, sent.voltages, tick_time)
+                applied = sent.lengths
+                peak_voltage = max(peak_voltage, float(np.max(sent.voltages)))
                 commands += 1
             continue
         sample += 1
@@ -316,20 +264,17 @@ def plant_comparison(
     """The README demo's three runs of one held target: ``exact`` (the plant of the paper, correction
     off), ``model_only`` and ``corrected`` (the plant of ``plant_parameters``, correction off and integral).
 
-    ``controller_parameters`` are ik_node's flat parameters (:func:`controller_settings`, with
-    ``limits`` if given); ``plant_parameters`` load_simulator's (``plant.*``, ``noise_std``, and
+    ``controller_parameters`` are ik_node's flat parameters (:meth:`ControllerSettings.from_parameters`,
+    with ``limits`` if given); ``plant_parameters`` load_simulator's (``plant.*``, ``noise_std``, and
     ``feedback_rate`` as the sensor rate when it streams), e.g. the ``/**/load_simulator`` section of
-    ``config/realistic_plant.yaml``. The scenario's command deadband and hold rate are ik_node's.
+    ``config/realistic_plant.yaml``.
     """
     base = HoldScenario() if scenario is None else scenario
     changes: dict[str, Any] = {}
-    for name in ("command_deadband", "hold_rate"):
-        if name in controller_parameters:
-            changes[name] = float(controller_parameters[name])
     if plant_parameters.get("feedback_stream", False) and "feedback_rate" in plant_parameters:
         changes["sensor_rate"] = float(plant_parameters["feedback_rate"])
     run = dataclasses.replace(base, **changes)
-    settings = controller_settings(controller_parameters, limits=limits)
+    settings = ControllerSettings.from_parameters(controller_parameters, limits=limits)
     mismatch = PlantMismatch.from_parameters(plant_parameters)
     compared = compare_corrections(platform, mismatch, settings, run)
     return {

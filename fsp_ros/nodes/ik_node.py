@@ -10,8 +10,8 @@ moves nothing and is counted with its reason. Every tick at ``control_rate`` run
 :class:`fsp_ros.core.controller.Controller` and publishes ``leg_lengths`` (JointState, ``position``
 = commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
-``setpoint_pose`` (PoseStamped) when the command changed by more than ``command_deadband``, and at
-``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped, stamped with each feedback's
+``setpoint_pose`` (PoseStamped) when the controller sends a command: when it changed by more than
+``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped, stamped with each feedback's
 sampling time) is the load the feedback implies.
 """
 
@@ -30,8 +30,16 @@ from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fsp_ros.core.command import SATURATION_POLICIES, Command, CommandPolicy, Refusal
-from fsp_ros.core.controller import CORRECTIONS, LOAD_SOURCES, Controller, ControllerSettings, MotionState
+from fsp_ros.core.command import SATURATION_POLICIES, Refusal
+from fsp_ros.core.controller import (
+    COMMAND_DEADBAND,
+    CORRECTIONS,
+    HOLD_RATE,
+    LOAD_SOURCES,
+    Controller,
+    ControllerSettings,
+    MotionState,
+)
 from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import MotionLimits
@@ -52,7 +60,7 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
-from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, pivot_of, platform_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
@@ -109,12 +117,15 @@ SPECS = (
         bounds=(0.01, 1.0),
     ),
     ParameterSpec(
-        "hold_rate", 10.0, "rate at which an unchanged command is published again, for late joiners (Hz)",
+        "hold_rate", HOLD_RATE,
+        "rate at which an unchanged command is published again, for late joiners (Hz); "
+        "the feedback correction sees it only when it is published",
         bounds=(0.1, 10000.0),
     ),
     ParameterSpec(
-        "command_deadband", 1e-11,
-        "a tick publishes when a commanded length changed by more than this since the last published command (m)",
+        "command_deadband", COMMAND_DEADBAND,
+        "a tick publishes when a commanded length changed by more than this since the last published command (m); "
+        "feedback is compared with the published commands only",
         bounds=(0.0, 1e-3),
     ),
     ParameterSpec("motion.max_linear_velocity", _DEFAULT_LIMITS.max_linear_velocity,
@@ -162,8 +173,6 @@ class IkConfig:
     frame_id: str
     controller: ControllerSettings
     quaternion_tolerance: float
-    hold_rate: float  # Hz
-    command_deadband: float  # m
     planning_share: float  # largest share of the time spent planning
 
 
@@ -179,8 +188,6 @@ class IkNode(FspNode[IkConfig]):
         self.clamped = 0
         self.ticks = 0
         self.feedbacks = 0
-        self.last_published: Command | None = None
-        self.last_publish_time = -math.inf
         self.held_refusal = ""  # why the last tick held the previous command
         self.planning_time = 0.02  # s, how long the last target took to plan and check
         self.planned_at = -math.inf  # time.monotonic() when the last planning ended
@@ -213,31 +220,8 @@ class IkNode(FspNode[IkConfig]):
         return IkConfig(
             platform=platform,
             frame_id=values["frame_id"],
-            controller=ControllerSettings(
-                policy=CommandPolicy(
-                    compensate=values["compensate"],
-                    saturation_policy=values["saturation_policy"],
-                    max_condition=values["max_condition_number"],
-                ),
-                limits=MotionLimits(
-                    max_linear_velocity=values["motion.max_linear_velocity"],
-                    max_linear_acceleration=values["motion.max_linear_acceleration"],
-                    max_angular_velocity=values["motion.max_angular_velocity"],
-                    max_angular_acceleration=values["motion.max_angular_acceleration"],
-                ),
-                pivot=pivot_of(values["motion.pivot"]),
-                control_rate=values["control_rate"],
-                correction=values["feedback_correction"],
-                gain=values["correction.gain"],
-                correction_limit=values["correction.limit"],
-                feedback_timeout=values["feedback_timeout"],
-                load_source=values["load_source"],
-                wrench_timeout=values["wrench_timeout"],
-                estimate_time_constant=values["estimate_time_constant"],
-            ),
+            controller=ControllerSettings.from_parameters(values),
             quaternion_tolerance=values["quaternion_tolerance"],
-            hold_rate=values["hold_rate"],
-            command_deadband=values["command_deadband"],
             planning_share=values["planning_share"],
         )
 
@@ -319,7 +303,7 @@ class IkNode(FspNode[IkConfig]):
 
     # -- the loop ---------------------------------------------------------------------------------
     def on_tick(self) -> None:
-        """One control tick: the command now; published when it changed or the hold period passed."""
+        """One control tick: the command now, published when the controller sends it."""
         began = time.perf_counter()
         stamp = self.get_clock().now().to_msg()
         now = stamp_seconds(stamp)  # as the feedback's stamp will be read: the history matches it exactly
@@ -336,7 +320,7 @@ class IkNode(FspNode[IkConfig]):
             self.tick_computes.append(time.perf_counter() - began)
 
     def tick(self, now: float, stamp: Any) -> None:
-        """The controller's tick at ``now`` (s) and what it publishes, stamped ``stamp``."""
+        """The controller's tick at ``now`` (s) and the command it sends, published stamped ``stamp``."""
         result = self.controller.tick(now)
         if result is None:
             return
@@ -345,16 +329,10 @@ class IkNode(FspNode[IkConfig]):
         if isinstance(verdict, Refusal):
             self.held_refusal = verdict.reason
             self.warn_throttled("tick/refused", f"holding the last command: {verdict.reason}", error=True)
-            command = self.controller.command
-            if command is None:
-                return
         else:
             self.held_refusal = ""
-            command = verdict
-        previous = self.last_published
-        deadband = self.config.command_deadband
-        changed = previous is None or float(np.max(np.abs(command.lengths - previous.lengths))) > deadband
-        if not changed and now - self.last_publish_time < 1.0 / self.config.hold_rate:
+        command = result.sent
+        if command is None:
             return
         if command.clamped:  # every clamped command published, a held one each time it is
             self.clamped += 1
@@ -367,7 +345,6 @@ class IkNode(FspNode[IkConfig]):
              pose_message(stamp, self.config.frame_id, result.position, matrix_to_quaternion(result.rotation))),
         ):
             return
-        self.last_published, self.last_publish_time = command, now
         self.published += 1
         if self.feedback_arrived is not None:
             self.feedback_to_command.append(now - self.feedback_arrived)

@@ -20,11 +20,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
-import numpy as np
-
 from fsp_ros.core.errors import ConfigError, echo
 from fsp_ros.core.platform import PLATFORM_PARAMETERS, default_config_path, load_parameters_file
-from fsp_ros.core.rotations import FloatArray
 
 ParameterValue = bool | int | float | str | list[float] | list[int] | list[str]
 Config = TypeVar("Config")
@@ -148,16 +145,6 @@ PIVOT_SPEC = ParameterSpec(
     "rotations turn about it (one value for every node, in the shared /** section)",
     read_only=True,
 )
-
-
-def pivot_of(value: Any) -> FloatArray:
-    """``motion.pivot`` as a finite (3,) array (m); :class:`ConfigError` otherwise."""
-    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != 3:
-        raise ConfigError(f"motion.pivot must be [x, y, z] (m), got {echo(value)}")
-    pivot = np.asarray([float(item) for item in value], dtype=np.float64)
-    if not np.all(np.isfinite(pivot)):
-        raise ConfigError(f"motion.pivot must be finite, got {pivot.tolist()}")
-    return pivot
 
 
 def workspace_specs(read_only: bool = False) -> list[ParameterSpec]:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fsp_ros.core.command import Command, CommandPolicy, Refusal
+from fsp_ros.core.command import Command, CommandPolicy
 from fsp_ros.core.controller import Controller, ControllerSettings
 from fsp_ros.core.motion import MotionLimits, rotations_about
 from fsp_ros.core.plant import reach
@@ -61,7 +61,7 @@ def hold_errors(platform: Platform, plant: Platform, correction: str, seconds: f
         result = controller.tick(now)
         if result is None or k % every:
             continue
-        command = _command(controller, result.verdict)
+        command = _in_force(controller)
         state = reach(plant, command.lengths, disturbance, initial=pose)
         pose = state.poses[0]
         pending.append((now + LATENCY, state.lengths[0] + rng.normal(0.0, NOISE, 6), now))
@@ -73,11 +73,9 @@ def hold_errors(platform: Platform, plant: Platform, correction: str, seconds: f
     return np.array(times), np.array(errors)
 
 
-def _command(controller: Controller, verdict: Command | Refusal) -> Command:
-    """The command a tick sends: its own, or the one it holds when refused."""
-    if isinstance(verdict, Command):
-        return verdict
-    assert controller.command is not None, verdict.reason
+def _in_force(controller: Controller) -> Command:
+    """The command at the plant: the last one the controller sent."""
+    assert controller.command is not None, controller.last_refusal
     return controller.command
 
 
@@ -94,7 +92,7 @@ def move_figure(platform: Platform, out_dir: Path) -> str:
         times.append(k / RATE)
         positions.append(result.position[0])
         yaws.append(math.degrees(math.atan2(result.rotation[1, 0], result.rotation[0, 0])))
-        commands.append(_command(controller, result.verdict).lengths)
+        commands.append(_in_force(controller).lengths)
         k += 1
     t = np.array(times)
     rates = np.diff(np.array(commands), axis=0) * RATE

@@ -10,12 +10,13 @@ from typing import Any
 import numpy as np
 from matplotlib.ticker import NullFormatter
 
+from fsp_ros.core.controller import ControllerSettings
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.hysteresis import HysteresisShape
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import PlantMismatch
-from fsp_ros.core.platform import default_config_path, load_parameters_file, node_parameters
-from fsp_ros.core.simulation import HoldResult, HoldScenario, compare_corrections, controller_settings
+from fsp_ros.core.platform import default_config_path, node_parameters
+from fsp_ros.core.simulation import HoldResult, HoldScenario, compare_corrections
 from fsp_ros.tools.api import IK_SECTION
 from fsp_ros.tools.report.content import FigureFile, Section, Table
 from fsp_ros.tools.report.context import ReportContext
@@ -87,9 +88,8 @@ def figure_plant_mismatch(context: ReportContext) -> Section:
     """Steady-state reached-pose error against each mismatch alone, correction off and integral."""
     platform = context.platform
     parameters, source = _ik_parameters(context)
-    settings = controller_settings(parameters, limits=MOVE_LIMITS)
-    scenario = HoldScenario(duration=DURATION, seed=context.seed, command_deadband=float(parameters["command_deadband"]),
-                            hold_rate=float(parameters["hold_rate"]))
+    settings = ControllerSettings.from_parameters(parameters, limits=MOVE_LIMITS)
+    scenario = HoldScenario(duration=DURATION, seed=context.seed)
     exact = compare_corrections(platform, PlantMismatch(), settings, scenario)
     sweeps: dict[str, list[tuple[float, dict[str, HoldResult]]]] = {}
     for kind in KINDS:
@@ -107,7 +107,7 @@ def figure_plant_mismatch(context: ReportContext) -> Section:
             panel.plot(sizes * kind.shown, sizes * 1e9, linestyle="--", color="grey", linewidth=1.2,
                        label="sensor noise σ")
         else:
-            panel.axhline(scenario.command_deadband * 1e9, linestyle="--", color="grey", linewidth=1.2,
+            panel.axhline(settings.command_deadband * 1e9, linestyle="--", color="grey", linewidth=1.2,
                           label="ik_node command deadband (a leg length)")
         panel.axvline(kind.realistic * kind.shown, color="black", linestyle=":", linewidth=1.0,
                       label="realistic_plant.yaml")
@@ -167,11 +167,13 @@ def figure_plant_mismatch(context: ReportContext) -> Section:
         })
     quiet = [runs["integral"].position_rms for kind in KINDS if kind.key != "noise" for _, runs in sweeps[kind.key]]
     section.paragraphs.append(
-        f"Without sensor noise what the correction leaves ({_nm(min(quiet))}–{_nm(max(quiet))} nm) is set by "
-        f"ik_node's command deadband ({scenario.command_deadband:g} m): a change of the correction below it reaches the "
-        f"plant only at the hold rate ({scenario.hold_rate:g} Hz), while the integrator goes on adding the "
-        f"error the plant has not been shown, so the loop cycles at about the deadband (and an exact "
-        f"plant's round-off grows to it). With noise the remainder is a fraction of σ (the integrator "
+        f"Without sensor noise what the correction leaves ({_nm(min(quiet))}–{_nm(max(quiet))} nm) is what it "
+        f"has not learnt yet by the end of the run (it shrinks by 1 - gain·Δt per sample). ik_node's command "
+        f"deadband ({settings.command_deadband:g} m) does not hold it up: a command within the deadband of the "
+        f"one in force is not sent (the one in force is sent again at the hold rate, {settings.hold_rate:g} Hz), "
+        f"the feedback is compared with the commands sent, and the error the command in force leaves is "
+        f"integrated up to once in full, so the next command sent takes it all and the loop does not cycle "
+        f"(an exact plant stays at round-off). With noise the remainder is a fraction of σ (the integrator "
         f"averages over about 1/(gain·Δt) samples). Model-only compensation does not use the sensor: its "
         f"error under noise alone is of the order of the plant's equilibrium tolerance (at most a "
         f"thousandth of σ in the legs). Stiffness errors show mostly as a tilt (the orientation column), "

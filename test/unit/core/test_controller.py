@@ -1,17 +1,30 @@
 """The controller against a core-level plant: command history, the correction (convergence,
-limit, freeze, tied to the feedback interval), and the load estimate against the statics."""
+limit, freeze, tied to the feedback interval), what a tick sends (deadband, hold rate) and that
+feedback is matched with what was sent, the load estimate against the statics, and the settings
+from ik_node's parameters."""
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.core.command import CommandPolicy
-from fsp_ros.core.controller import CommandHistory, Controller, ControllerSettings, MotionState, estimate_load
+from fsp_ros.core.command import Command, CommandPolicy
+from fsp_ros.core.controller import (
+    CONTROLLER_PARAMETERS,
+    CommandHistory,
+    Controller,
+    ControllerSettings,
+    MotionState,
+    estimate_load,
+)
+from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import reach
+from fsp_ros.core.platform import default_config_path, node_parameters
 
 TARGET = np.array([0.002, -0.001, 0.272])
 TARGET_ROTATION = Rotation.from_euler("xyz", [0.01, 0.0, 0.02]).as_matrix()
@@ -27,18 +40,20 @@ def _settings(**changes) -> ControllerSettings:
 
 
 def _run(controller, plant, seconds, feedback_period=0.01, latency=0.003, noise=NOISE, start=0.0, seed=0):
-    """Tick at 1 kHz; the plant settles at each command it samples, feedback arrives late and noisy."""
+    """Tick at 1 kHz; the plant settles at the command in force (the last one sent) when it is sampled,
+    feedback arrives late and noisy."""
     rng = np.random.default_rng(seed)
     pending, pose, errors = [], None, []
     ticks = round(seconds * 1000)
     for k in range(ticks):
         now = start + k * 1e-3
-        result = controller.tick(now)
+        controller.tick(now)
         if k % round(feedback_period * 1000) == 0:
-            state = reach(plant, result.verdict.lengths, None, initial=pose)
+            command = controller.command
+            state = reach(plant, command.lengths, None, initial=pose)
             pose = state.poses[0]
             pending.append((now + latency, state.lengths[0] + rng.normal(0.0, noise, 6), now))
-            errors.append(state.lengths[0] - result.verdict.geometric_lengths)
+            errors.append(state.lengths[0] - command.geometric_lengths)
         while pending and pending[0][0] <= now:
             _, measured, stamp = pending.pop(0)
             controller.on_feedback(measured, stamp, now)
@@ -194,3 +209,125 @@ def test_the_correction_is_held_while_the_setpoint_moves(platform) -> None:
         result = controller.tick(now)
     controller.on_feedback(result.verdict.geometric_lengths - 1e-9, now, now)  # holding: 1 nm short
     assert np.all(controller.correction > 0.0) and np.all(controller.correction <= 1.001e-9)
+
+
+def _hold(controller: Controller, scale: np.ndarray, seconds: float, start: float, latency: int = 1):
+    """Tick at 1 kHz from ``start`` (s) against legs whose stacks are ``scale`` times the model's stiffness,
+    sampled every tick and fed back ``latency`` ticks late: ``ℓ_m = L - f / (s k)`` of the command sent
+    last, f the model's statics at the target (computed here; the hold's forces). Returns the sent
+    commands as (time, command) and the feedback as (stamp, measured)."""
+    forces = solve_inverse(controller.platform, TARGET, TARGET_ROTATION).forces
+    sent: list[tuple[float, Command]] = []
+    feedback: list[tuple[float, np.ndarray]] = []
+    in_force = controller.command  # the command at the plant when the hold starts
+    for k in range(round(seconds * 1000)):
+        now = start + k * 1e-3
+        if k >= latency:
+            stamp, measured = feedback[k - latency]
+            controller.on_feedback(measured, stamp, now)
+        result = controller.tick(now)
+        if result.sent is not None:
+            in_force = result.sent
+            sent.append((now, in_force))
+        feedback.append((now, in_force.lengths - forces / (scale * controller.platform.stiffness)))
+    return sent, feedback
+
+
+def _history(controller: Controller) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) and commanded lengths (m) the history keeps, oldest first."""
+    history = controller.history
+    order = np.arange(max(0, history.count - history.capacity), history.count) % history.capacity
+    return history.times[order], history.commanded[order]
+
+
+def _distinct(sent: list[tuple[float, Command]]) -> list[tuple[float, Command]]:
+    """The sends of a new command (a re-send of the one in force is not a new one)."""
+    return [(time, command) for i, (time, command) in enumerate(sent) if i == 0 or command is not sent[i - 1][1]]
+
+
+def test_a_command_is_sent_beyond_the_deadband_or_at_the_hold_rate_and_only_sent_ones_are_kept(platform) -> None:
+    deadband = 1e-10
+    controller = Controller(platform, _settings(command_deadband=deadband, hold_rate=10.0))
+    controller.request(TARGET, TARGET_ROTATION, 0.0)
+    sent, now, result = [], 0.0, None
+    while controller.state is not MotionState.HOLDING:
+        now += 1e-3
+        result = controller.tick(now)
+        if result is not None and result.sent is not None:
+            sent.append((now, result.sent))
+    held, start, last_sent = result.verdict, now, sent[-1][0]
+    for k in range(1, 301):  # 0.3 s holding, nothing new: the same command again every 0.1 s
+        now = start + k * 1e-3
+        result = controller.tick(now)
+        assert result.verdict is held and result.sent in (None, held)
+        if result.sent is not None:
+            sent.append((now, result.sent))
+    resent = [time - last_sent for time, _ in sent if time > start]
+    np.testing.assert_allclose(resent, [0.1, 0.2, 0.3][:len(resent)], atol=1e-9)
+    assert len(resent) >= 2
+    # a correction whose command change is within the deadband is not sent (before the hold period); beyond it, at once
+    # (the change counts from the command in force, not from the last tick's)
+    for total, expect_sent in ((0.5 * deadband, False), (1.5 * deadband, True)):
+        controller.correction = held.compression - solve_inverse(platform, TARGET, TARGET_ROTATION).compression + total
+        now += 1e-3
+        result = controller.tick(now)
+        assert result.verdict.lengths - held.lengths == pytest.approx(np.full(6, total), rel=1e-3)
+        assert (result.sent is result.verdict) is expect_sent
+        if result.sent is not None:
+            sent.append((now, result.sent))
+    # the history holds the commands sent, each once: not the re-sends of the one in force, not the unsent one
+    times, commanded = _history(controller)
+    distinct = _distinct(sent)
+    np.testing.assert_array_equal(times, [time for time, _ in distinct])
+    np.testing.assert_array_equal(commanded, [command.lengths for _, command in distinct])
+    assert controller.command is sent[-1][1]
+
+
+def test_holding_under_a_deadband_the_sent_commands_settle_and_feedback_meets_the_sent_one(platform) -> None:
+    """A deadband far above round-off: the correction must still reach what the plant needs, then the
+    only commands are the hold rate's re-sends of one command, and the correction stops changing."""
+    deadband, hold_rate = 1e-10, 10.0
+    scale = np.array([0.85, 1.12, 0.9, 1.15, 0.88, 1.06])  # true stack stiffness over the model's
+    controller = Controller(platform, _settings(command_deadband=deadband, hold_rate=hold_rate))
+    controller.request(TARGET, TARGET_ROTATION, 0.0)
+    sent, feedback = _hold(controller, scale, 2.5, 0.0)  # the move (the correction is held while it moves), then the hold
+    assert controller.state is MotionState.HOLDING
+    # what the plant needs: ℓ_m = ℓ_s, i.e. L - f / (s k) = ℓ + f / k + c, so c = f / (s k) - f / k
+    forces = solve_inverse(platform, TARGET, TARGET_ROTATION).forces
+    needed = forces / (scale * platform.stiffness) - forces / platform.stiffness
+    assert np.min(np.abs(needed)) > 10 * deadband  # far more than the deadband to learn
+    np.testing.assert_allclose(controller.correction, needed, rtol=0, atol=1e-15)
+    settled = [(time, command) for time, command in sent if time >= 1.5]
+    assert len(settled) >= 7
+    intervals = np.diff([time for time, _ in settled])
+    np.testing.assert_allclose(intervals, 1.0 / hold_rate, atol=1e-9)  # only the hold rate's re-sends
+    steps = [np.max(np.abs(b.lengths - a.lengths)) for (_, a), (_, b) in itertools.pairwise(settled)]
+    assert max(steps) < deadband
+    correction = controller.correction.copy()
+    more, _ = _hold(controller, scale, 0.3, 2.5)
+    np.testing.assert_allclose(controller.correction, correction, rtol=0, atol=1e-16)  # it stops changing (round-off)
+    # the last feedback was compared with the command sent when it was sampled (the history's, not the latest tick's)
+    stamp, measured = feedback[-3]
+    in_force = [command for time, command in sent if time <= stamp][-1]
+    np.testing.assert_allclose(controller.last_error, in_force.geometric_lengths - measured, rtol=0, atol=1e-18)
+    assert all(np.max(np.abs(command.lengths - in_force.lengths)) < deadband for _, command in more)
+
+
+def test_from_parameters_reads_ik_nodes_parameters_and_names_a_missing_one() -> None:
+    parameters = node_parameters(default_config_path(), "/**/ik_node")
+    assert all(name in parameters for name in CONTROLLER_PARAMETERS)
+    settings = ControllerSettings.from_parameters(parameters)
+    assert settings.command_deadband == parameters["command_deadband"] and settings.hold_rate == parameters["hold_rate"]
+    assert settings.gain == parameters["correction.gain"] and settings.correction == parameters["feedback_correction"]
+    assert settings.limits.max_linear_velocity == parameters["motion.max_linear_velocity"]
+    np.testing.assert_array_equal(settings.pivot, parameters["motion.pivot"])
+    fast = MotionLimits(max_linear_velocity=0.05)
+    replaced = ControllerSettings.from_parameters(parameters, correction="off", limits=fast)
+    assert replaced.correction == "off" and replaced.limits is fast
+    with pytest.raises(ConfigError, match=r"motion\.pivot must be \[x, y, z\]"):
+        ControllerSettings.from_parameters({**parameters, "motion.pivot": [0.0, 0.0]})
+    with pytest.raises(ConfigError, match="command_deadband"):
+        ControllerSettings.from_parameters({**parameters, "command_deadband": -1e-9})
+    del parameters["correction.gain"]
+    with pytest.raises(ConfigError, match="correction.gain"):
+        ControllerSettings.from_parameters(parameters)

@@ -11,15 +11,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.controller import ControllerSettings
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import PlantMismatch
 from fsp_ros.core.platform import default_config_path, load_parameters_file, node_parameters
 from fsp_ros.core.simulation import (
-    CONTROLLER_PARAMETERS,
     HoldScenario,
     compare_corrections,
-    controller_settings,
     plant_comparison,
     pose_errors,
     settling_time,
@@ -35,7 +33,7 @@ NOISE = 0.5e-9  # m
 
 @pytest.fixture(scope="module")
 def settings():
-    return controller_settings(node_parameters(default_config_path(), "/**/ik_node"), limits=FAST)
+    return ControllerSettings.from_parameters(node_parameters(default_config_path(), "/**/ik_node"), limits=FAST)
 
 
 def _target(platform, scenario: HoldScenario) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +76,7 @@ def _pose_for_lengths(platform, position: np.ndarray, rotation: np.ndarray, leng
 
 def test_an_exact_plant_is_held_to_round_off_in_both_modes(platform, settings) -> None:
     # every change of the command acts (no deadband): nothing but round-off is left for the correction
-    results = compare_corrections(platform, PlantMismatch(), settings, HoldScenario(command_deadband=0.0))
+    results = compare_corrections(platform, PlantMismatch(), replace(settings, command_deadband=0.0), HoldScenario())
     for result in results.values():
         assert result.failed_samples == 0 and result.refused_ticks == 0 and result.unmatched_feedback == 0
         assert result.position_max < 1e-14  # a float64 length of 0.3 m rounds at 6e-17 m
@@ -127,17 +125,22 @@ def test_the_correction_brings_the_error_to_the_sensor_noise(platform, settings)
     np.testing.assert_allclose(integral.correction, needed, rtol=0, atol=NOISE)
 
 
-def test_ik_nodes_deadband_bounds_what_the_correction_leaves(platform, settings) -> None:
-    """Changes below the deadband act at the hold rate only: the loop keeps within a few deadbands."""
-    deadband = 1e-11
-    for mismatch in (PlantMismatch(), PlantMismatch(mass_offset=10.0)):
-        result = simulate_hold(platform, mismatch, settings, HoldScenario(command_deadband=deadband))
-        assert result.position_max < 5 * deadband
-    # without the deadband the same payload error is corrected to round-off (the correction learns
-    # from the end of the move on: it is held while the setpoint moves)
-    scenario = HoldScenario(command_deadband=0.0, duration=0.8)
-    free = simulate_hold(platform, PlantMismatch(mass_offset=10.0), settings, scenario)
-    assert free.position_max < 1e-14
+def test_under_ik_nodes_deadband_the_hold_settles_to_round_off_with_hold_rate_commands_only(platform, settings) -> None:
+    """The plant gets only what the controller sends, and the correction learns from that alone: with a
+    deadband far above round-off the payload error is still corrected to round-off, and then the only
+    commands are the hold rate's re-sends (no cycle about the deadband)."""
+    deadband = 1e-10
+    held = replace(settings, command_deadband=deadband)
+    for mismatch in (PlantMismatch(), PlantMismatch(mass_offset=10.0), PlantMismatch(stiffness_scale=SCALE)):
+        short = simulate_hold(platform, mismatch, held, HoldScenario(duration=0.6, window=0.1))
+        long = simulate_hold(platform, mismatch, held, HoldScenario(duration=0.9, window=0.3))
+        assert long.position_max < 1e-14 and long.orientation_max < 1e-13
+        # the same run 0.3 s longer: three more commands, those of the hold rate
+        assert long.commands - short.commands == round(0.3 * held.hold_rate)
+        np.testing.assert_allclose(long.correction, short.correction, rtol=0, atol=1e-16)  # round-off of 0.27 m: 5.6e-17 m
+    # the payload error is far above the deadband: there was something to learn
+    uncorrected = simulate_hold(platform, PlantMismatch(mass_offset=10.0), replace(held, correction="off"), HoldScenario())
+    assert uncorrected.position_rms > 50 * deadband
 
 
 def test_a_seed_repeats_the_run_and_another_changes_it(platform, settings) -> None:
@@ -174,14 +177,6 @@ def test_settling_time_is_the_start_of_the_last_stretch_within_the_band() -> Non
     assert math.isnan(settling_time(times, np.array([0.1, 0.1, 0.1, 0.1, 0.1, 2.0]), 1.0))
     assert math.isnan(settling_time(times, np.array([0.1, 0.1, np.nan, 0.1, 0.1, np.nan]), 1.0))
     assert settling_time(times, np.full(6, 0.1), 1.0) == 0.0
-
-
-def test_controller_settings_name_a_missing_parameter() -> None:
-    parameters = node_parameters(default_config_path(), "/**/ik_node")
-    assert all(name in parameters for name in CONTROLLER_PARAMETERS)
-    del parameters["correction.gain"]
-    with pytest.raises(ConfigError, match="correction.gain"):
-        controller_settings(parameters)
 
 
 def test_a_refused_target_is_an_error(platform, settings) -> None:
