@@ -16,15 +16,16 @@ with what was in force at the plant then (a command computed but not sent never 
 measured lengths ``ℓ_m`` at ``t_f``:
 
 - correction (``integral``): ``c ← c(t_f) + Σ α_i e_i / max(1, Σ α_i)`` over the samples ``i`` taken
-  under the command in force at ``t_f`` (this one and the earlier ones), ``e_i = ℓ_s(t_f) - ℓ_m``,
-  ``α_i = min(gain · Δt_i, 1)``, ``Δt_i`` the interval between feedback samples (the discrete integrator
-  ``c += g Δt e`` rings beyond ``g Δt = 1`` and diverges beyond 2: the step is tied to the interval it
-  really sees). One sample per command is ``c(t_f) + α e``; while a command stays in force (its change
-  is within the deadband) the error it leaves is integrated up to once in full, not beyond, so the
-  loop neither stops short by ``deadband / α`` nor overshoots into a cycle. Starting from the
-  correction in force at ``t_f`` (not the latest) keeps the feedback's latency out of the loop, and
-  starting from the correction a clamped command really applied keeps it from winding up; while the
-  setpoint moves ``c`` is held (the error then is mostly the legs' lag).
+  under the command in force at ``t_f`` (this one and the earlier ones), ``e_i = ℓ_s(t_f) - ℓ_m,i``
+  (``ℓ_s`` of that command), ``α_i = min(gain · Δt_i, 1)``, ``Δt_i`` the interval between feedback
+  samples (the discrete integrator ``c += g Δt e`` rings beyond ``g Δt = 1`` and diverges beyond 2:
+  the step is tied to the interval it really sees). One sample per command is ``c(t_f) + α e``;
+  while a command stays in force (the next one is within the deadband, so not sent) the error it
+  leaves is integrated up to once in full, not beyond, so the loop neither stops short by
+  ``deadband / α`` nor overshoots into a cycle. Starting from the correction in force at ``t_f``
+  (not the latest) keeps the feedback's latency out of the loop, and starting from the correction
+  a clamped command really applied keeps it from winding up; while the setpoint moves ``c`` is
+  held (the error then is mostly the legs' lag).
   ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
   there: the correction is held), and without feedback for ``feedback_timeout`` it is frozen;
 - load estimate: ``f̂ = k (L(t_f) - ℓ_m)``, external wrench ``ŵ = -Jᵀ f̂`` (gravity included,
@@ -280,7 +281,7 @@ class Controller:
         self.feedback_time: float | None = None  # node clock of the latest feedback, s
         self.feedback_stamp: float | None = None  # its stamp, s
         self.last_error = np.full(6, np.nan)  # ℓ_s(t_f) - ℓ_m of the latest feedback, m
-        # the samples integrated under one command: its send time, Σ α_i (capped use), Σ α_i e_i (m)
+        # the samples integrated under the command in force at the latest feedback: its send time, Σ α_i, Σ α_i e_i (m)
         self._integrated: tuple[float, float, FloatArray] | None = None
         self._held: tuple[tuple[int, int, bytes, bytes], _Computed] | None = None  # the held verdict and its inputs
         self.moves = 0
@@ -455,13 +456,16 @@ class Controller:
             change = self.load_at(stamp, now) - history.disturbances[slot]
             explained = np.linalg.solve(jacobian.T, -change) / self.platform.stiffness if np.any(change) else 0.0
             step = min(settings.gain * min(interval, settings.feedback_timeout), 1.0)
+            # the samples taken under this command add up, to once their mean error at most: a command
+            # held within the deadband still gets all of the error it leaves, and no more
             sent_at = float(history.times[slot])
-            weight, summed = (0.0, np.zeros(6)) if self._integrated is None or self._integrated[0] != sent_at \
-                else self._integrated[1:]
-            weight, summed = weight + step, summed + step * (error - explained)
-            self._integrated = (sent_at, weight, summed)
+            steps, integrated = 0.0, np.zeros(6)
+            if self._integrated is not None and self._integrated[0] == sent_at:
+                _, steps, integrated = self._integrated
+            steps, integrated = steps + step, integrated + step * (error - explained)
+            self._integrated = (sent_at, steps, integrated)
             # from the correction really applied then (a clamped command applied less): no windup
-            updated = history.corrections[slot] + summed / max(weight, 1.0)
+            updated = history.corrections[slot] + integrated / max(steps, 1.0)
             self.correction = np.clip(updated, -settings.correction_limit, settings.correction_limit)
         raw = estimate_load(self.platform, history.jacobians[slot], history.commanded[slot], lengths)
         if self.estimate is None or settings.estimate_time_constant == 0.0:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.core.command import Command, CommandPolicy
+from fsp_ros.core.command import Command, CommandPolicy, Refusal
 from fsp_ros.core.controller import (
     CONTROLLER_PARAMETERS,
     CommandHistory,
@@ -331,3 +331,23 @@ def test_from_parameters_reads_ik_nodes_parameters_and_names_a_missing_one() -> 
     del parameters["correction.gain"]
     with pytest.raises(ConfigError, match="correction.gain"):
         ControllerSettings.from_parameters(parameters)
+
+
+def test_a_refused_tick_sends_the_held_command_again_at_the_hold_rate_and_records_nothing_new(platform) -> None:
+    controller = Controller(platform, _settings(correction="off"))
+    controller.request(TARGET, TARGET_ROTATION, 0.0)
+    now = 0.0
+    while controller.state is not MotionState.HOLDING:
+        now += 1e-3
+        controller.tick(now)
+    held, count = controller.command, controller.history.count
+    controller.set_disturbance([0.0, 0.0, -1e5, 0.0, 0.0, 0.0], now)  # 100 kN: beyond the force limit
+    sent = []
+    for k in range(1, 251):
+        result = controller.tick(now + k * 1e-3)
+        assert isinstance(result.verdict, Refusal)
+        if result.sent is not None:
+            sent.append((k * 1e-3, result.sent))
+    assert [command for _, command in sent] == [held] * len(sent) and len(sent) >= 2
+    np.testing.assert_allclose(np.diff([time for time, _ in sent]), 0.1, atol=1e-9)
+    assert controller.history.count == count and controller.command is held
