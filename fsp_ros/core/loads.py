@@ -16,6 +16,10 @@ Profiles (``kind``):
   ``(seed, window index)`` so the value at any time is reproducible;
 - ``mass_change``: the payload mass grows by ``mass_change`` kg at ``mass_change_time``; its weight
   acts along ``-z`` of fsp_base whatever ``direction`` says.
+
+:func:`wrench_due` is the publish rule of the load simulator: the profile is evaluated on every tick,
+and a tick publishes when the wrench changed by more than a deadband since the last one published,
+or when the keep-alive is due.
 """
 
 from __future__ import annotations
@@ -150,6 +154,25 @@ class LoadProfile:
         phase = (t - windows * self.shock_interval - onsets[inverse]) / self.shock_duration
         inside = (phase >= 0.0) & (phase <= 1.0)
         return np.where(inside, peaks[inverse] * np.sin(math.pi * np.clip(phase, 0.0, 1.0)), 0.0)
+
+
+def wrench_due(
+    wrench: ArrayLike, published: ArrayLike | None, elapsed: float, deadband: float, hold_period: float,
+    tick_period: float,
+) -> bool:
+    """Whether a tick publishes ``wrench`` ``(6,)`` (N, N·m), given the last one published (None: none yet).
+
+    Due when any component differs from the last published one by more than ``deadband`` (N or N·m),
+    or when the keep-alive is: ``elapsed`` s since that publication reaches ``hold_period`` (s) on the
+    tick nearest it (to within half a ``tick_period``, s). A negative ``elapsed`` (the clock went
+    back) makes it due as well.
+    """
+    if published is None or not elapsed >= 0.0:
+        return True
+    if elapsed >= hold_period - 0.5 * tick_period:
+        return True
+    change = np.abs(np.asarray(wrench, dtype=np.float64) - np.asarray(published, dtype=np.float64))
+    return bool(np.max(change) > deadband)
 
 
 def _finite(name: str, value: Any) -> float:

@@ -278,6 +278,10 @@ class DelayLine(Generic[Item]):
         """Hold ``item`` sampled at ``sampled_at`` (s); samples must come in time order."""
         self.queue.append((sampled_at, item))
 
+    def clear(self) -> None:
+        """Drop every held sample."""
+        self.queue.clear()
+
     def due(self, now: float) -> list[tuple[float, Item]]:
         """The held samples whose delivery time has come at ``now`` (s), oldest first, with their sampling time."""
         released = []
@@ -365,6 +369,12 @@ class Plant:
         tau = self.mismatch.actuator_time_constant
         self._settle_actuators(0.0 if tau == 0.0 else float(np.exp(-(time - self.time) / tau)))
         self.time = time
+
+    def restart_clock(self, time: float) -> None:
+        """The plant's clock starts again at ``time`` (s), e.g. earlier after the node clock jumped back:
+        the legs stay where they are and follow their command on from there."""
+        if self.time is not None:
+            self.time = time
 
     def _settle_actuators(self, remaining: float) -> None:
         """Move the coarse share and the voltage to ``remaining`` of their distance from the targets."""

@@ -1,8 +1,13 @@
 """``load_simulator``: the external load on the platform and the leg lengths it really reaches.
 
-Publishes ``load_wrench`` (geometry_msgs/WrenchStamped, best effort) at ``publish_rate``: the
-disturbance of the configured load profile on top of gravity, in fsp_base axes about the platform
-origin. Subscribes ``leg_lengths`` (sensor_msgs/JointState, ``position`` = commanded lengths) and
+Publishes ``load_wrench`` (geometry_msgs/WrenchStamped, best effort): the disturbance of the
+configured load profile on top of gravity, in fsp_base axes about the platform origin, stamped with
+the instant it was evaluated. The profile is evaluated on a tick at ``publish_rate``; a tick
+publishes when the wrench changed by more than ``wrench_deadband`` since the last one published
+(:func:`fsp_ros.core.loads.wrench_due`), and while it does not change the last one comes again at
+``hold_rate``, a keep-alive for the subscribers' staleness timeouts (ik_node's ``wrench_timeout``).
+
+Subscribes ``leg_lengths`` (sensor_msgs/JointState, ``position`` = commanded lengths) and
 ``pzt_voltage`` (std_msgs/Float64MultiArray, the stacks' drive voltages, V), and publishes
 ``leg_length_feedback`` (JointState, best effort): ``position`` = the geometric leg lengths reached
 as the sensor reads them (m), ``effort`` = the true axial forces (N).
@@ -19,7 +24,7 @@ Feedback timing:
 
 - ``feedback_stream: false`` (default): every new command is answered at once, stamped with the
   command's stamp; when the load changes while the command holds, the lengths are published again
-  (stamped with the current time) on a ``load_wrench`` tick, at most at ``feedback_rate``.
+  (stamped with the current time) on a profile tick, at most at ``feedback_rate``.
 - ``feedback_stream: true``: the sensor samples at ``feedback_rate`` whether or not anything
   changes, as a real one does; a new command shows in the next sample. Every sample is stamped with
   the instant it was taken (look up the command in force then by it). The simulator steps at
@@ -31,6 +36,12 @@ Feedback timing:
 Commands that queued up while the node was busy are superseded by the newest. The profile clock
 restarts whenever a profile parameter changes; a change of a ``plant.`` or platform parameter
 starts a new plant with its legs at the command in force.
+
+When the node clock jumps back or changes source (``use_sim_time`` with a ``/clock`` that goes back),
+the simulation starts over at the jump: the profile clock restarts from the profile's origin, the
+plant's clock restarts with the legs where they are (a lag goes on from there), the sensor stream
+samples again from the new time, samples still held for the latency are dropped (they were taken
+before the jump) and the next tick publishes the load.
 """
 
 from __future__ import annotations
@@ -48,7 +59,7 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.hysteresis import MAX_THRESHOLD_SPAN, HysteresisShape
-from fsp_ros.core.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile
+from fsp_ros.core.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile, wrench_due
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.plant import PLANT_PREFIX as PLANT
 from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState, pose_error
@@ -68,6 +79,11 @@ from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
 INPUT_DEPTH = 100
 #: Longest wait of a command for its pzt_voltage before it acts with the latest voltage (s).
 VOLTAGE_WAIT = 0.02
+#: Default wrench_deadband (N, N·m). At home one unit of each of the six wrench components, signs
+#: the worst, moves the platform origin by 2.8 nm per N (legs of k = E A / t = 2.26e9 N/m; the
+#: compliance (Jᵀ k J)⁻¹ of config/fsp_params.yaml): 1e-4 leaves an unpublished change below 0.3 pm,
+#: far below 0.01 nm (3.6 mN).
+WRENCH_DEADBAND = 1e-4
 
 _DEFAULT_PROFILE = LoadProfile()
 _DEFAULT_SHAPE = HysteresisShape()
@@ -97,7 +113,24 @@ def _profile_default(name: str) -> Any:
 SPECS = (
     *platform_specs(),
     ParameterSpec("frame_id", "fsp_base", "frame of the published load wrench"),
-    ParameterSpec("publish_rate", 100.0, "rate of load_wrench (Hz)", bounds=(0.1, 10000.0)),
+    ParameterSpec(
+        "publish_rate", 1000.0,
+        "rate at which the load profile is evaluated; a tick publishes load_wrench when it changed by more "
+        "than wrench_deadband, else at hold_rate (Hz)",
+        bounds=(0.1, 10000.0),
+    ),
+    ParameterSpec(
+        "wrench_deadband", WRENCH_DEADBAND,
+        "smallest change of any load_wrench component since the last one published that publishes it at "
+        "once (N, N·m); the default moves the platform by less than 0.3 pm",
+        bounds=(0.0, 1.0e3),
+    ),
+    ParameterSpec(
+        "hold_rate", 10.0,
+        "rate at which an unchanged load_wrench is published again, a keep-alive (Hz), at most publish_rate; "
+        "keep it above 1 / wrench_timeout of ik_node (2 Hz at 0.5 s), or the controller takes the load as stale",
+        bounds=(0.1, 10000.0),
+    ),
     ParameterSpec(
         "feedback_rate", 100.0,
         "rate of the sensor stream with feedback_stream true; otherwise the highest rate at which the "
@@ -181,7 +214,9 @@ class SimulatorConfig:
     mismatch: PlantMismatch  # how the plant differs from it
     profile: LoadProfile
     frame_id: str
-    publish_rate: float  # Hz
+    publish_rate: float  # Hz, the profile's tick
+    wrench_deadband: float  # N, N·m
+    hold_rate: float  # Hz, the keep-alive of an unchanged load_wrench
     feedback_rate: float  # Hz
     stream: bool
     step_rate: float  # Hz
@@ -212,6 +247,11 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.sampled_command = False  # the stream has sampled the command in force
         self.reached_wrench: np.ndarray | None = None
         self.resettled_at = -np.inf  # node clock of the last feedback published by the tick, s
+        self.published_wrench: FloatArray | None = None  # (6,) the last load_wrench published, N / N·m
+        self.published_at = -np.inf  # node clock when it was, s
+        self.wrenches = 0  # load_wrench messages published
+        self.clock_epoch_seen = self.clock_epoch
+        self.clock_restarts = 0  # times the simulation started over at a clock jump
         self.commands = 0
         self.superseded = 0
         self.voltages = 0
@@ -246,6 +286,11 @@ class LoadSimulator(FspNode[SimulatorConfig]):
                 f"feedback_rate ({values['feedback_rate']:g} Hz) must not exceed {PLANT}step_rate "
                 f"({values[PLANT + 'step_rate']:g} Hz): with a latency the step takes the samples"
             )
+        if values["hold_rate"] > values["publish_rate"]:
+            raise ConfigError(
+                f"hold_rate ({values['hold_rate']:g} Hz) must not exceed publish_rate "
+                f"({values['publish_rate']:g} Hz): the keep-alive is published on a profile tick"
+            )
         if mismatch.dynamic and not values["feedback_stream"]:
             raise ConfigError(
                 f"{PLANT}actuator_time_constant and {PLANT}feedback_latency need feedback_stream: true "
@@ -257,6 +302,8 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             profile=LoadProfile.from_parameters(profile_values),
             frame_id=values["frame_id"],
             publish_rate=values["publish_rate"],
+            wrench_deadband=values["wrench_deadband"],
+            hold_rate=values["hold_rate"],
             feedback_rate=values["feedback_rate"],
             stream=values["feedback_stream"],
             step_rate=values[PLANT + "step_rate"],
@@ -306,6 +353,25 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         """Seconds since the profile started (node clock)."""
         return self.seconds_now() - self.profile_origin
 
+    def follow_clock(self) -> None:
+        """After the node clock jumped back or changed source, the simulation starts over at the jump:
+        the profile from its origin, the plant's clock and the sensor stream from now; samples held for
+        the latency (taken before) are dropped and the next tick publishes the load."""
+        if self.clock_epoch == self.clock_epoch_seen:
+            return
+        self.clock_epoch_seen = self.clock_epoch
+        self.clock_restarts += 1
+        now = self.seconds_now()
+        self.profile_origin = now
+        self.plant.restart_clock(now)
+        self.delay.clear()
+        self.next_sample = now
+        self.resettled_at = -np.inf
+        self.published_wrench, self.published_at = None, -np.inf
+        if self.waiting is not None:
+            self.waiting.since = now
+        self.get_logger().info(f"clock jump: load profile {self.config.profile.kind} and plant restarted at {now:.6g} s")
+
     def true_wrench(self) -> np.ndarray:
         """The disturbance now, turned with the platform's last reached orientation."""
         reached = self.plant.reached
@@ -319,6 +385,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         The platform goes straight to the newest command: older ones still queued are checked and
         counted as superseded, not simulated.
         """
+        self.follow_clock()
         self.take_commands(message)
         if self.config.stream:
             self.on_step()
@@ -349,6 +416,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
 
     def on_voltage(self, message: Float64MultiArray) -> None:
         """Take the newest valid drive voltages; then a step if streaming."""
+        self.follow_clock()
         self.take_voltages(message)
         if self.config.stream:
             self.on_step()
@@ -408,12 +476,19 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.feedbacks += self.publish_checked((self.feedback_publisher, joint_state_message(stamp, measured, forces)))
 
     def on_tick(self) -> None:
-        """Publish the load; re-settle a held command when it changed (no stream); a late voltage."""
+        """Publish the load when it changed or the keep-alive is due; re-settle a held command when it
+        changed (no stream); a late voltage."""
+        self.follow_clock()
+        config = self.config
         wrench = self.true_wrench()
         now = self.get_clock().now()
         stamp = now.to_msg()
-        self.publish_checked((self.wrench_publisher, wrench_message(stamp, self.config.frame_id, wrench)))
         seconds = now.nanoseconds * 1e-9
+        if wrench_due(wrench, self.published_wrench, seconds - self.published_at, config.wrench_deadband,
+                      1.0 / config.hold_rate, 1.0 / config.publish_rate) and self.publish_checked(
+                (self.wrench_publisher, wrench_message(stamp, config.frame_id, wrench))):
+            self.published_wrench, self.published_at = wrench, seconds
+            self.wrenches += 1
         if self.waiting is not None and seconds - self.waiting.since >= VOLTAGE_WAIT:
             waiting, self.waiting = self.waiting, None
             self.unpaired += 1
@@ -434,6 +509,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         Also run after each input message, so that a timer period the process was late for costs no
         sample while messages keep it busy.
         """
+        self.follow_clock()
         now = self.seconds_now()
         half_step = 0.5 * self.step_period()
         if now >= self.next_sample - half_step:
@@ -464,6 +540,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
 
     # -- diagnostics ------------------------------------------------------------------------------
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
+        self.follow_clock()
         wrench = self.true_wrench()
         config = self.config
         mismatches = config.mismatch.active()
@@ -471,6 +548,12 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             "profile": config.profile.kind,
             "profile time (s)": self.profile_time(),
             "disturbance [Fx Fy Fz Mx My Mz]": " ".join(f"{v:.6g}" for v in wrench),
+            "load_wrench published": self.wrenches,
+            "load_wrench": (
+                f"profile evaluated at {config.publish_rate:g} Hz, published on a change > "
+                f"{config.wrench_deadband:g} N or N·m, else at {config.hold_rate:g} Hz"
+            ),
+            "restarts at a clock jump": self.clock_restarts,
             "commands received": self.commands,
             "commands superseded (a newer one was queued)": self.superseded,
             "pzt_voltage received": self.voltages,

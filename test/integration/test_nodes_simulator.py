@@ -1,5 +1,6 @@
-"""load_simulator over DDS, on simulated time: the profile's wrench, the reached lengths, noise, and
-the plant's mismatch: commands paired with their voltage, the sensor stream, its latency, the lag."""
+"""load_simulator over DDS, on simulated time: the profile's wrench, published when it changes and
+kept alive, the reached lengths, noise, and the plant's mismatch: commands paired with their
+voltage, the sensor stream, its latency, the lag."""
 
 from __future__ import annotations
 
@@ -82,6 +83,33 @@ def test_published_wrench_is_the_profile_at_the_simulated_time(kind: str, times:
         for t in times:
             np.testing.assert_allclose(sim.advance(t), profile.wrench(t), rtol=1e-12, atol=1e-12)
         assert sim.wrenches[-1].header.frame_id == "fsp_base"
+
+
+def test_load_wrench_is_published_when_it_changes_and_else_kept_alive_at_hold_rate(monkeypatch) -> None:
+    """Ticks every 10 ms of simulated time under a 200 N step at 1.005 s: the unchanged load comes
+    every 0.1 s, the step on the first tick after it, then again every 0.1 s."""
+    import fsp_ros.nodes.load_simulator as module
+
+    ticks: list[float] = []  # node clock of each tick that decided, s
+    with harness() as rig:
+        sim = SimRig(rig, publish_rate=100.0, hold_rate=10.0, profile__kind="step", profile__step_time=1.005)
+        decide = module.wrench_due
+
+        def recording(*arguments):
+            ticks.append(sim.node.seconds_now())
+            return decide(*arguments)
+        monkeypatch.setattr(module, "wrench_due", recording)
+        instants = 0.5 + 0.01 * np.arange(101)
+        for seconds in instants:
+            sim.clock.publish(Clock(clock=stamp(float(seconds))))
+            assert rig.spin_until(lambda at=seconds: bool(ticks) and ticks[-1] == pytest.approx(at, abs=1e-9)), seconds
+        rig.spin_until(lambda: False, timeout=0.2)  # the last messages arrive
+    stamps = [stamp_seconds(w.header.stamp) for w in sim.wrenches]
+    forces = [w.wrench.force.z for w in sim.wrenches]
+    expected = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.01, 1.11, 1.21, 1.31, 1.41]
+    np.testing.assert_allclose(stamps, expected, atol=1e-9)
+    assert forces == [0.0] * 6 + [-200.0] * 5
+    assert sim.node.wrenches == len(expected)
 
 
 @pytest.mark.parametrize("compensate", [True, False])
@@ -248,7 +276,8 @@ def test_stream_samples_carry_their_sampling_time_and_arrive_after_the_latency(p
     latency, step = 0.0045, 1e-3
     command = solve_inverse(platform, POSE[:3], Rotation.from_euler("xyz", POSE[3:]).as_matrix()).commanded_lengths
     with harness() as rig:
-        sim = SimRig(rig, feedback_stream=True, feedback_rate=200.0, publish_rate=1000.0,
+        # a keep-alive on every tick: advance() waits for the load_wrench of each instant
+        sim = SimRig(rig, feedback_stream=True, feedback_rate=200.0, publish_rate=1000.0, hold_rate=1000.0,
                      plant__feedback_latency=latency, plant__step_rate=1.0 / step)
         sim.advance(0.5)
         sim.commands.publish(joint_state_message(stamp(100.0), command))
@@ -270,7 +299,7 @@ def test_a_lagging_leg_shows_63_percent_of_a_step_after_one_time_constant(platfo
     before = solve_inverse(platform, POSE[:3], rotation).commanded_lengths
     after = solve_inverse(platform, POSE[:3] + [0.0, 0.0, 1e-6], rotation).commanded_lengths
     with harness() as rig:
-        sim = SimRig(rig, feedback_stream=True, feedback_rate=1000.0, plant__actuator_time_constant=tau)
+        sim = SimRig(rig, feedback_stream=True, feedback_rate=1000.0, hold_rate=1000.0, plant__actuator_time_constant=tau)
         sim.advance(0.4)
         sim.commands.publish(joint_state_message(stamp(10.0), before))
         assert rig.spin_until(lambda: sim.node.commands == 1)
@@ -323,6 +352,7 @@ def test_invalid_plant_parameters_are_refused_with_a_reason() -> None:
             ("plant.stiffness_scale", [1.0, 1.0, 1.0, -1.0, 1.0, 1.0], "plant.stiffness_scale"),
             ("plant.mass_offset", -60.0, "negative true payload"),
             ("plant.hysteresis.fraction", 0.4, "plant.hysteresis.fraction"),
+            ("hold_rate", 2000.0, "must not exceed publish_rate"),
         ]:
             [result] = node.set_parameters([Parameter(name, value=value)])
             assert not result.successful and reason in result.reason, (name, result.reason)

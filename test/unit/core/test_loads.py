@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import solve_inverse
-from fsp_ros.core.loads import LoadProfile
+from fsp_ros.core.loads import LoadProfile, wrench_due
 from fsp_ros.core.platform import default_config_path, load_parameters_file
 
 
@@ -122,3 +122,59 @@ def test_profile_from_the_shipped_parameters_file() -> None:
     assert profile.kind == "step"
     assert profile.step_force == values["profile.step_force"]
     assert profile.direction == tuple(values["profile.direction"])
+
+
+# --- the publish rule: on change beyond a deadband, else a keep-alive ---------------------------------
+
+
+def _publish_ticks(signal: np.ndarray, tick: float, deadband: float, hold_period: float) -> list[int]:
+    """Indices of the ticks that publish ``signal`` ``(ticks, 6)`` sampled every ``tick`` s."""
+    published, published_at, ticks = None, 0.0, []
+    for index, wrench in enumerate(signal):
+        now = index * tick
+        if wrench_due(wrench, published, now - published_at, deadband, hold_period, tick):
+            published, published_at = wrench, now
+            ticks.append(index)
+    return ticks
+
+
+def test_a_change_beyond_the_deadband_in_any_component_is_due_and_one_within_it_is_not() -> None:
+    last = np.array([1.0, -2.0, 3.0, 0.1, -0.2, 0.3])
+    for component in range(6):
+        for sign in (1.0, -1.0):
+            change = np.zeros(6)
+            change[component] = sign * 1.0001e-3
+            assert wrench_due(last + change, last, 0.01, 1e-3, 0.1, 1e-3)
+            assert not wrench_due(last + 0.999 * change, last, 0.01, 1e-3, 0.1, 1e-3)
+
+
+def test_the_first_wrench_and_one_after_the_clock_went_back_are_due() -> None:
+    assert wrench_due(np.zeros(6), None, 0.0, 1e-3, 0.1, 1e-3)
+    assert wrench_due(np.zeros(6), np.zeros(6), -0.5, 1e-3, 0.1, 1e-3)
+
+
+def test_a_constant_wrench_is_published_on_the_tick_of_each_hold_period() -> None:
+    tick, hold_period = 1e-3, 0.1
+    ticks = _publish_ticks(np.tile([0.0, 0.0, -490.0, 0.0, 0.0, 0.0], (1001, 1)), tick, 1e-4, hold_period)
+    assert ticks == list(range(0, 1001, 100))  # 1 s at 10 Hz: ticks 0, 100, ..., 1000
+
+
+def test_the_held_wrench_tracks_the_signal_within_the_deadband_and_is_never_older_than_the_hold_period() -> None:
+    tick, deadband, hold_period = 1e-3, 0.05, 0.1
+    rng = np.random.default_rng(3)
+    steps = rng.normal(0.0, 0.02, (2000, 6)) * (rng.uniform(size=(2000, 1)) < 0.3)  # a walk that often rests
+    signal = np.cumsum(steps, axis=0)
+    ticks = _publish_ticks(signal, tick, deadband, hold_period)
+    held = signal[np.array(ticks)[np.searchsorted(ticks, np.arange(len(signal)), side="right") - 1]]
+    assert np.max(np.abs(signal - held)) <= deadband
+    assert np.max(np.diff(ticks)) <= round(hold_period / tick)
+    assert len(ticks) < 0.8 * len(signal)  # the rests are not published
+
+
+def test_a_1_hz_sine_of_150_n_is_published_on_every_1_khz_tick() -> None:
+    """With a tick on each peak the shipped sine changes by at least 150 (1 - cos(2 pi / 1000)) = 3 mN a
+    tick, beyond the 0.1 mN deadband."""
+    profile = LoadProfile(kind="sine")
+    tick = 1e-3
+    signal = profile.wrench(np.arange(1000) * tick)
+    assert _publish_ticks(signal, tick, 1e-4, 0.1) == list(range(1000))

@@ -135,6 +135,30 @@ def test_first_order_lag_reaches_63_percent_at_one_time_constant(platform, with_
     np.testing.assert_allclose(plant.free_lengths() - before.commanded_lengths, (1 - math.exp(-3)) * step, rtol=1e-9)
 
 
+def test_after_its_clock_restarts_earlier_the_lag_goes_on_from_where_the_legs_are(platform) -> None:
+    """The node clock jumped back from 10.0005 s to 2 s: the legs neither freeze until 10.0005 s
+    comes again nor jump; they follow on with the same time constant."""
+    tau = 1e-3
+    before = solve_inverse(platform, POSE[:3], rpy_to_matrix(POSE[3:]))
+    after = solve_inverse(platform, POSE[:3] + [0.0, 1e-6, 0.0], rpy_to_matrix(POSE[3:]))
+    plant = Plant(platform, PlantMismatch(actuator_time_constant=tau))
+    plant.command(before.commanded_lengths, None, 9.0)
+    plant.command(after.commanded_lengths, None, 10.0)
+    plant.advance(10.0 + 0.5 * tau)
+    step = after.commanded_lengths - before.commanded_lengths
+    plant.restart_clock(2.0)
+    np.testing.assert_allclose(plant.free_lengths() - before.commanded_lengths, (1 - math.exp(-0.5)) * step, rtol=1e-9)
+    plant.advance(2.0 + tau)  # 1.5 tau since the command in all
+    np.testing.assert_allclose(plant.free_lengths() - before.commanded_lengths, (1 - math.exp(-1.5)) * step, rtol=1e-9)
+
+
+def test_a_cleared_delay_line_releases_nothing() -> None:
+    delay: DelayLine[int] = DelayLine(1e-3)
+    delay.push(5.0, 1)
+    delay.clear()
+    assert delay.due(100.0) == []
+
+
 def test_the_lag_is_exact_whatever_the_step(platform) -> None:
     """One advance over 2τ or two hundred small ones: the same legs, hysteresis included."""
     mismatch = PlantMismatch(actuator_time_constant=1e-3, hysteresis=HysteresisShape(0.12))
