@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import TimeJump
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
@@ -251,6 +252,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.published_at = -np.inf  # node clock when it was, s
         self.wrenches = 0  # load_wrench messages published
         self.clock_epoch_seen = self.clock_epoch
+        self.jumped_to = self.seconds_now()  # node clock just after the last jump, s
         self.clock_restarts = 0  # times the simulation started over at a clock jump
         self.commands = 0
         self.superseded = 0
@@ -353,15 +355,19 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         """Seconds since the profile started (node clock)."""
         return self.seconds_now() - self.profile_origin
 
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        super()._on_clock_jump(jump)
+        self.jumped_to = self.seconds_now()
+
     def follow_clock(self) -> None:
         """After the node clock jumped back or changed source, the simulation starts over at the jump:
-        the profile from its origin, the plant's clock and the sensor stream from now; samples held for
-        the latency (taken before) are dropped and the next tick publishes the load."""
+        the profile from its origin, the plant's clock and the sensor stream from the jump's instant;
+        samples held for the latency (taken before) are dropped and the next tick publishes the load."""
         if self.clock_epoch == self.clock_epoch_seen:
             return
         self.clock_epoch_seen = self.clock_epoch
         self.clock_restarts += 1
-        now = self.seconds_now()
+        now = min(self.jumped_to, self.seconds_now())
         self.profile_origin = now
         self.plant.restart_clock(now)
         self.delay.clear()

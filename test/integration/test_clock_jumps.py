@@ -1,7 +1,9 @@
 """Time that goes backwards: under ``use_sim_time`` a ``/clock`` that jumps back makes every input
 received before the jump stale, in ik_node (the load wrench), fk_node (feedback) and
 saturation_monitor (voltages and legs), also once the clock has run forward past the old stamps
-again. Each node runs in this process with a driver node that publishes ``/clock``.
+again; load_simulator starts its simulation over at the jump (the profile from its origin, the
+plant's lag and sensor stream from the new time). Each node runs in this process with a driver node
+that publishes ``/clock``.
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import leg_lengths
+from fsp_ros.core.loads import LoadProfile
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
-from fsp_ros.nodes.messages import joint_state_message, leg_array_message, wrench_message
+from fsp_ros.nodes.messages import joint_state_message, leg_array_message, stamp_seconds, wrench_message
 
 TIMEOUT = 10.0
 
@@ -149,3 +152,74 @@ def test_age_of_an_input_from_the_future_is_stale(seconds: float) -> None:
         assert node.age(Reception(10.0 - seconds, node.clock_epoch)) == pytest.approx(seconds)
         assert node.age(Reception(10.0 + 1.0, node.clock_epoch)) == float("inf")
         assert node.age(None) is None
+
+
+
+def _stamped_at(rig: SimClock, messages: list[Any], seconds: float) -> Any:
+    """Set the clock to ``seconds``; the message of ``messages`` stamped at that instant."""
+    def stamped() -> list[Any]:
+        return [m for m in messages if abs(stamp_seconds(m.header.stamp) - seconds) < 1e-9]
+    rig.set(seconds)
+    rig.spin_until(lambda: bool(stamped()))
+    return stamped()[0]
+
+
+def _load_simulator_on_sim_time(**overrides: Any) -> Any:
+    from fsp_ros.nodes.load_simulator import LoadSimulator
+
+    return on_sim_time(LoadSimulator, **overrides)
+
+
+def test_load_simulator_starts_the_profile_over_after_the_clock_jumped_back() -> None:
+    """A 200 N step at profile time 1 s, the clock back from 100 s to 40 s: the step is gone until 41 s
+    (without the restart the profile time would be 40 s and the step in force)."""
+    profile = LoadProfile(kind="step", step_time=1.0, step_force=200.0)
+    with _load_simulator_on_sim_time(**{"profile.kind": "step", "profile.step_time": 1.0,
+                                        "profile.step_force": 200.0, "hold_rate": 1000.0}) as rig:
+        node = rig.node
+        wrenches: list[WrenchStamped] = []
+        rig.driver.create_subscription(WrenchStamped, "load_wrench", wrenches.append, qos_profile_sensor_data)
+        rig.spin_until(lambda: node.wrench_publisher.get_subscription_count() > 0)
+
+        def force(seconds: float) -> np.ndarray:
+            f = _stamped_at(rig, wrenches, seconds).wrench.force
+            return np.array([f.x, f.y, f.z])
+
+        np.testing.assert_array_equal(force(100.0), profile.force(100.0))  # the control: the step, 100 s in
+        rig.set(40.0)  # 60 s back
+        np.testing.assert_array_equal(force(40.5), np.zeros(3))  # the profile started over: before its step
+        assert node.profile_time() == pytest.approx(0.5, abs=1e-9) and node.clock_restarts == 1
+        np.testing.assert_array_equal(force(41.2), profile.force(1.2))
+
+
+def test_load_simulator_lag_and_stream_go_on_from_the_jump_after_the_clock_jumped_back(platform: Platform) -> None:
+    """A leg lag of 10 ms, a 1 um step commanded at 100 s, the clock back from 100.005 s to 40 s: the
+    stream samples at the new times and the legs go on from where they were at the jump, 1 - e^-1.5 of
+    the step 10 ms later (without the restart the stream would wait for 100 s and the legs with it)."""
+    tau = 0.01
+    before = leg_lengths(platform, platform.home_position, np.eye(3))
+    after = leg_lengths(platform, platform.home_position + np.array([0.0, 0.0, 1e-6]), np.eye(3))
+    with _load_simulator_on_sim_time(feedback_stream=True, feedback_rate=1000.0,
+                                     **{"plant.actuator_time_constant": tau}) as rig:
+        node = rig.node
+        feedback: list[JointState] = []
+        rig.driver.create_subscription(JointState, "leg_length_feedback", feedback.append, qos_profile_sensor_data)
+        commands = rig.publisher(JointState, "leg_lengths")
+        rig.spin_until(lambda: node.feedback_publisher.get_subscription_count() > 0)
+
+        def lengths(seconds: float) -> np.ndarray:
+            return np.array(_stamped_at(rig, feedback, seconds).position)
+
+        for count, (seconds, command) in enumerate([(99.0, before), (100.0, after)], start=1):
+            rig.set(seconds)
+            commands.publish(joint_state_message(node.get_clock().now().to_msg(), command))
+            rig.spin_until(lambda count=count: node.commands == count)
+            if count == 1:
+                settled_before = lengths(99.5)
+        half = lengths(100.005)
+        rig.set(40.0)
+        later = lengths(40.01)
+        settled_after = lengths(40.5)
+    step = settled_after - settled_before
+    np.testing.assert_allclose((half - settled_before) / step, 1.0 - np.exp(-0.5), rtol=1e-4)  # the control
+    np.testing.assert_allclose((later - settled_before) / step, 1.0 - np.exp(-1.5), rtol=1e-4)
