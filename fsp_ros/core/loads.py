@@ -140,6 +140,36 @@ class LoadProfile:
         wrench[..., 5] = arm[..., 0] * force[..., 1] - arm[..., 1] * force[..., 0]
         return wrench
 
+    def next_change(self, time: float) -> float:
+        """The earliest profile time from ``time`` (s) on at which the force may differ from its value at
+        ``time``: ``time`` itself while it changes (a sine, inside a shock impulse), ``inf`` if never."""
+        t = float(time)
+        if self.kind == "nominal":
+            return math.inf
+        if self.kind in ("step", "mass_change"):
+            size, at = (
+                (self.step_force, self.step_time) if self.kind == "step" else (self.mass_change, self.mass_change_time)
+            )
+            switch = max(at, 0.0)
+            return switch if size != 0.0 and t < switch else math.inf
+        if self.kind == "sine":
+            return max(t, 0.0) if self.sine_amplitude != 0.0 else math.inf
+        if self.shock_force == 0.0:
+            return math.inf
+        window = max(math.floor(t / self.shock_interval), 0)
+        onset = window * self.shock_interval + self._shock_window(window)[0]
+        if t < onset:
+            return onset
+        if t <= onset + self.shock_duration:
+            return t
+        return (window + 1) * self.shock_interval + self._shock_window(window + 1)[0]  # after this window's impulse
+
+    def _shock_window(self, window: int) -> tuple[float, float]:
+        """Onset in its window (s) and peak (N) of the shock impulse of ``window``, drawn from ``(seed, window)``."""
+        rng = np.random.default_rng([self.seed, int(window) & 0x7FFFFFFFFFFFFFFF])
+        onset = float(rng.uniform(0.0, self.shock_interval - self.shock_duration))
+        return onset, self.shock_force * float(rng.uniform(0.5, 1.0))
+
     def _shock(self, t: FloatArray) -> FloatArray:
         """Half-sine impulses, one per window, parameters drawn from ``(seed, window)``."""
         windows = np.floor(t / self.shock_interval).astype(np.int64)
@@ -147,9 +177,7 @@ class LoadProfile:
         onsets = np.empty(unique.shape)
         peaks = np.empty(unique.shape)
         for index, window in enumerate(unique):
-            rng = np.random.default_rng([self.seed, int(window) & 0x7FFFFFFFFFFFFFFF])
-            onsets[index] = rng.uniform(0.0, self.shock_interval - self.shock_duration)
-            peaks[index] = self.shock_force * rng.uniform(0.5, 1.0)
+            onsets[index], peaks[index] = self._shock_window(int(window))
         inverse = inverse.reshape(t.shape)
         phase = (t - windows * self.shock_interval - onsets[inverse]) / self.shock_duration
         inside = (phase >= 0.0) & (phase <= 1.0)

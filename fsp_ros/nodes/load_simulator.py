@@ -270,6 +270,8 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             Float64MultiArray, "pzt_voltage", self.on_voltage, QoSProfile(depth=INPUT_DEPTH)
         )
         self.timer: Timer = self.create_timer(1.0 / self.config.publish_rate, self.on_tick)
+        self.paused = False  # the profile's tick is paused: the load is steady, the keep-alive ticks
+        self.keepalive_timer: Timer = self.create_timer(1.0 / self.config.hold_rate, self.on_keepalive)
         self.sensor_timer: Timer | None = None  # the simulator's step, while streaming
         self.next_sample = self.seconds_now()  # node clock of the stream's next sample, s
         self.arrange_timers(None)
@@ -318,6 +320,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         if config.profile != old.profile:
             self.profile_origin = self.seconds_now()
             self.get_logger().info(f"load profile {config.profile.kind} (profile clock restarted)")
+        self.resume_ticks()  # whatever changed, the next tick decides again
         if config.noise_seed != old.noise_seed:
             self.rng = np.random.default_rng(config.noise_seed)
         if config.mismatch != old.mismatch or config.platform.to_parameters() != old.platform.to_parameters():
@@ -328,6 +331,10 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / config.publish_rate, self.on_tick)
+        if config.hold_rate != old.hold_rate:
+            self.keepalive_timer.cancel()
+            self.destroy_timer(self.keepalive_timer)
+            self.keepalive_timer = self.create_timer(1.0 / config.hold_rate, self.on_keepalive)
         self.arrange_timers(old)
 
     def arrange_timers(self, old: SimulatorConfig | None) -> None:
@@ -376,6 +383,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.published_wrench, self.published_at = None, -np.inf
         if self.waiting is not None:
             self.waiting.since = now
+        self.resume_ticks()
         self.get_logger().info(f"clock jump: load profile {self.config.profile.kind} and plant restarted at {now:.6g} s")
 
     def true_wrench(self) -> np.ndarray:
@@ -416,6 +424,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             if self.waiting is not None:
                 self.superseded += 1
             self.waiting = WaitingCommand(lengths, command_message.header.stamp, self.seconds_now())
+            self.resume_ticks()  # the tick gives it VOLTAGE_WAIT
             return
         self.waiting = None
         self.act(lengths, command_message.header.stamp)
@@ -490,8 +499,9 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         now = self.get_clock().now()
         stamp = now.to_msg()
         seconds = now.nanoseconds * 1e-9
+        tick_period = 1.0 / (config.hold_rate if self.paused else config.publish_rate)
         if wrench_due(wrench, self.published_wrench, seconds - self.published_at, config.wrench_deadband,
-                      1.0 / config.hold_rate, 1.0 / config.publish_rate) and self.publish_checked(
+                      1.0 / config.hold_rate, tick_period) and self.publish_checked(
                 (self.wrench_publisher, wrench_message(stamp, config.frame_id, wrench))):
             self.published_wrench, self.published_at = wrench, seconds
             self.wrenches += 1
@@ -500,14 +510,48 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.unpaired += 1
             self.balance = 0
             self.act(waiting.lengths, waiting.stamp)
-        if self.config.stream or self.plant.command_lengths is None:
-            return
-        due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
-        if due and (self.reached_wrench is None or not np.array_equal(wrench, self.reached_wrench)):
-            self.resettled_at = seconds
-            state = self.settle(wrench)
-            if state is not None:
-                self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
+        if not self.config.stream and self.plant.command_lengths is not None:
+            due = seconds - self.resettled_at >= 1.0 / self.config.feedback_rate
+            if due and (self.reached_wrench is None or not np.array_equal(wrench, self.reached_wrench)):
+                self.resettled_at = seconds
+                state = self.settle(wrench)
+                if state is not None:
+                    self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
+        if self.steady(wrench):
+            if not self.paused:
+                self.timer.cancel()
+                self.paused = True
+        else:
+            self.resume_ticks()
+
+    def on_keepalive(self) -> None:
+        """While the profile's tick is paused, the tick at hold_rate."""
+        if self.paused:
+            self.on_tick()
+
+    def resume_ticks(self) -> None:
+        """The profile's tick runs again at publish_rate: a new timer (under rclpy's events executor a
+        cancelled timer reset from another timer's callback stayed idle)."""
+        if self.paused:
+            self.paused = False
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / self.config.publish_rate, self.on_tick)
+
+    def steady(self, wrench: FloatArray) -> bool:
+        """Whether the load stays ``wrench`` for two keep-alive periods at least, so that the profile's tick
+        can pause: the profile does not change within them, the platform's orientation cannot change it
+        (no force, or the force at the platform origin), no command waits for its voltage and a held one
+        was settled under it."""
+        config = self.config
+        profile_time = self.profile_time()
+        if config.profile.next_change(profile_time) - profile_time <= 2.0 / config.hold_rate:
+            return False
+        if any(config.profile.application_point) and np.any(wrench[:3] != 0.0):
+            return False
+        if self.waiting is not None:
+            return False
+        held = not config.stream and self.plant.command_lengths is not None
+        return not held or (self.reached_wrench is not None and np.array_equal(wrench, self.reached_wrench))
 
     def on_step(self) -> None:
         """The simulator's step: the stream's sample when it is due, and the delayed samples whose time has come.

@@ -85,31 +85,29 @@ def test_published_wrench_is_the_profile_at_the_simulated_time(kind: str, times:
         assert sim.wrenches[-1].header.frame_id == "fsp_base"
 
 
-def test_load_wrench_is_published_when_it_changes_and_else_kept_alive_at_hold_rate(monkeypatch) -> None:
-    """Ticks every 10 ms of simulated time under a 200 N step at 1.005 s: the unchanged load comes
-    every 0.1 s, the step on the first tick after it, then again every 0.1 s."""
-    import fsp_ros.nodes.load_simulator as module
-
-    ticks: list[float] = []  # node clock of each tick that decided, s
+def test_load_wrench_is_published_when_it_changes_and_else_kept_alive_at_hold_rate() -> None:
+    """Simulated time in 10 ms steps, publish_rate 100 Hz, hold_rate 10 Hz, a 200 N step at 1.005 s:
+    the steady load comes every 0.1 s from the keep-alive tick with the profile's tick paused, which
+    runs again two keep-alive periods before the step; the step goes out on the first tick after it,
+    and the steady load again every 0.1 s."""
     with harness() as rig:
         sim = SimRig(rig, publish_rate=100.0, hold_rate=10.0, profile__kind="step", profile__step_time=1.005)
-        decide = module.wrench_due
-
-        def recording(*arguments):
-            ticks.append(sim.node.seconds_now())
-            return decide(*arguments)
-        monkeypatch.setattr(module, "wrench_due", recording)
-        instants = 0.5 + 0.01 * np.arange(101)
-        for seconds in instants:
+        paused: dict[float, bool] = {}
+        for seconds in np.round(0.5 + 0.01 * np.arange(101), 9):
             sim.clock.publish(Clock(clock=stamp(float(seconds))))
-            assert rig.spin_until(lambda at=seconds: bool(ticks) and ticks[-1] == pytest.approx(at, abs=1e-9)), seconds
+            assert rig.spin_until(lambda at=seconds: sim.node.seconds_now() == pytest.approx(at, abs=1e-9)), seconds
+            for _ in range(4):  # the timers that came due at this instant
+                rig.executor.spin_once(timeout_sec=0.002)
+            paused[float(seconds)] = sim.node.paused
         rig.spin_until(lambda: False, timeout=0.2)  # the last messages arrive
     stamps = [stamp_seconds(w.header.stamp) for w in sim.wrenches]
     forces = [w.wrench.force.z for w in sim.wrenches]
-    expected = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.01, 1.11, 1.21, 1.31, 1.41]
+    expected = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.01, 1.1, 1.2, 1.3, 1.4, 1.5]
     np.testing.assert_allclose(stamps, expected, atol=1e-9)
-    assert forces == [0.0] * 6 + [-200.0] * 5
+    assert forces == [0.0] * 6 + [-200.0] * 6
     assert sim.node.wrenches == len(expected)
+    assert all(paused[t] for t in (0.55, 0.85)) and not any(paused[t] for t in (0.9, 0.95, 1.0))
+    assert all(paused[t] for t in (1.01, 1.25, 1.5))
 
 
 @pytest.mark.parametrize("compensate", [True, False])

@@ -178,3 +178,24 @@ def test_a_1_hz_sine_of_150_n_is_published_on_every_1_khz_tick() -> None:
     tick = 1e-3
     signal = profile.wrench(np.arange(1000) * tick)
     assert _publish_ticks(signal, tick, 1e-4, 0.1) == list(range(1000))
+
+
+@pytest.mark.parametrize("profile", [
+    LoadProfile(), LoadProfile(kind="step", step_time=1.0), LoadProfile(kind="step", step_time=-0.5),
+    LoadProfile(kind="step", step_force=0.0), LoadProfile(kind="mass_change", mass_change_time=0.7),
+    LoadProfile(kind="sine"), LoadProfile(kind="sine", sine_amplitude=0.0),
+    LoadProfile(kind="shock", shock_interval=0.2, shock_duration=0.02, seed=5), LoadProfile(kind="shock", shock_force=0.0),
+])
+def test_next_change_is_where_a_fine_sampling_first_sees_the_force_change(profile: LoadProfile) -> None:
+    """From each start the force stays its value until next_change and differs just after it."""
+    grid = np.arange(-0.3, 3.0, 1e-5)  # 10 us samples
+    values = profile.magnitude(grid)
+    for start in (-0.2, 0.0, 0.3, 0.95, 1.2, 2.41, 2.5):
+        begin = int(np.searchsorted(grid, start))
+        differs = np.nonzero(values[begin:] != values[begin])[0]
+        first_seen = grid[begin + differs[0]] if len(differs) else math.inf
+        change = profile.next_change(grid[begin])
+        if math.isinf(first_seen):
+            assert change == math.inf or change > grid[-1] - 1e-5, (start, change)
+        else:  # the change is at most one sample before the sampling sees it
+            assert first_seen - 1e-5 - 1e-12 <= change <= first_seen, (start, change, first_seen)
