@@ -84,7 +84,10 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             print(f"held: after the step {np.max(after) * 1e9:.3f} nm; under the sine median "
                   f"{np.median(swinging) * 1e9:.3f} nm, p99 {np.percentile(swinging, 99) * 1e9:.3f} nm, "
                   f"max {np.max(swinging) * 1e9:.3f} nm over {len(swinging)} estimates")
-            assert len(swinging) > 20 and np.median(swinging) < 1e-9 and np.percentile(swinging, 99) < 2e-9
+            # load_wrench reaches ik_node within a tick of the simulator's 1 kHz profile (published on
+            # change): within 1 nm but for a rare estimate after a late tick of a process on the shared
+            # machine (max 0.6-2.4 nm seen), hence the 99th percentile
+            assert len(swinging) > 20 and np.median(swinging) < 1e-9 and np.percentile(swinging, 99) < 1e-9
             legs = rig.fresh_status("/saturation_monitor: legs")
             assert legs.level == b"\x00", legs.message  # the held command is fresh, not stale
             o = estimates[-1].pose.orientation

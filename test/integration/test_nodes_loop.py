@@ -2,9 +2,9 @@
 published once is held on target while the load changes (the controller re-commands every tick).
 
 The load reaches ik_node on ``load_wrench``: between a change of the load and the next tick that
-knows it, the platform sags by what changed. At the shipped 100 Hz a 150 N, 1 Hz sine changes by
-up to 9.4 N between two samples (about 1-2 nm of pose); the sine is run with load_wrench at
-1 kHz, as from a force sensor streaming at the control rate. One executor runs the three nodes, so
+knows it, the platform sags by what changed. The simulator evaluates the profile at the shipped
+1 kHz and publishes it on change, so a 150 N, 1 Hz sine changes by at most 0.94 N between two
+samples (at 100 Hz it was 9.4 N, about 1-2 nm of pose). One executor runs the three nodes, so
 under the sine the median error is held within 1 nm and the 99th percentile within 4 nm; the
 four-process test (test_controller_processes.py) holds the sine as the issue asks.
 """
@@ -26,10 +26,10 @@ TARGET = np.array([0.004, -0.003, 0.272, 0.01, -0.02, 0.03])
 
 
 class Loop:
-    def __init__(self, rig, model_path: str, wrench_rate: float = 100.0, **ik_parameters) -> None:
+    def __init__(self, rig, model_path: str, **ik_parameters) -> None:
         self.rig = rig
         self.ik = rig.add(IkNode(context=rig.context, parameter_overrides=overrides(**ik_parameters)))
-        self.sim = rig.add(LoadSimulator(context=rig.context, parameter_overrides=overrides(publish_rate=wrench_rate)))
+        self.sim = rig.add(LoadSimulator(context=rig.context))
         self.fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(method="hybrid", model_path=model_path)))
         assert rig.spin_until(lambda: self.fk.started), "fk_node's network did not load"
         self.targets = rig.publisher(PoseStamped, "target_pose")
@@ -64,7 +64,7 @@ def _angle(estimate: PoseStamped) -> float:
 
 def test_one_target_is_held_through_a_step_and_a_sine(fk_model_file) -> None:
     with harness() as rig:
-        loop = Loop(rig, str(fk_model_file), wrench_rate=1000.0)
+        loop = Loop(rig, str(fk_model_file))
         loop.hold(TARGET)
         switched = loop.set_profile("step")  # 200 N at 1 s of profile time
         step = switched + 1.0
