@@ -65,6 +65,7 @@
     # The profile is evaluated at publish_rate; load_wrench is published on a tick when it changed by more
     # than wrench_deadband since the last one published, else again at hold_rate (a keep-alive: keep it
     # above 1 / ik_node's wrench_timeout, 2 Hz). 1e-4 N or N m moves the platform by < 0.3 pm.
+    # While the load is steady the 1 kHz tick pauses and only the hold_rate tick runs.
     publish_rate: 1000.0        # Hz, the profile's tick: a changing load reaches ik_node within 1 ms
     wrench_deadband: 1.0e-4     # N, N m
     hold_rate: 10.0             # Hz

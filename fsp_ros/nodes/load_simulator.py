@@ -6,6 +6,10 @@ the instant it was evaluated. The profile is evaluated on a tick at ``publish_ra
 publishes when the wrench changed by more than ``wrench_deadband`` since the last one published
 (:func:`fsp_ros.core.loads.wrench_due`), and while it does not change the last one comes again at
 ``hold_rate``, a keep-alive for the subscribers' staleness timeouts (ik_node's ``wrench_timeout``).
+While the load is steady (the profile constant for two keep-alive periods ahead,
+:meth:`fsp_ros.core.loads.LoadProfile.next_change`; no moment arm that the platform's orientation
+turns; no command waiting) the profile's tick pauses and the keep-alive tick alone runs: a node
+at rest wakes at ``hold_rate``, not at ``publish_rate``.
 
 Subscribes ``leg_lengths`` (sensor_msgs/JointState, ``position`` = commanded lengths) and
 ``pzt_voltage`` (std_msgs/Float64MultiArray, the stacks' drive voltages, V), and publishes
@@ -117,7 +121,7 @@ SPECS = (
     ParameterSpec(
         "publish_rate", 1000.0,
         "rate at which the load profile is evaluated; a tick publishes load_wrench when it changed by more "
-        "than wrench_deadband, else at hold_rate (Hz)",
+        "than wrench_deadband, else at hold_rate; paused while the load is steady (Hz)",
         bounds=(0.1, 10000.0),
     ),
     ParameterSpec(
@@ -603,6 +607,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
                 f"profile evaluated at {config.publish_rate:g} Hz, published on a change > "
                 f"{config.wrench_deadband:g} N or N·m, else at {config.hold_rate:g} Hz"
             ),
+            "profile tick": "paused (steady load), keep-alive tick only" if self.paused else "running",
             "restarts at a clock jump": self.clock_restarts,
             "commands received": self.commands,
             "commands superseded (a newer one was queued)": self.superseded,

@@ -100,6 +100,7 @@ def test_load_wrench_is_published_when_it_changes_and_else_kept_alive_at_hold_ra
                 rig.executor.spin_once(timeout_sec=0.002)
             paused[float(seconds)] = sim.node.paused
         rig.spin_until(lambda: False, timeout=0.2)  # the last messages arrive
+        assert sim.node.node_status()[2]["profile tick"].startswith("paused")
     stamps = [stamp_seconds(w.header.stamp) for w in sim.wrenches]
     forces = [w.wrench.force.z for w in sim.wrenches]
     expected = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.01, 1.1, 1.2, 1.3, 1.4, 1.5]
