@@ -16,6 +16,10 @@ Profiles (``kind``):
   ``(seed, window index)`` so the value at any time is reproducible;
 - ``mass_change``: the payload mass grows by ``mass_change`` kg at ``mass_change_time``; its weight
   acts along ``-z`` of fsp_base whatever ``direction`` says.
+
+:func:`wrench_due` is the publish rule of the load simulator: the profile is evaluated on every tick,
+and a tick publishes when the wrench changed by more than a deadband since the last one published,
+or when the keep-alive is due.
 """
 
 from __future__ import annotations
@@ -136,6 +140,36 @@ class LoadProfile:
         wrench[..., 5] = arm[..., 0] * force[..., 1] - arm[..., 1] * force[..., 0]
         return wrench
 
+    def next_change(self, time: float) -> float:
+        """The earliest profile time from ``time`` (s) on at which the force may differ from its value at
+        ``time``: ``time`` itself while it changes (a sine, inside a shock impulse), ``inf`` if never."""
+        t = float(time)
+        if self.kind == "nominal":
+            return math.inf
+        if self.kind in ("step", "mass_change"):
+            size, at = (
+                (self.step_force, self.step_time) if self.kind == "step" else (self.mass_change, self.mass_change_time)
+            )
+            switch = max(at, 0.0)
+            return switch if size != 0.0 and t < switch else math.inf
+        if self.kind == "sine":
+            return max(t, 0.0) if self.sine_amplitude != 0.0 else math.inf
+        if self.shock_force == 0.0:
+            return math.inf
+        window = max(math.floor(t / self.shock_interval), 0)
+        onset = window * self.shock_interval + self._shock_window(window)[0]
+        if t < onset:
+            return onset
+        if t <= onset + self.shock_duration:
+            return t
+        return (window + 1) * self.shock_interval + self._shock_window(window + 1)[0]  # after this window's impulse
+
+    def _shock_window(self, window: int) -> tuple[float, float]:
+        """Onset in its window (s) and peak (N) of the shock impulse of ``window``, drawn from ``(seed, window)``."""
+        rng = np.random.default_rng([self.seed, int(window) & 0x7FFFFFFFFFFFFFFF])
+        onset = float(rng.uniform(0.0, self.shock_interval - self.shock_duration))
+        return onset, self.shock_force * float(rng.uniform(0.5, 1.0))
+
     def _shock(self, t: FloatArray) -> FloatArray:
         """Half-sine impulses, one per window, parameters drawn from ``(seed, window)``."""
         windows = np.floor(t / self.shock_interval).astype(np.int64)
@@ -143,13 +177,30 @@ class LoadProfile:
         onsets = np.empty(unique.shape)
         peaks = np.empty(unique.shape)
         for index, window in enumerate(unique):
-            rng = np.random.default_rng([self.seed, int(window) & 0x7FFFFFFFFFFFFFFF])
-            onsets[index] = rng.uniform(0.0, self.shock_interval - self.shock_duration)
-            peaks[index] = self.shock_force * rng.uniform(0.5, 1.0)
+            onsets[index], peaks[index] = self._shock_window(int(window))
         inverse = inverse.reshape(t.shape)
         phase = (t - windows * self.shock_interval - onsets[inverse]) / self.shock_duration
         inside = (phase >= 0.0) & (phase <= 1.0)
         return np.where(inside, peaks[inverse] * np.sin(math.pi * np.clip(phase, 0.0, 1.0)), 0.0)
+
+
+def wrench_due(
+    wrench: ArrayLike, published: ArrayLike | None, elapsed: float, deadband: float, hold_period: float,
+    tick_period: float,
+) -> bool:
+    """Whether a tick publishes ``wrench`` ``(6,)`` (N, N·m), given the last one published (None: none yet).
+
+    Due when any component differs from the last published one by more than ``deadband`` (N or N·m),
+    or when the keep-alive is: ``elapsed`` s since that publication reaches ``hold_period`` (s) on the
+    tick nearest it (to within half a ``tick_period``, s). A negative ``elapsed`` (the clock went
+    back) makes it due as well.
+    """
+    if published is None or not elapsed >= 0.0:
+        return True
+    if elapsed >= hold_period - 0.5 * tick_period:
+        return True
+    change = np.abs(np.asarray(wrench, dtype=np.float64) - np.asarray(published, dtype=np.float64))
+    return bool(np.max(change) > deadband)
 
 
 def _finite(name: str, value: Any) -> float:
