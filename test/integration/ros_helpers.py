@@ -251,12 +251,16 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.statuses: dict[str, list[tuple[float, DiagnosticStatus]]] = {}
+        # (publisher's stamp, s of the system clock, level): when a node said it, however late the probe hears it
+        self.stamped_levels: dict[str, list[tuple[float, int]]] = {}
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, QoSProfile(depth=100))
 
     def _on_diagnostics(self, array: DiagnosticArray) -> None:
         now = time.monotonic()
+        stamp = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
         for status in array.status:
             self.statuses.setdefault(status.name, []).append((now, status))
+            self.stamped_levels.setdefault(status.name, []).append((stamp, status.level[0]))
 
     def record(self, message_type: type, topic: str, best_effort: bool = False, keep: bool = True) -> Received:
         """Subscribe ``topic``; the returned record fills as messages arrive."""

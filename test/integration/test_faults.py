@@ -126,11 +126,14 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
                 wait_until_ready(probe, fk)  # the fault hits the steady state
                 assert probe.spin_until(lambda: len(estimates) >= 20, 30.0), "no estimates before the fault"
 
-                killed = time.monotonic()
+                killed, killed_stamp = time.monotonic(), time.time()
                 sent_before_kill = len(stream.sent)
                 simulator.kill()
                 probe.spin_for(2.5 * FK_STALE_TIMEOUT + 0.5)
-                stale = [t for t, level in probe.levels_since("/fk_node", killed) if level == STALE]
+                # by fk_node's own stamps: the probe, busy with 1 kHz commands, may hear it later
+                stale = [t - killed_stamp + killed for t, level in probe.stamped_levels.get("/fk_node", [])
+                         if t > killed_stamp and level == STALE]
+                heard = [t for t, level in probe.levels_since("/fk_node", killed) if level == STALE]
                 outage = list(stream.sent[sent_before_kill:])
 
                 simulator.start()
@@ -157,10 +160,12 @@ def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path
         "targets during the outage": len(outage),
         "commands published during the outage": commanded_in_outage,
         "fk_node STALE after (s)": round(stale[0] - killed, 3) if stale else None,
+        "the probe heard it after (s)": round(heard[0] - killed, 3) if heard else None,
         "restarted simulator up after spawn (s)": round(up - spawned, 3),
         "estimates resumed after up (s)": round(min(t for t in estimates.times if t > up) - up, 3) if resumed else None,
         "recovered (estimates and fk_node OK) after up (s)": round(recovery - up, 3) if recovered() else None,
     }
+    print(f"load_simulator killed and restarted: {facts}")
     problems = []
     if not outage or commanded_in_outage < least:
         problems.append(f"ik_node stopped commanding during the outage (fewer than {least:.0f} commands)")
