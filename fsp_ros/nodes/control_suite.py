@@ -16,11 +16,12 @@ import sys
 from collections.abc import Sequence
 
 from fsp_ros.nodes import CONTROL_LOOP
-from fsp_ros.nodes.base import COMMON_SPECS, START_FAILURE, NodeFactory, run
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator
+from fsp_ros.nodes.node import COMMON_SPECS
 from fsp_ros.nodes.platform_visualizer import PlatformVisualizer
+from fsp_ros.nodes.runner import START_FAILURE, NodeFactory, run
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
 #: node name -> class, in start-up order: the nodes the suite can run.

@@ -22,8 +22,8 @@ from fsp_ros.core.description import Description, model_digest
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
-from fsp_ros.nodes.base import FspNode
 from fsp_ros.nodes.messages import Rejected
+from fsp_ros.nodes.node import FspNode
 from fsp_ros.nodes.parameters import ParameterSpec
 
 TOPIC = "platform_description"

@@ -46,10 +46,11 @@ from fsp_ros.core.motion import pivot_positions
 from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.learning.dataset import workspaces_from_parameters
-from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
+from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs, workspace_specs
+from fsp_ros.nodes.runner import run
 
 if TYPE_CHECKING:  # imported in the background thread, off the executor's start-up path
     from fsp_ros.learning.network import FkNetwork, Progress

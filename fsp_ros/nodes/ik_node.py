@@ -45,7 +45,6 @@ from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion
-from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
@@ -60,7 +59,9 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
+from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
+from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000

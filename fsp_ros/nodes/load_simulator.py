@@ -70,7 +70,6 @@ from fsp_ros.core.plant import PLANT_PREFIX as PLANT
 from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState, pose_error
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
-from fsp_ros.nodes.base import FspNode, run
 from fsp_ros.nodes.messages import (
     Rejected,
     joint_state_message,
@@ -78,7 +77,9 @@ from fsp_ros.nodes.messages import (
     parse_leg_array,
     wrench_message,
 )
+from fsp_ros.nodes.node import FspNode
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
+from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable inputs: 0.1 s of a 1 kHz command stream may wait (the newest acts).
 INPUT_DEPTH = 100

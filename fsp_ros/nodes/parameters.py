@@ -2,9 +2,9 @@
 
 Each node declares a list of :class:`ParameterSpec`: the shared platform model (the ``/**`` section
 of the parameters file, defaults from the shipped file), and its own settings. A change at run time
-is judged on the complete new set: the node's ``build`` function (e.g. one that calls
-:meth:`Platform.from_parameters`) must accept the current values with the changes applied, so a new
-geometry must still pass the platform's checks. A rejected change leaves every value as it was.
+is judged by its specs (:func:`change_problem`), then on the complete new set by the node's
+configuration (e.g. one that calls :meth:`Platform.from_parameters`), so a new geometry must still
+pass the platform's checks. A rejected change leaves every value as it was.
 
 A double parameter also takes its value as numeric text (``"4e-05"``), kept as the double. That is
 what ``ros2 param load`` sends for every double whose ``str()`` has an exponent and no point: rclpy's
@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Generic, TypeVar
+from typing import Any
 
-from fsp_ros.core.errors import ConfigError, echo
+from fsp_ros.core.errors import echo
 from fsp_ros.core.platform import PLATFORM_PARAMETERS, default_config_path, load_parameters_file
 
 ParameterValue = bool | int | float | str | list[float] | list[int] | list[str]
-Config = TypeVar("Config")
 
 #: A decimal number as text: digits, an optional point and fraction, an optional exponent.
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
@@ -69,13 +68,6 @@ class ParameterSpec:
             if not (math.isfinite(value) and low <= value <= high):
                 return f"{self.name} must be in [{low:g}, {high:g}], got {echo(value)}"
         return None
-
-
-@dataclass(frozen=True)
-class Accepted(Generic[Config]):
-    """A change that passed validation, with the configuration built from the new set."""
-
-    config: Config
 
 
 def accepts_numeric_text(spec: ParameterSpec) -> bool:
@@ -156,13 +148,9 @@ def workspace_specs(read_only: bool = False) -> list[ParameterSpec]:
     ]
 
 
-def validate_changes(
-    specs: Mapping[str, ParameterSpec],
-    current: Mapping[str, Any],
-    changes: Mapping[str, Any],
-    build: Callable[[dict[str, Any]], Config],
-) -> Accepted[Config] | str:
-    """Judge ``changes`` against the whole new set; the built configuration, or the reason why not."""
+def change_problem(specs: Mapping[str, ParameterSpec], changes: Mapping[str, Any]) -> str | None:
+    """Why a run-time change of some parameters is refused by their specs (read-only, type, range,
+    choices), or None; the whole new set is then judged by the node's configuration."""
     for name, value in changes.items():
         spec = specs.get(name)
         if spec is None:
@@ -172,11 +160,7 @@ def validate_changes(
         problem = spec.check(value)
         if problem:
             return problem
-    merged = {**current, **changes}
-    try:
-        return Accepted(build(merged))
-    except ConfigError as error:
-        return str(error)
+    return None
 
 
 def first_problem(specs: Sequence[ParameterSpec], values: Mapping[str, Any]) -> str | None:

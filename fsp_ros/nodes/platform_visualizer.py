@@ -31,10 +31,11 @@ from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import origin_poses
 from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
-from fsp_ros.nodes.base import FspNode, Reception, run
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import DEFAULT_QUATERNION_TOLERANCE, Rejected, parse_joint_state, parse_pose
+from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
+from fsp_ros.nodes.runner import run
 
 #: Marker namespaces, in the order they are published.
 NAMESPACES = ("base_plate", "platform_plate", "hinges", "legs", "forces", "estimate", "target", "setpoint")

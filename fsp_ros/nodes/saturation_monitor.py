@@ -23,10 +23,11 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
 from fsp_ros.core.platform import Platform
-from fsp_ros.nodes.base import HARDWARE_ID, FspNode, Reception, key_values, run
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
+from fsp_ros.nodes.node import HARDWARE_ID, FspNode, Reception, key_values
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
+from fsp_ros.nodes.runner import run
 
 SPECS = (
     *platform_specs(),

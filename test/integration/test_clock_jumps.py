@@ -143,7 +143,7 @@ def test_saturation_monitor_is_stale_after_the_clock_jumped_back(platform: Platf
 @pytest.mark.parametrize("seconds", [0.0, 5.0])
 def test_age_of_an_input_from_the_future_is_stale(seconds: float) -> None:
     """A reception mark ahead of the clock (a negative age) counts as stale, never as fresh."""
-    from fsp_ros.nodes.base import Reception
+    from fsp_ros.nodes.node import Reception
     from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
     with on_sim_time(SaturationMonitor) as rig:

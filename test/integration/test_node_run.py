@@ -16,7 +16,8 @@ from rclpy.context import Context
 from rclpy.node import Node
 from ros_helpers import isolated_domain, ros_context
 
-from fsp_ros.nodes.base import EXECUTORS, SPIN_PERIOD, spin
+from fsp_ros.nodes.node import EXECUTORS
+from fsp_ros.nodes.runner import SPIN_PERIOD, spin
 
 #: Slack on top of one bounded wait for the loop to notice (a loaded 2-core machine).
 STOP_SLACK = 2.0

@@ -14,9 +14,9 @@ from sensor_msgs.msg import JointState
 
 from fsp_ros.core.kinematics import leg_lengths
 from fsp_ros.learning.model_cache import cache_directory
-from fsp_ros.nodes.base import MAX_BATCH
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds
+from fsp_ros.nodes.node import MAX_BATCH
 
 POSES = np.array([
     [0.012, -0.008, 0.281, 0.03, -0.05, 0.07],

@@ -16,7 +16,7 @@ from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator
-from fsp_ros.nodes.parameters import Accepted, ParameterSpec, validate_changes
+from fsp_ros.nodes.parameters import ParameterSpec, change_problem
 from fsp_ros.nodes.platform_visualizer import PlatformVisualizer
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
@@ -29,20 +29,27 @@ def _coinciding_hinges(platform) -> list[float]:
     return hinges.ravel().tolist()
 
 
-def test_validate_changes_judges_the_whole_set() -> None:
-    specs = {"a": ParameterSpec("a", 1.0, "a (m)"), "b": ParameterSpec("b", 2.0, "b (m)"),
+def test_a_change_is_judged_by_its_specs_first() -> None:
+    specs = {"a": ParameterSpec("a", 1.0, "a (m)", bounds=(0.0, 10.0)),
              "c": ParameterSpec("c", "x", "c", choices=("x", "y")), "r": ParameterSpec("r", 1, "r", read_only=True)}
+    assert change_problem(specs, {"a": 3.0, "c": "y"}) is None
+    assert change_problem(specs, {"a": 11.0}) == "a must be in [0, 10], got 11.0"
+    assert change_problem(specs, {"c": "z"}) == "c must be one of x, y, got 'z'"
+    assert change_problem(specs, {"r": 2}) == "r is read-only (restart the node to change it)"
+    assert change_problem(specs, {"unknown": 2}) is None  # rclpy refuses undeclared names itself
 
-    def build(values):
-        if not values["a"] < values["b"]:
-            raise ConfigError(f"a must be below b, got {values['a']} >= {values['b']}")
-        return values["a"], values["b"]
 
-    current = {"a": 1.0, "b": 2.0, "c": "x", "r": 1}
-    assert validate_changes(specs, current, {"a": 3.0}, build) == "a must be below b, got 3.0 >= 2.0"
-    assert validate_changes(specs, current, {"a": 3.0, "b": 4.0}, build) == Accepted((3.0, 4.0))
-    assert "one of x, y" in validate_changes(specs, current, {"c": "z"}, build)
-    assert "read-only" in validate_changes(specs, current, {"r": 2}, build)
+def test_a_change_the_configuration_refuses_keeps_the_old_values_and_is_not_applied() -> None:
+    with harness() as rig:
+        node = rig.add(IkNode(context=rig.context))
+        applied = []
+        node.config_listeners.append(applied.append)
+        before = node.config
+        result = node.set_parameters([Parameter("leg.min_length", value=0.5)])[0]  # above leg.max_length
+        assert not result.successful and "min_length" in result.reason
+        assert node.config is before and node.get_parameter("leg.min_length").value == 0.2 and applied == []
+        assert node.set_parameters([Parameter("correction.gain", value=20.0)])[0].successful
+        assert node.config.controller.gain == 20.0 and applied == [node.config]
 
 
 @pytest.mark.parametrize("node_class", NODES)

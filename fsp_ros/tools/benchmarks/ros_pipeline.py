@@ -45,9 +45,9 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import default_config_path, load_platform
 from fsp_ros.core.rotations import rpy_to_matrix
-from fsp_ros.nodes.base import run as run_node
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message, stamp_seconds
+from fsp_ros.nodes.runner import run as run_node
 from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
 
 TITLE = "ROS pipeline: ik_node target -> first command (one process, as a process), target streams, the plant's streams"
@@ -221,7 +221,7 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
 def serve_echo() -> None:
     """Run an :class:`EchoNode` until interrupted (the peer process).
 
-    It is run as the nodes are (:func:`fsp_ros.nodes.base.run`, the default executor), so that the
+    It is run as the nodes are (:func:`fsp_ros.nodes.runner.run`, the default executor), so that the
     two differ by the node's work alone.
     """
     run_node(EchoNode)

@@ -1,8 +1,9 @@
-"""Plumbing shared by the fsp_ros nodes.
+"""The base class of the fsp_ros nodes (:class:`FspNode`).
 
 - Parameters declared from :class:`~fsp_ros.nodes.parameters.ParameterSpec` with descriptors (meaning
-  and unit, ranges, read-only); run-time changes validated as a whole set by the node's
-  ``build_config`` and rejected with a reason (the old values stay).
+  and unit, ranges, read-only). A run-time change is validated as a whole set in the on-set
+  callback (each spec, then the node's ``build_config`` on the merged values) and applied in the
+  post-set callback, as rclpy's demos do; a rejected change keeps the old values and says why.
 - Rejected input messages: counted per category, a throttled warning with the reason.
 - A ``diagnostic_msgs/DiagnosticStatus`` of the node on ``/diagnostics`` every
   ``diagnostics_period`` seconds (plus whatever statuses the node adds).
@@ -11,27 +12,20 @@
 - Time: ages of inputs come from :meth:`FspNode.age`; a clock that jumps back (``/clock`` under
   ``use_sim_time``) or changes its source makes every earlier input stale, as does a negative age.
 - Text: every echoed string is bounded (:data:`MAX_TEXT`).
-- :func:`run`: the body of every node's ``main()``: ``--help``, the parameters files checked before
-  rcl reads them, start-up failures as one line and exit code 2, one ready line, :func:`spin` with
-  the executor the ``executor`` parameter names, a background thread that fails stops the node.
+
+The process around the nodes (``--help``, start-up errors, spinning) is :mod:`fsp_ros.nodes.runner`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import signal
-import sys
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Generic, TypeVar
 
-import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -41,35 +35,27 @@ from rcl_interfaces.msg import (
 )
 from rclpy.clock import JumpThreshold, TimeJump
 from rclpy.duration import Duration
-from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 
-from fsp_ros.core.errors import ConfigError, FspError
+from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
-from fsp_ros.core.platform import check_parameters_file
 from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
 from fsp_ros.nodes.parameters import (
     NUMERIC_TEXT_NOTE,
-    Accepted,
     ParameterSpec,
     accepts_numeric_text,
+    change_problem,
     first_problem,
     numeric_text_value,
-    validate_changes,
 )
 
 Config = TypeVar("Config")
 
 #: Choices of the ``executor`` parameter.
 EXECUTORS = ("events", "single_threaded")
-#: Longest wait of one spin (s); the loop then checks that it should go on.
-SPIN_PERIOD = 0.1
 
 #: Parameters every node has.
 COMMON_SPECS = (
@@ -94,14 +80,10 @@ HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those
 #: already queued behind it (see :meth:`FspNode.take_waiting`).
 MAX_BATCH = 64
-#: Exit code of a node that could not start (bad parameters), or that stopped on a fatal error.
-START_FAILURE = 2
 #: Longest text the nodes copy into a log line, a rejection reason or a status value (characters).
 MAX_TEXT = 300
 #: Topics every rclpy node has; not listed in the ready line.
 _INFRASTRUCTURE_TOPICS = ("/rosout", "/parameter_events")
-#: Parameters files of this process (``--params-file``), for the ready line; set by :func:`run`.
-_PARAMETER_FILES: list[str] = []
 
 
 @dataclass(frozen=True)
@@ -145,8 +127,11 @@ class FspNode(Node, Generic[Config]):
     #: Whether :func:`run` announces the node ready once it is built (fk_node waits for its network).
     ready_when_built = True
 
-    def __init__(self, name: str, specs: Sequence[ParameterSpec], **kwargs: Any) -> None:
+    def __init__(self, name: str, specs: Sequence[ParameterSpec], parameter_files: Sequence[str] = (),
+                 **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        #: The ``--params-file`` files of the process, for the ready line.
+        self.parameter_files = tuple(parameter_files)
         self._specs = {spec.name: spec for spec in (*specs, *COMMON_SPECS)}
         self._coerce_overrides()
         for spec in self._specs.values():
@@ -161,7 +146,9 @@ class FspNode(Node, Generic[Config]):
         self.config_listeners: list[Callable[[Config], None]] = []
         #: Each adjusts (level, message, values) of the node's own status before it is published.
         self.status_filters: list[Callable[[Level, str, dict[str, Any]], tuple[Level, str, dict[str, Any]]]] = []
+        self._validated: Config | None = None  # the configuration of a change that passed on-set, to apply in post-set
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
         self.fatal_error: str | None = None
         self.rejections: Counter[str] = Counter()
         self.last_rejection = ""
@@ -212,18 +199,32 @@ class FspNode(Node, Generic[Config]):
         return result
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate a change as a whole set: each value against its spec, then the configuration of the
+        merged values (:meth:`build_config`); applied in :meth:`_post_set_parameters`."""
         changes = {parameter.name: _plain(parameter.value) for parameter in parameters}
         names = bounded(", ".join(sorted(changes)), MAX_TEXT)
-        verdict = validate_changes(self._specs, self.parameter_values(), changes, self.build_config)
-        if isinstance(verdict, Accepted):
-            self.apply_config(verdict.config)
-            for listener in self.config_listeners:
-                listener(verdict.config)
-            self.get_logger().info(f"parameters changed: {names}")
+        self._validated = None
+        problem = change_problem(self._specs, changes)
+        if problem is None:
+            try:
+                self._validated = self.build_config({**self.parameter_values(), **changes})
+            except ConfigError as error:
+                problem = str(error)
+        if problem is None:
             return SetParametersResult(successful=True)
-        reason = bounded(verdict, MAX_TEXT)
+        reason = bounded(problem, MAX_TEXT)
         self.get_logger().warning(f"parameter change rejected ({names}): {reason}")
         return SetParametersResult(successful=False, reason=reason)
+
+    def _post_set_parameters(self, parameters: list[Parameter]) -> None:
+        """Apply the configuration the on-set callback validated for these parameters."""
+        config, self._validated = self._validated, None
+        if config is None:
+            return
+        self.apply_config(config)
+        for listener in self.config_listeners:
+            listener(config)
+        self.get_logger().info(f"parameters changed: {bounded(', '.join(sorted(p.name for p in parameters)), MAX_TEXT)}")
 
     def fail(self, reason: str) -> None:
         """Stop the node from any thread: log ``reason``, publish an ERROR status with it; :func:`run`
@@ -241,7 +242,7 @@ class FspNode(Node, Generic[Config]):
             names = sorted({e.topic_name for e in endpoints if e.topic_name not in _INFRASTRUCTURE_TOPICS})
             return ", ".join(names) or "nothing"
 
-        files = ", ".join(_PARAMETER_FILES) or "none (declared defaults and overrides)"
+        files = ", ".join(self.parameter_files) or "none (declared defaults and overrides)"
         prefix = f"ready: {detail}; " if detail else "ready: "
         self.get_logger().info(
             f"{prefix}subscribes {topics(self.subscriptions)}; publishes {topics(self.publishers)}; "
@@ -380,182 +381,3 @@ def _plain(value: Any) -> Any:
     return list(value)
 
 
-def spin(nodes: Node | Sequence[Node], executor: str = "events", stop: threading.Event | None = None) -> None:
-    """Spin ``nodes`` (one, or several of one context) in one executor of :data:`EXECUTORS` until
-    their context shuts down or ``stop`` is set.
-
-    Every wait is bounded by :data:`SPIN_PERIOD`, so the loop sees ``stop`` (set by a signal
-    handler) within that time; an unbounded ``spin_once()`` of the events executor never returned
-    in a node process here, not even on SIGINT.
-    """
-    served = [nodes] if isinstance(nodes, Node) else list(nodes)
-    context = served[0].context
-    spinner: Executor
-    spinner = EventsExecutor(context=context) if executor == "events" else SingleThreadedExecutor(context=context)
-    for node in served:
-        spinner.add_node(node)
-    try:
-        while context.ok() and not (stop is not None and stop.is_set()):
-            spinner.spin_once(timeout_sec=SPIN_PERIOD)
-    except ExternalShutdownException:
-        pass  # the context was shut down while waiting
-    finally:
-        for node in served:
-            spinner.remove_node(node)
-
-
-NodeFactory = Callable[[], Node]
-
-
-def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | None = None) -> int:
-    """Create the node (or the nodes, spun by one executor in this process), spin until SIGINT /
-    SIGTERM / external shutdown, clean up; the exit code.
-
-    ``--help`` (also after ``--ros-args``) prints the usage, topics and parameters and returns 0.
-    Every ``--params-file`` is checked first (a regular UTF-8 file of bounded size, valid YAML
-    without duplicate keys), so rcl never blocks on a FIFO or reads a device. Whatever stops the
-    start-up (a bad file, a malformed ``-p``, an unwritable log directory, invalid parameters of
-    any node) is one line on stderr and exit code 2; so is a fatal error of any node later, also
-    one raised in a background thread. SIGINT and SIGTERM only ask the spin loop to stop (rclpy's
-    own handlers are not installed): the nodes are then destroyed and the context shut down from
-    the main thread. The first node's ``executor`` parameter chooses the executor.
-    """
-    factories = list(factories) if isinstance(factories, Sequence) else [factories]
-    arguments = list(sys.argv[1:] if args is None else args)
-    if "--help" in arguments or "-h" in arguments:
-        print(usage(factories[0]))
-        return 0
-    # Every output is checked for finiteness and refused with a reason; numpy's own warnings about
-    # overflow in garbage input would only add noise to the log.
-    np.seterr(all="ignore")
-    try:
-        files = parameter_files(arguments)
-        for path in files:
-            check_parameters_file(path)
-    except ConfigError as error:
-        print(f"error: {bounded(str(error), MAX_TEXT)}", file=sys.stderr)
-        return START_FAILURE
-    _PARAMETER_FILES[:] = files
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    try:
-        rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:  # rcl's errors (RCLError and friends) share no base but Exception
-        print(f"error: cannot start: {_first_line(error)}", file=sys.stderr)
-        return START_FAILURE
-    nodes: list[Node] = []
-    previous_hook = threading.excepthook
-    try:
-        for factory in factories:
-            problem = _create(factory, nodes)
-            if problem is not None:
-                print(f"error: {problem}", file=sys.stderr)
-                return START_FAILURE
-        threading.excepthook = _thread_failure_hook(nodes)
-        for node in nodes:
-            if getattr(node, "ready_when_built", False) and isinstance(node, FspNode):
-                node.announce_ready()
-        first = nodes[0]
-        executor = first.get_parameter("executor").value if first.has_parameter("executor") else EXECUTORS[0]
-        spin(nodes, executor, stop)
-    except RuntimeError:
-        # fail() shuts the context down from the network thread; a wait or a publish in flight
-        # then fails with RCLError. The node stops with its fatal error, below.
-        if rclpy.ok():
-            raise
-    finally:
-        threading.excepthook = previous_hook
-        for node in reversed(nodes):
-            node.destroy_node()
-        rclpy.try_shutdown()
-    failures = [failure for node in nodes if (failure := getattr(node, "fatal_error", None))]
-    for failure in failures:
-        print(f"error: {failure}", file=sys.stderr)
-    return START_FAILURE if failures else 0
-
-
-def _create(factory: NodeFactory, nodes: list[Node]) -> str | None:
-    """Build one node and append it to ``nodes``; the one-line reason it could not start, or None."""
-    try:
-        nodes.append(factory())
-    except InvalidParameterTypeException as error:
-        return (f"{bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
-                "50.0, not 50)")
-    except (FspError, ParameterException) as error:
-        return bounded(str(error), MAX_TEXT)
-    except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
-        return f"cannot start: {_first_line(error)}"
-    return None
-
-
-def _first_line(error: BaseException | str) -> str:
-    """The first non-empty line of an error, bounded (rcl appends its file and line, a backtrace)."""
-    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
-    default = error if isinstance(error, str) else type(error).__name__
-    first = lines[0] if lines else default
-    return bounded(first.split(", at /", 1)[0], MAX_TEXT)  # rcl's source locations say nothing to a user
-
-
-def _thread_failure_hook(nodes: Sequence[Node]) -> Callable[[threading.ExceptHookArgs], None]:
-    """A ``threading.excepthook`` that turns an exception escaping any thread into a fatal error
-    (of the process's first node: the nodes share one context, so all of them stop)."""
-    def hook(failure: threading.ExceptHookArgs) -> None:
-        if failure.exc_type is SystemExit:
-            return
-        detail = f"{failure.exc_type.__name__}: {failure.exc_value}" if failure.exc_value else failure.exc_type.__name__
-        name = failure.thread.name if failure.thread is not None else "a background thread"
-        reason = f"thread {name} failed: {_first_line(detail)}"
-        node = nodes[0]
-        if isinstance(node, FspNode):
-            node.fail(reason)
-        else:
-            print(f"error: {reason}", file=sys.stderr)
-            node.context.try_shutdown()
-
-    return hook
-
-
-def parameter_files(arguments: Sequence[str]) -> list[str]:
-    """The files given with ``--params-file`` in the ROS arguments of a command line; a ``-p`` without
-    ``name:=value`` or an option without its value raises :class:`ConfigError`."""
-    files: list[str] = []
-    in_ros_arguments = False
-    for index, argument in enumerate(arguments):
-        if argument == "--ros-args":
-            in_ros_arguments = True
-        elif argument == "--":
-            in_ros_arguments = False
-        elif in_ros_arguments and argument in ("--params-file", "-p", "--param"):
-            if index + 1 >= len(arguments):
-                raise ConfigError(f"{argument} needs a value")
-            value = arguments[index + 1]
-            if argument == "--params-file":
-                files.append(value)
-            elif ":=" not in value or value.startswith(":="):
-                raise ConfigError(f"{argument} {bounded(value, 60)!r}: a parameter override is NAME:=VALUE")
-    return files
-
-
-def usage(factory: Callable[[], Node]) -> str:
-    """The ``--help`` text of a node executable: usage, what the node does (its topics), parameters."""
-    module = sys.modules.get(getattr(factory, "__module__", ""), None)
-    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
-    name = getattr(module, "__name__", name).rsplit(".", 1)[-1] if module is not None else name
-    about = (getattr(module, "__doc__", None) or "").strip()
-    specs = [*getattr(module, "SPECS", ()), *COMMON_SPECS]
-    lines = [
-        f"usage: ros2 run fsp_ros {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]",
-        "",
-        about,
-        "",
-        "Exit codes: 0 after SIGINT / SIGTERM; 2 when it cannot start (bad parameters or files) or stops on",
-        "a fatal error, with the reason on one line.",
-        "",
-        "parameters (name = default: meaning; `ros2 param describe` gives ranges and choices):",
-    ]
-    for spec in specs:
-        default = spec.default if not isinstance(spec.default, list) or len(spec.default) <= 6 else "[...]"
-        flag = " [read-only]" if spec.read_only else ""
-        lines.append(f"  {spec.name} = {default!r}: {spec.description}{flag}")
-    return "\n".join(lines)

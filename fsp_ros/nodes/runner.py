@@ -1,0 +1,214 @@
+r"""The process around the fsp_ros nodes: the body of every executable's ``main()``.
+
+:func:`run` handles ``--help``, checks the parameters files before rcl reads them, turns start-up
+failures into one line and exit code 2, logs one ready line per node, and :func:`spin`\ s the nodes
+with the executor their ``executor`` parameter names; a background thread that fails stops them.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from fsp_ros.core.errors import ConfigError, FspError
+from fsp_ros.core.platform import check_parameters_file
+from fsp_ros.nodes.messages import bounded
+from fsp_ros.nodes.node import COMMON_SPECS, EXECUTORS, MAX_TEXT, FspNode
+
+#: Longest wait of one spin (s); the loop then checks that it should go on.
+SPIN_PERIOD = 0.1
+#: Exit code of a node that could not start (bad parameters), or that stopped on a fatal error.
+START_FAILURE = 2
+
+
+def spin(nodes: Node | Sequence[Node], executor: str = "events", stop: threading.Event | None = None) -> None:
+    """Spin ``nodes`` (one, or several of one context) in one executor of :data:`EXECUTORS` until
+    their context shuts down or ``stop`` is set.
+
+    Every wait is bounded by :data:`SPIN_PERIOD`, so the loop sees ``stop`` (set by a signal
+    handler) within that time; an unbounded ``spin_once()`` of the events executor never returned
+    in a node process here, not even on SIGINT.
+    """
+    served = [nodes] if isinstance(nodes, Node) else list(nodes)
+    context = served[0].context
+    spinner: Executor
+    spinner = EventsExecutor(context=context) if executor == "events" else SingleThreadedExecutor(context=context)
+    for node in served:
+        spinner.add_node(node)
+    try:
+        while context.ok() and not (stop is not None and stop.is_set()):
+            spinner.spin_once(timeout_sec=SPIN_PERIOD)
+    except ExternalShutdownException:
+        pass  # the context was shut down while waiting
+    finally:
+        for node in served:
+            spinner.remove_node(node)
+
+
+#: A node class (or a function) that takes the process's ``parameter_files`` keyword.
+NodeFactory = Callable[..., Node]
+
+
+def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | None = None) -> int:
+    """Create the node (or the nodes, spun by one executor in this process), spin until SIGINT /
+    SIGTERM / external shutdown, clean up; the exit code.
+
+    ``--help`` (also after ``--ros-args``) prints the usage, topics and parameters and returns 0.
+    Every ``--params-file`` is checked first (a regular UTF-8 file of bounded size, valid YAML
+    without duplicate keys), so rcl never blocks on a FIFO or reads a device. Whatever stops the
+    start-up (a bad file, a malformed ``-p``, an unwritable log directory, invalid parameters of
+    any node) is one line on stderr and exit code 2; so is a fatal error of any node later, also
+    one raised in a background thread. SIGINT and SIGTERM only ask the spin loop to stop (rclpy's
+    own handlers are not installed): the nodes are then destroyed and the context shut down from
+    the main thread. The first node's ``executor`` parameter chooses the executor.
+    """
+    factories = list(factories) if isinstance(factories, Sequence) else [factories]
+    arguments = list(sys.argv[1:] if args is None else args)
+    if "--help" in arguments or "-h" in arguments:
+        print(usage(factories[0]))
+        return 0
+    # Every output is checked for finiteness and refused with a reason; numpy's own warnings about
+    # overflow in garbage input would only add noise to the log.
+    np.seterr(all="ignore")
+    try:
+        files = parameter_files(arguments)
+        for path in files:
+            check_parameters_file(path)
+    except ConfigError as error:
+        print(f"error: {bounded(str(error), MAX_TEXT)}", file=sys.stderr)
+        return START_FAILURE
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    try:
+        rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:  # rcl's errors (RCLError and friends) share no base but Exception
+        print(f"error: cannot start: {_first_line(error)}", file=sys.stderr)
+        return START_FAILURE
+    nodes: list[Node] = []
+    previous_hook = threading.excepthook
+    try:
+        for factory in factories:
+            problem = _create(factory, nodes, files)
+            if problem is not None:
+                print(f"error: {problem}", file=sys.stderr)
+                return START_FAILURE
+        threading.excepthook = _thread_failure_hook(nodes)
+        for node in nodes:
+            if getattr(node, "ready_when_built", False) and isinstance(node, FspNode):
+                node.announce_ready()
+        first = nodes[0]
+        executor = first.get_parameter("executor").value if first.has_parameter("executor") else EXECUTORS[0]
+        spin(nodes, executor, stop)
+    except RuntimeError:
+        # fail() shuts the context down from the network thread; a wait or a publish in flight
+        # then fails with RCLError. The node stops with its fatal error, below.
+        if rclpy.ok():
+            raise
+    finally:
+        threading.excepthook = previous_hook
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown()
+    failures = [failure for node in nodes if (failure := getattr(node, "fatal_error", None))]
+    for failure in failures:
+        print(f"error: {failure}", file=sys.stderr)
+    return START_FAILURE if failures else 0
+
+
+def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[str]) -> str | None:
+    """Build one node (told the process's parameters files) and append it to ``nodes``; the one-line
+    reason it could not start, or None."""
+    try:
+        nodes.append(factory(parameter_files=parameter_files))
+    except InvalidParameterTypeException as error:
+        return (f"{bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
+                "50.0, not 50)")
+    except (FspError, ParameterException) as error:
+        return bounded(str(error), MAX_TEXT)
+    except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
+        return f"cannot start: {_first_line(error)}"
+    return None
+
+
+def _first_line(error: BaseException | str) -> str:
+    """The first non-empty line of an error, bounded (rcl appends its file and line, a backtrace)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    default = error if isinstance(error, str) else type(error).__name__
+    first = lines[0] if lines else default
+    return bounded(first.split(", at /", 1)[0], MAX_TEXT)  # rcl's source locations say nothing to a user
+
+
+def _thread_failure_hook(nodes: Sequence[Node]) -> Callable[[threading.ExceptHookArgs], None]:
+    """A ``threading.excepthook`` that turns an exception escaping any thread into a fatal error
+    (of the process's first node: the nodes share one context, so all of them stop)."""
+    def hook(failure: threading.ExceptHookArgs) -> None:
+        if failure.exc_type is SystemExit:
+            return
+        detail = f"{failure.exc_type.__name__}: {failure.exc_value}" if failure.exc_value else failure.exc_type.__name__
+        name = failure.thread.name if failure.thread is not None else "a background thread"
+        reason = f"thread {name} failed: {_first_line(detail)}"
+        node = nodes[0]
+        if isinstance(node, FspNode):
+            node.fail(reason)
+        else:
+            print(f"error: {reason}", file=sys.stderr)
+            node.context.try_shutdown()
+
+    return hook
+
+
+def parameter_files(arguments: Sequence[str]) -> list[str]:
+    """The files given with ``--params-file`` in the ROS arguments of a command line; a ``-p`` without
+    ``name:=value`` or an option without its value raises :class:`ConfigError`."""
+    files: list[str] = []
+    in_ros_arguments = False
+    for index, argument in enumerate(arguments):
+        if argument == "--ros-args":
+            in_ros_arguments = True
+        elif argument == "--":
+            in_ros_arguments = False
+        elif in_ros_arguments and argument in ("--params-file", "-p", "--param"):
+            if index + 1 >= len(arguments):
+                raise ConfigError(f"{argument} needs a value")
+            value = arguments[index + 1]
+            if argument == "--params-file":
+                files.append(value)
+            elif ":=" not in value or value.startswith(":="):
+                raise ConfigError(f"{argument} {bounded(value, 60)!r}: a parameter override is NAME:=VALUE")
+    return files
+
+
+def usage(factory: NodeFactory) -> str:
+    """The ``--help`` text of a node executable: usage, what the node does (its topics), parameters."""
+    module = sys.modules.get(getattr(factory, "__module__", ""), None)
+    name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+    name = getattr(module, "__name__", name).rsplit(".", 1)[-1] if module is not None else name
+    about = (getattr(module, "__doc__", None) or "").strip()
+    specs = [*getattr(module, "SPECS", ()), *COMMON_SPECS]
+    lines = [
+        f"usage: ros2 run fsp_ros {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]",
+        "",
+        about,
+        "",
+        "Exit codes: 0 after SIGINT / SIGTERM; 2 when it cannot start (bad parameters or files) or stops on",
+        "a fatal error, with the reason on one line.",
+        "",
+        "parameters (name = default: meaning; `ros2 param describe` gives ranges and choices):",
+    ]
+    for spec in specs:
+        default = spec.default if not isinstance(spec.default, list) or len(spec.default) <= 6 else "[...]"
+        flag = " [read-only]" if spec.read_only else ""
+        lines.append(f"  {spec.name} = {default!r}: {spec.description}{flag}")
+    return "\n".join(lines)
