@@ -17,20 +17,19 @@ long enough for the acceleration limits. Limits are shared between the profile a
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TypeVar
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from fsp_ros.core.command import CommandPolicy, Refusal, judge
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.platform import Platform
-from fsp_ros.core.rotations import FloatArray
+from fsp_ros.core.profile import Profile, clip, time_optimal_profile
+from fsp_ros.core.rotations import FloatArray, RotationAxis, rotation_exp, rotation_log, rotations_about
 
 #: Path samples used to find the fastest leg's ``max |dℓ/ds|`` when planning.
 PLANNING_SAMPLES = 201
@@ -46,94 +45,6 @@ PROFILE_ACCELERATION_SHARE = 0.5
 BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 #: Samples :func:`peak_usage` takes along a trajectory.
 USAGE_SAMPLES = 501
-_IDENTITY = np.eye(3)
-_IDENTITY.flags.writeable = False
-_Number = TypeVar("_Number", np.float64, np.intp)
-
-
-def _clip(values: NDArray[_Number], low: float, high: float) -> NDArray[_Number]:
-    """``np.clip(values, low, high)`` (NaN stays NaN) at a third of its cost on the one-element arrays of a tick."""
-    return np.minimum(np.maximum(values, low), high)
-
-
-def skew(vectors: FloatArray) -> FloatArray:
-    """Cross-product matrices ``(..., 3, 3)`` of vectors ``(..., 3)``."""
-    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
-    matrices = np.zeros(vectors.shape + (3,), dtype=vectors.dtype)
-    matrices[..., 0, 1], matrices[..., 0, 2] = -z, y
-    matrices[..., 1, 0], matrices[..., 1, 2] = z, -x
-    matrices[..., 2, 0], matrices[..., 2, 1] = -y, x
-    return matrices
-
-
-def rotation_exp(rotation_vectors: ArrayLike) -> FloatArray:
-    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (axis × angle, rad), Rodrigues."""
-    v = np.asarray(rotation_vectors, dtype=np.float64)
-    angle = np.linalg.norm(v, axis=-1)[..., None, None]
-    k = skew(v)
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
-    return np.asarray(np.eye(3) + a * k + b * (k @ k), dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class _Axis:
-    """A rotation vector split for Rodrigues' formula: its angle (rad), ``K`` and ``K²`` of its unit axis."""
-
-    angle: float
-    cross: FloatArray  # (3, 3) K, zero when the angle is 0
-    cross_squared: FloatArray  # (3, 3) K @ K
-
-    @classmethod
-    def of(cls, vector: FloatArray) -> _Axis:
-        """The axis of a rotation vector ``(3,)`` (rad)."""
-        angle = float(np.linalg.norm(vector))
-        k = skew(vector / angle) if angle != 0.0 else np.zeros((3, 3))
-        return cls(angle, k, k @ k)
-
-    def rotations(self, scales: FloatArray) -> FloatArray:
-        """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``."""
-        if self.angle == 0.0:
-            return np.broadcast_to(_IDENTITY, (len(scales), 3, 3)).copy()
-        turned = scales * self.angle
-        return np.asarray(_IDENTITY + np.sin(turned)[:, None, None] * self.cross
-                          + (1.0 - np.cos(turned))[:, None, None] * self.cross_squared, dtype=np.float64)
-
-    def rotation(self, scale: float) -> FloatArray:
-        """``exp(scale · vector)`` ``(3, 3)``: :meth:`rotations` of one scale, the same arithmetic."""
-        if self.angle == 0.0:
-            return _IDENTITY.copy()
-        turned = scale * self.angle
-        return np.asarray(_IDENTITY + math.sin(turned) * self.cross + (1.0 - math.cos(turned)) * self.cross_squared,
-                          dtype=np.float64)
-
-
-def rotations_about(vector: FloatArray, scales: FloatArray) -> FloatArray:
-    """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``: rotations about one fixed axis (Rodrigues)."""
-    return _Axis.of(vector).rotations(scales)
-
-
-def rotation_log(matrix: ArrayLike) -> FloatArray:
-    """Rotation vector ``(3,)`` (rad) of a rotation matrix: the shortest rotation, angle in [0, π]."""
-    m = np.asarray(matrix, dtype=np.float64)
-    cosine = np.clip((np.trace(m) - 1.0) / 2.0, -1.0, 1.0)
-    angle = math.acos(cosine)
-    axis_sin = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / 2.0
-    if angle < 1e-6:
-        return np.asarray(axis_sin, dtype=np.float64)  # sin(angle) ≈ angle
-    if angle < math.pi - 1e-6:
-        return np.asarray(axis_sin * (angle / math.sin(angle)), dtype=np.float64)
-    # near π: the axis from the symmetric part, sign from the (tiny) antisymmetric part
-    symmetric = (m + np.eye(3)) / 2.0
-    column = int(np.argmax(np.diag(symmetric)))
-    axis = symmetric[:, column] / math.sqrt(max(symmetric[column, column], 1e-300))
-    if float(axis @ axis_sin) < 0.0:
-        axis = -axis
-    return np.asarray(axis * angle, dtype=np.float64)
-
-
 @dataclass(frozen=True)
 class MotionLimits:
     """Limits of a move of the pivot frame (m/s, m/s², rad/s, rad/s²); each leg's is the platform's."""
@@ -149,111 +60,6 @@ class MotionLimits:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-@dataclass(frozen=True)
-class Profile:
-    """A 1-D motion of constant-acceleration pieces from ``s = 0`` at speed ``initial_speed``."""
-
-    initial_speed: float  # 1/s
-    durations: FloatArray  # (K,) s
-    accelerations: FloatArray  # (K,) 1/s²
-
-    @cached_property
-    def duration(self) -> float:
-        """Total time (s)."""
-        return float(np.sum(self.durations))
-
-    @cached_property
-    def _knots(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Start time (s), ``s`` and ``s'`` of each piece, and after the last one ``(K + 1,)``."""
-        starts = np.concatenate([[0.0], np.cumsum(self.durations)])
-        speeds = [self.initial_speed]
-        positions = [0.0]
-        for duration, acceleration in zip(self.durations, self.accelerations, strict=True):
-            positions.append(positions[-1] + speeds[-1] * duration + 0.5 * acceleration * duration**2)
-            speeds.append(speeds[-1] + acceleration * duration)
-        return starts, np.asarray(positions, dtype=np.float64), np.asarray(speeds, dtype=np.float64)
-
-    def evaluate(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Position ``s``, speed ``s'`` and acceleration ``s''`` at ``times`` (s; held after the end)."""
-        t = _clip(np.asarray(times, dtype=np.float64), 0.0, self.duration)
-        if len(self.durations) == 0:
-            zeros = np.zeros_like(t)
-            return zeros, zeros + self.initial_speed, zeros
-        starts, positions, speeds = self._knots
-        piece = _clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.durations) - 1)
-        tau = t - starts[piece]
-        a = self.accelerations[piece]
-        v0 = speeds[piece]
-        s = positions[piece] + v0 * tau + 0.5 * a * tau**2
-        speed = v0 + a * tau
-        acceleration = np.where(t < self.duration, a, 0.0)
-        return s, speed, acceleration
-
-    @cached_property
-    def _knot_floats(self) -> tuple[list[float], list[float], list[float], list[float]]:
-        """:attr:`_knots` and the accelerations as lists of floats, for :meth:`position_speed`."""
-        starts, positions, speeds = self._knots
-        return starts.tolist(), positions.tolist(), speeds.tolist(), self.accelerations.tolist()
-
-    def position_speed(self, time: float) -> tuple[float, float]:
-        """``s`` and ``s'`` at one time (s): :meth:`evaluate`'s arithmetic on floats (a control tick's case)."""
-        t = min(max(time, 0.0), self.duration)
-        if len(self.durations) == 0:
-            return 0.0, self.initial_speed
-        starts, positions, speeds, accelerations = self._knot_floats
-        piece = min(max(bisect.bisect_right(starts, t) - 1, 0), len(accelerations) - 1)
-        tau = t - starts[piece]
-        a, v0 = accelerations[piece], speeds[piece]
-        return positions[piece] + v0 * tau + 0.5 * a * (tau * tau), v0 + a * tau
-
-
-def time_optimal_profile(distance: float, initial_speed: float, max_speed: float, max_acceleration: float) -> Profile:
-    """Fastest profile from 0 at ``initial_speed`` to ``distance`` at rest, ``|s'| ≤ max_speed``,
-    ``|s''| ≤ max_acceleration`` (any sign of distance and speed; an initial speed above the cap
-    is first brought down to it)."""
-    pieces: list[tuple[float, float]] = []
-    u, remaining, sign = initial_speed, distance, 1.0
-    for _ in range(4):  # at most: slow to the cap, stop an overshoot, then the main piece
-        if remaining < 0.0 or (remaining == 0.0 and u < 0.0):
-            u, remaining, sign = -u, -remaining, -sign
-        if u > max_speed:
-            time = (u - max_speed) / max_acceleration
-            pieces.append((time, -sign * max_acceleration))
-            remaining -= (u + max_speed) / 2.0 * time
-            u = max_speed
-            continue
-        if u < 0.0:  # moving away: stop first
-            time = -u / max_acceleration
-            pieces.append((time, sign * max_acceleration))
-            remaining -= u * time / 2.0
-            u = 0.0
-            continue
-        stopping = u * u / (2.0 * max_acceleration)
-        if stopping > remaining:  # cannot stop in time: stop, then come back
-            time = u / max_acceleration
-            pieces.append((time, -sign * max_acceleration))
-            remaining -= stopping
-            u = 0.0
-            continue
-        peak = math.sqrt(max_acceleration * remaining + u * u / 2.0)
-        if peak <= max_speed:
-            pieces += [((peak - u) / max_acceleration, sign * max_acceleration),
-                       (peak / max_acceleration, -sign * max_acceleration)]
-        else:
-            accelerating = (max_speed - u) / max_acceleration
-            decelerating = max_speed / max_acceleration
-            covered = (max_speed * max_speed - u * u) / (2.0 * max_acceleration) + max_speed * decelerating / 2.0
-            pieces += [(accelerating, sign * max_acceleration), ((remaining - covered) / max_speed, 0.0),
-                       (decelerating, -sign * max_acceleration)]
-        break
-    kept = [(time, acceleration) for time, acceleration in pieces if time > 0.0]
-    return Profile(
-        initial_speed=initial_speed,
-        durations=np.array([time for time, _ in kept], dtype=np.float64),
-        accelerations=np.array([acceleration for _, acceleration in kept], dtype=np.float64),
-    )
 
 
 @dataclass(frozen=True)
@@ -286,12 +92,12 @@ class Trajectory:
         return max(self.profile.duration, self.blend_time)
 
     @cached_property
-    def _path_axis(self) -> _Axis:
-        return _Axis.of(self.rotation_vector)
+    def _path_axis(self) -> RotationAxis:
+        return RotationAxis.of(self.rotation_vector)
 
     @cached_property
-    def _blend_axis(self) -> _Axis:
-        return _Axis.of(self.blend_angular)
+    def _blend_axis(self) -> RotationAxis:
+        return RotationAxis.of(self.blend_angular)
 
     @property
     def target_position(self) -> FloatArray:
@@ -312,7 +118,7 @@ class Trajectory:
             return self._sample_one(t)
         s, speed, _ = self.profile.evaluate(t)
         if self.blend_time > 0.0:
-            inside = _clip(t, 0.0, self.blend_time) / self.blend_time
+            inside = clip(t, 0.0, self.blend_time) / self.blend_time
             h = np.where(t < self.blend_time, t * (1.0 - inside) ** 2, 0.0)
             h_rate = np.where(t < self.blend_time, (1.0 - inside) * (1.0 - 3.0 * inside), 0.0)
         else:

@@ -8,19 +8,25 @@ Conventions:
   difference) of precession and spin is defined. :func:`matrix_to_zyz` reports that instead of
   hiding it; the solvers never use Z-Y-Z angles internally.
 
-Every function accepts a single item (``(4,)``, ``(3,)``, ``(3, 3)``) or a batch with leading
-dimensions, and returns the same leading shape.
+Every conversion accepts a single item (``(4,)``, ``(3,)``, ``(3, 3)``) or a batch with leading
+dimensions, and returns the same leading shape. Rotation vectors (axis × angle, rad) turn into
+matrices by Rodrigues' formula (:func:`rotation_exp`, :class:`RotationAxis` for many angles about
+one axis) and back (:func:`rotation_log`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+
+_IDENTITY = np.eye(3)
+_IDENTITY.flags.writeable = False
 
 #: Nutation (rad) closer than this to 0 or pi counts as gimbal lock for Z-Y-Z angles.
 GIMBAL_LOCK_TOLERANCE = 1e-6
@@ -213,3 +219,82 @@ def matrix_to_zyz(matrix: ArrayLike) -> ZyzAngles:
     precession = np.where(locked, locked_precession, precession)
     spin = np.where(locked, 0.0, spin)
     return ZyzAngles(np.stack([precession, nutation, spin], axis=-1), np.asarray(locked))
+
+
+# -- rotation vectors (axis × angle, rad): Rodrigues' formula and its inverse --------------------------
+def skew(vectors: FloatArray) -> FloatArray:
+    """Cross-product matrices ``(..., 3, 3)`` of vectors ``(..., 3)``."""
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    matrices = np.zeros(vectors.shape + (3,), dtype=vectors.dtype)
+    matrices[..., 0, 1], matrices[..., 0, 2] = -z, y
+    matrices[..., 1, 0], matrices[..., 1, 2] = z, -x
+    matrices[..., 2, 0], matrices[..., 2, 1] = -y, x
+    return matrices
+
+
+def rotation_exp(rotation_vectors: ArrayLike) -> FloatArray:
+    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (axis × angle, rad), Rodrigues."""
+    v = np.asarray(rotation_vectors, dtype=np.float64)
+    angle = np.linalg.norm(v, axis=-1)[..., None, None]
+    k = skew(v)
+    small = angle < 1e-8
+    safe = np.where(small, 1.0, angle)
+    a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    return np.asarray(np.eye(3) + a * k + b * (k @ k), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class RotationAxis:
+    """A rotation vector split for Rodrigues' formula: its angle (rad), ``K`` and ``K²`` of its unit axis."""
+
+    angle: float
+    cross: FloatArray  # (3, 3) K, zero when the angle is 0
+    cross_squared: FloatArray  # (3, 3) K @ K
+
+    @classmethod
+    def of(cls, vector: FloatArray) -> RotationAxis:
+        """The axis of a rotation vector ``(3,)`` (rad)."""
+        angle = float(np.linalg.norm(vector))
+        k = skew(vector / angle) if angle != 0.0 else np.zeros((3, 3))
+        return cls(angle, k, k @ k)
+
+    def rotations(self, scales: FloatArray) -> FloatArray:
+        """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``."""
+        if self.angle == 0.0:
+            return np.broadcast_to(_IDENTITY, (len(scales), 3, 3)).copy()
+        turned = scales * self.angle
+        return np.asarray(_IDENTITY + np.sin(turned)[:, None, None] * self.cross
+                          + (1.0 - np.cos(turned))[:, None, None] * self.cross_squared, dtype=np.float64)
+
+    def rotation(self, scale: float) -> FloatArray:
+        """``exp(scale · vector)`` ``(3, 3)``: :meth:`rotations` of one scale, the same arithmetic."""
+        if self.angle == 0.0:
+            return _IDENTITY.copy()
+        turned = scale * self.angle
+        return np.asarray(_IDENTITY + math.sin(turned) * self.cross + (1.0 - math.cos(turned)) * self.cross_squared,
+                          dtype=np.float64)
+
+
+def rotations_about(vector: FloatArray, scales: FloatArray) -> FloatArray:
+    """``exp(scale · vector)`` ``(N, 3, 3)`` for scales ``(N,)``: rotations about one fixed axis (Rodrigues)."""
+    return RotationAxis.of(vector).rotations(scales)
+
+
+def rotation_log(matrix: ArrayLike) -> FloatArray:
+    """Rotation vector ``(3,)`` (rad) of a rotation matrix: the shortest rotation, angle in [0, π]."""
+    m = np.asarray(matrix, dtype=np.float64)
+    cosine = np.clip((np.trace(m) - 1.0) / 2.0, -1.0, 1.0)
+    angle = math.acos(cosine)
+    axis_sin = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / 2.0
+    if angle < 1e-6:
+        return np.asarray(axis_sin, dtype=np.float64)  # sin(angle) ≈ angle
+    if angle < math.pi - 1e-6:
+        return np.asarray(axis_sin * (angle / math.sin(angle)), dtype=np.float64)
+    # near π: the axis from the symmetric part, sign from the (tiny) antisymmetric part
+    symmetric = (m + np.eye(3)) / 2.0
+    column = int(np.argmax(np.diag(symmetric)))
+    axis = symmetric[:, column] / math.sqrt(max(symmetric[column, column], 1e-300))
+    if float(axis @ axis_sin) < 0.0:
+        axis = -axis
+    return np.asarray(axis * angle, dtype=np.float64)

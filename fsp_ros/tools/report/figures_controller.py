@@ -18,7 +18,8 @@ import numpy as np
 
 from fsp_ros.core.command import Command, CommandPolicy
 from fsp_ros.core.controller import Controller, ControllerSettings
-from fsp_ros.core.motion import MotionLimits, rotations_about
+from fsp_ros.core.motion import MotionLimits
+from fsp_ros.core.rotations import rotations_about
 from fsp_ros.core.plant import reach
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import FloatArray

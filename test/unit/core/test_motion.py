@@ -1,4 +1,4 @@
-"""Trajectories: profile against closed forms, limits on samples (finite differences), re-planning
+"""Trajectories: limits on samples (finite differences), re-planning
 without a velocity jump, the pivot, and the whole-path check."""
 
 from __future__ import annotations
@@ -11,17 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from fsp_ros.core.command import CommandPolicy
 from fsp_ros.core.kinematics import leg_lengths
-from fsp_ros.core.motion import (
-    MotionLimits,
-    Profile,
-    check_path,
-    plan,
-    rotation_exp,
-    rotation_log,
-    rotations_about,
-    skew,
-    time_optimal_profile,
-)
+from fsp_ros.core.motion import MotionLimits, check_path, plan
 
 LIMITS = MotionLimits()
 ZERO = np.zeros(3)
@@ -42,36 +32,6 @@ def _finite_difference_limits(samples, platform, pivot=ZERO):
 def _agree_to_round_off(one, batch) -> None:
     """Equal to 1e-15 of the largest component (a component that cancels is not compared relatively)."""
     np.testing.assert_allclose(one, batch, rtol=0.0, atol=1e-15 * max(float(np.max(np.abs(batch))), 1e-300))
-
-
-def test_rotation_exp_and_log_match_scipy(rng) -> None:
-    vectors = rng.normal(size=(50, 3)) * rng.uniform(0.0, 3.0, size=(50, 1))
-    np.testing.assert_allclose(rotation_exp(vectors), Rotation.from_rotvec(vectors).as_matrix(), atol=1e-13)
-    for vector in vectors:
-        matrix = Rotation.from_rotvec(vector).as_matrix()
-        np.testing.assert_allclose(rotation_log(matrix), Rotation.from_matrix(matrix).as_rotvec(), atol=1e-9)
-
-
-@pytest.mark.parametrize(("distance", "speed", "cap", "acceleration"),
-                         [(1.0, 0.0, 2.0, 3.0), (1.0, 0.0, 0.5, 3.0), (1.0, 1.5, 1.0, 3.0), (1.0, -1.0, 2.0, 3.0),
-                          (1.0, 3.0, 2.0, 3.0), (-0.5, 0.4, 2.0, 3.0)])
-def test_profile_reaches_the_distance_at_rest_within_its_caps(distance, speed, cap, acceleration) -> None:
-    profile = time_optimal_profile(distance, speed, cap, acceleration)
-    times = np.linspace(0.0, profile.duration, 20001)
-    s, u, a = profile.evaluate(times)
-    assert s[0] == 0.0 and u[0] == pytest.approx(speed)
-    assert s[-1] == pytest.approx(distance, abs=1e-12) and u[-1] == pytest.approx(0.0, abs=1e-12)
-    assert np.max(np.abs(a)) <= acceleration * (1 + 1e-12)
-    assert np.max(np.abs(u[times > abs(speed - cap) / acceleration + 1e-9])) <= cap * (1 + 1e-9)
-    # speed is the derivative of position (trapezoid rule of u gives s)
-    integral = np.concatenate([[0.0], np.cumsum((u[1:] + u[:-1]) / 2 * np.diff(times))])
-    np.testing.assert_allclose(integral, s, atol=1e-7)
-
-
-def test_profile_from_rest_takes_the_closed_form_time() -> None:
-    # trapezoid: T = D/V + V/A; triangle: T = 2 sqrt(D/A)
-    assert time_optimal_profile(1.0, 0.0, 0.5, 3.0).duration == pytest.approx(1.0 / 0.5 + 0.5 / 3.0)
-    assert time_optimal_profile(1.0, 0.0, 5.0, 3.0).duration == pytest.approx(2 * math.sqrt(1.0 / 3.0))
 
 
 def test_a_10_mm_3_degree_move_takes_what_the_limits_imply_and_keeps_them(platform) -> None:
@@ -135,16 +95,6 @@ def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platfo
     assert peaks["leg rate"] <= platform.max_leg_velocity * 1.001
 
 
-def test_skew_and_rotations_about_match_cross_products_and_scipy(rng) -> None:
-    vectors, others = rng.normal(size=(20, 3)), rng.normal(size=(20, 3))
-    np.testing.assert_allclose(np.einsum("nij,nj->ni", skew(vectors), others), np.cross(vectors, others), atol=1e-15)
-    np.testing.assert_array_equal(skew(vectors[0]), skew(vectors)[0])
-    scales = np.array([0.0, 0.25, -0.7, 1.0, 2.5])
-    for vector in (*vectors[:5], ZERO):
-        expected = Rotation.from_rotvec(scales[:, None] * vector).as_matrix()
-        np.testing.assert_allclose(rotations_about(vector, scales), expected, atol=1e-14)
-
-
 def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_closed_forms(platform) -> None:
     # a replanned move carries a blend: both axes (path and blend) and the profile's knots are cached
     start = platform.home_position
@@ -177,18 +127,6 @@ def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_close
     after, _, _ = move.profile.evaluate(knots + 1e-12)
     np.testing.assert_allclose(before, after, atol=1e-10)
     assert move.profile.evaluate([move.profile.duration])[0][0] == pytest.approx(1.0, abs=1e-12)
-
-
-def test_a_profile_at_one_time_agrees_with_its_batch_evaluation() -> None:
-    profiles = [time_optimal_profile(1.0, speed, 0.8, 2.0) for speed in (0.0, 0.5, 1.5, -0.7)]
-    profiles.append(Profile(0.3, np.zeros(0), np.zeros(0)))  # no pieces: only a blend moves
-    for profile in profiles:
-        times = np.concatenate([np.linspace(-0.2, profile.duration + 0.2, 301),
-                                np.concatenate([[0.0], np.cumsum(profile.durations)])])  # the knots themselves
-        positions, speeds, _ = profile.evaluate(times)
-        for time, position, speed in zip(times, positions, speeds, strict=True):
-            one = profile.position_speed(float(time))
-            np.testing.assert_allclose(one, (position, speed), rtol=1e-15, atol=1e-18)
 
 
 @pytest.mark.parametrize("target", [(0.004, 0.0, 0.0), (0.0, 0.0, 0.0)])  # a straight move, a turn in place

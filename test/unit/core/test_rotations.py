@@ -1,4 +1,4 @@
-"""Rotation conversions against scipy.spatial.transform.Rotation."""
+"""Rotation conversions and rotation vectors against scipy.spatial.transform.Rotation."""
 
 from __future__ import annotations
 
@@ -109,3 +109,22 @@ def test_single_and_batched_shapes() -> None:
     assert rotations.rpy_to_matrix([0.1, 0.2, 0.3]).shape == (3, 3)
     assert rotations.rpy_to_matrix(np.zeros((4, 5, 3))).shape == (4, 5, 3, 3)
     assert rotations.matrix_to_quaternion(np.eye(3)).shape == (4,)
+
+
+def test_rotation_exp_and_log_match_scipy(rng) -> None:
+    vectors = rng.normal(size=(50, 3)) * rng.uniform(0.0, 3.0, size=(50, 1))
+    np.testing.assert_allclose(rotations.rotation_exp(vectors), Rotation.from_rotvec(vectors).as_matrix(), atol=1e-13)
+    for vector in vectors:
+        matrix = Rotation.from_rotvec(vector).as_matrix()
+        np.testing.assert_allclose(rotations.rotation_log(matrix), Rotation.from_matrix(matrix).as_rotvec(), atol=1e-9)
+
+
+def test_skew_and_rotations_about_match_cross_products_and_scipy(rng) -> None:
+    vectors, others = rng.normal(size=(20, 3)), rng.normal(size=(20, 3))
+    crossed = np.einsum("nij,nj->ni", rotations.skew(vectors), others)
+    np.testing.assert_allclose(crossed, np.cross(vectors, others), atol=1e-15)
+    np.testing.assert_array_equal(rotations.skew(vectors[0]), rotations.skew(vectors)[0])
+    scales = np.array([0.0, 0.25, -0.7, 1.0, 2.5])
+    for vector in (*vectors[:5], np.zeros(3)):
+        expected = Rotation.from_rotvec(scales[:, None] * vector).as_matrix()
+        np.testing.assert_allclose(rotations.rotations_about(vector, scales), expected, atol=1e-14)
