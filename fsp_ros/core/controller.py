@@ -37,41 +37,24 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
-from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.command import Command, Refusal, judge
+from fsp_ros.core.command_history import CommandHistory
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
-from fsp_ros.core.motion import MotionLimits, PathRefusal, Trajectory, check_path, origin_poses, plan
-from fsp_ros.core.platform import Platform, pivot_of
+from fsp_ros.core.load_estimate import LoadEstimate, estimate_load, load_of_wrench
+from fsp_ros.core.motion import PathRefusal, Trajectory, check_path, origin_poses, plan
+from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray
 
-#: Choices of ``feedback_correction``.
-CORRECTIONS = ("integral", "off")
-#: Choices of ``load_source``.
-LOAD_SOURCES = ("topic", "estimated", "nominal")
 #: load_wrench samples kept to look up the load at a feedback stamp.
 DISTURBANCE_LOG_LENGTH = 64
-#: Commands the history keeps (at 1 kHz: 4 s of a move, far longer than any feedback latency).
-HISTORY_LENGTH = 4096
-#: ik_node's default: a command is sent when a length changed by more than this since the one in force, m.
-COMMAND_DEADBAND = 1e-11
-#: ik_node's default: an unchanged command is sent again at this rate, Hz.
-HOLD_RATE = 10.0
 #: s, the round-off of tick times allowed when the hold period is due (ticks at k / control_rate).
 HOLD_TOLERANCE = 1e-9
-#: ik_node's flat parameters (as in the parameters YAML) :meth:`ControllerSettings.from_parameters` reads.
-CONTROLLER_PARAMETERS = (
-    "compensate", "saturation_policy", "max_condition_number", "motion.max_linear_velocity",
-    "motion.max_linear_acceleration", "motion.max_angular_velocity", "motion.max_angular_acceleration",
-    "motion.pivot", "control_rate", "feedback_correction", "correction.gain", "correction.limit",
-    "feedback_timeout", "load_source", "wrench_timeout", "estimate_time_constant", "command_deadband", "hold_rate",
-)
 
 
 class MotionState(enum.Enum):
@@ -81,149 +64,6 @@ class MotionState(enum.Enum):
     MOVING = "moving"
     HOLDING = "holding"
     REFUSED = "refused"  # holding (or still moving) after the last target was refused
-
-
-@dataclass(frozen=True)
-class ControllerSettings:
-    """Validated settings of the controller (SI units)."""
-
-    policy: CommandPolicy
-    limits: MotionLimits
-    pivot: FloatArray  # (3,) m, in fsp_platform
-    control_rate: float  # Hz
-    correction: str  # one of CORRECTIONS
-    gain: float  # 1/s
-    correction_limit: float  # m
-    feedback_timeout: float  # s
-    load_source: str  # one of LOAD_SOURCES
-    wrench_timeout: float  # s
-    estimate_time_constant: float  # s
-    command_deadband: float = COMMAND_DEADBAND  # m
-    hold_rate: float = HOLD_RATE  # Hz
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "pivot", pivot_of(self.pivot))
-        if self.correction not in CORRECTIONS:
-            raise ConfigError(f"feedback_correction must be one of {CORRECTIONS}, got {self.correction!r}")
-        if self.load_source not in LOAD_SOURCES:
-            raise ConfigError(f"load_source must be one of {LOAD_SOURCES}, got {self.load_source!r}")
-        for name in ("control_rate", "gain", "correction_limit", "feedback_timeout", "wrench_timeout", "hold_rate"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("estimate_time_constant", "command_deadband"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
-
-    @classmethod
-    def from_parameters(
-        cls, values: Mapping[str, Any], correction: str | None = None, limits: MotionLimits | None = None
-    ) -> ControllerSettings:
-        """The settings from ik_node's flat parameters (:data:`CONTROLLER_PARAMETERS`; the node's, or
-        ``node_parameters(path, "/**/ik_node")`` of a parameters file).
-
-        ``correction`` (one of ``integral``, ``off``) replaces ``feedback_correction``; ``limits``
-        replaces the ``motion.*`` limits. A missing parameter is a ConfigError naming it.
-        """
-        missing = [name for name in CONTROLLER_PARAMETERS if name not in values]
-        if missing:
-            raise ConfigError(f"ik_node parameters missing for the controller: {', '.join(missing)}")
-        if limits is None:
-            limits = MotionLimits(
-                max_linear_velocity=float(values["motion.max_linear_velocity"]),
-                max_linear_acceleration=float(values["motion.max_linear_acceleration"]),
-                max_angular_velocity=float(values["motion.max_angular_velocity"]),
-                max_angular_acceleration=float(values["motion.max_angular_acceleration"]),
-            )
-        return cls(
-            policy=CommandPolicy(compensate=bool(values["compensate"]), saturation_policy=str(values["saturation_policy"]),
-                                 max_condition=float(values["max_condition_number"])),
-            limits=limits,
-            pivot=pivot_of(values["motion.pivot"]),
-            control_rate=float(values["control_rate"]),
-            correction=str(values["feedback_correction"] if correction is None else correction),
-            gain=float(values["correction.gain"]),
-            correction_limit=float(values["correction.limit"]),
-            feedback_timeout=float(values["feedback_timeout"]),
-            load_source=str(values["load_source"]),
-            wrench_timeout=float(values["wrench_timeout"]),
-            estimate_time_constant=float(values["estimate_time_constant"]),
-            command_deadband=float(values["command_deadband"]),
-            hold_rate=float(values["hold_rate"]),
-        )
-
-
-@dataclass
-class CommandHistory:
-    """The last commands sent, to look up the one in force at a feedback stamp."""
-
-    capacity: int = HISTORY_LENGTH
-    times: FloatArray = field(init=False)
-    geometric: FloatArray = field(init=False)
-    commanded: FloatArray = field(init=False)
-    corrections: FloatArray = field(init=False)
-    jacobians: FloatArray = field(init=False)
-    disturbances: FloatArray = field(init=False)
-    count: int = 0
-
-    def __post_init__(self) -> None:
-        self.times = np.full(self.capacity, -np.inf)
-        self.geometric = np.zeros((self.capacity, 6))
-        self.commanded = np.zeros((self.capacity, 6))
-        self.corrections = np.zeros((self.capacity, 6))
-        self.jacobians = np.zeros((self.capacity, 6, 6))
-        self.disturbances = np.zeros((self.capacity, 6))
-
-    def append(self, time: float, geometric: FloatArray, commanded: FloatArray, correction: FloatArray,
-               jacobian: FloatArray, disturbance: FloatArray) -> None:
-        """Record the command sent at ``time`` (s; not earlier than the last one) with the correction it
-        applied, the statics Jacobian and the disturbance its model compression was computed for."""
-        index = self.count % self.capacity
-        self.times[index] = time
-        self.geometric[index] = geometric
-        self.commanded[index] = commanded
-        self.corrections[index] = correction
-        self.jacobians[index] = jacobian
-        self.disturbances[index] = disturbance
-        self.count += 1
-
-    def in_force(self, time: float) -> int | None:
-        """Slot of the newest command sent at or before ``time``; None if older than the history."""
-        if self.count == 0:
-            return None
-        newest = (self.count - 1) % self.capacity
-        if time >= self.times[newest]:
-            return newest
-        kept = min(self.count, self.capacity)
-        order = (np.arange(self.count - kept, self.count)) % self.capacity
-        position = int(np.searchsorted(self.times[order], time, side="right")) - 1
-        return None if position < 0 else int(order[position])
-
-
-@dataclass(frozen=True)
-class LoadEstimate:
-    """The external wrench the measured compression implies, and the payload it means."""
-
-    wrench: FloatArray  # (6,) gravity included, fsp_base axes, about the platform origin, N / N·m
-    mass: float  # kg, -ŵ_z / g
-    com_offset: FloatArray  # (2,) horizontal CoM offset from the platform origin, fsp_base x, y, m
-
-
-def estimate_load(platform: Platform, jacobian: FloatArray, commanded: FloatArray, measured: FloatArray) -> LoadEstimate:
-    """Load from the measured compression ``f̂ = k (L - ℓ_m)``: ``ŵ = -Jᵀ f̂``, mass and CoM offset."""
-    forces = platform.stiffness * (np.asarray(commanded, dtype=np.float64) - np.asarray(measured, dtype=np.float64))
-    wrench = np.asarray(-(jacobian.T @ forces), dtype=np.float64)
-    return load_of_wrench(platform, wrench)
-
-
-def load_of_wrench(platform: Platform, wrench: FloatArray) -> LoadEstimate:
-    """Mass and horizontal CoM offset of a wrench taken as weight: ``M = (R c) × (0, 0, -m g)``."""
-    weight = -float(wrench[2])
-    mass = weight / platform.gravity
-    if weight == 0.0:
-        return LoadEstimate(wrench, mass, np.full(2, np.nan))
-    return LoadEstimate(wrench, mass, np.array([wrench[4] / weight, -wrench[3] / weight]))
 
 
 @dataclass(frozen=True)
@@ -380,7 +220,7 @@ class Controller:
         trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
         refusal = check_path(
             self.platform, trajectory, self.settings.pivot, self.settings.policy, self.load_in_use(r, now),
-            self.correction if self.settings.correction == "integral" else None, 1.0 / self.settings.control_rate,
+            self.correction if self.settings.correction_mode == "integral" else None, 1.0 / self.settings.control_rate,
         )
         if refusal is not None:
             return self._refuse(refusal)
@@ -395,7 +235,7 @@ class Controller:
         solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
                                  compensate=settings.policy.compensate)
         verdict = judge(self.platform, solution, settings.policy,
-                        self.correction if settings.correction == "integral" else None)[0]
+                        self.correction if settings.correction_mode == "integral" else None)[0]
         if isinstance(verdict, Refusal):
             return PathRefusal(math.inf, verdict.category, verdict.leg, f"at the end of the move: {verdict.reason}")
         return None
@@ -449,7 +289,7 @@ class Controller:
         # While the setpoint moves, the error is mostly the legs' lag behind it, which the next
         # samples take back: integrating it winds the correction up (to the voltage limit with a
         # realistic lag), so the correction in force is held until the move ends.
-        if settings.correction == "integral" and self.state is not MotionState.MOVING:
+        if settings.correction_mode == "integral" and self.state is not MotionState.MOVING:
             # what the model explains of the error, the load that changed since that command, the
             # next command adds anyway: the integrator gets only what the model cannot explain
             jacobian = history.jacobians[slot]
@@ -483,7 +323,7 @@ class Controller:
     def correction_frozen(self, now: float) -> bool:
         """True while the correction is on but feedback is missing or older than the timeout."""
         age = self.feedback_age(now)
-        return self.settings.correction == "integral" and (age is None or age > self.settings.feedback_timeout)
+        return self.settings.correction_mode == "integral" and (age is None or age > self.settings.feedback_timeout)
 
     def at_limit(self) -> FloatArray:
         """Per leg: the correction sits at ``correction_limit`` (held there)."""
@@ -534,7 +374,7 @@ class Controller:
             return self._held[1]
         origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         solution = solve_inverse(self.platform, origin, rotation, disturbance, compensate=settings.policy.compensate)
-        correction = self.correction if settings.correction == "integral" else None
+        correction = self.correction if settings.correction_mode == "integral" else None
         verdict = judge(self.platform, solution, settings.policy, correction)[0]
         entry = None
         if isinstance(verdict, Command):

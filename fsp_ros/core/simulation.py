@@ -42,7 +42,8 @@ from typing import Any
 import numpy as np
 
 from fsp_ros.core.command import Refusal
-from fsp_ros.core.controller import CORRECTIONS, Controller, ControllerSettings
+from fsp_ros.core.controller import Controller
+from fsp_ros.core.controller_settings import CORRECTIONS, ControllerSettings
 from fsp_ros.core.errors import ConfigError, PoseError
 from fsp_ros.core.loads import LoadProfile
 from fsp_ros.core.motion import MotionLimits, origin_poses
@@ -249,7 +250,7 @@ def compare_corrections(
     other setting and the sensor's noise draws (same seed) are the same.
     """
     return {
-        mode: simulate_hold(platform, mismatch, dataclasses.replace(settings, correction=mode), scenario)
+        mode: simulate_hold(platform, mismatch, dataclasses.replace(settings, correction_mode=mode), scenario)
         for mode in corrections
     }
 
@@ -278,7 +279,7 @@ def plant_comparison(
     mismatch = PlantMismatch.from_parameters(plant_parameters)
     compared = compare_corrections(platform, mismatch, settings, run)
     return {
-        "exact": simulate_hold(platform, PlantMismatch(), dataclasses.replace(settings, correction="off"), run),
+        "exact": simulate_hold(platform, PlantMismatch(), dataclasses.replace(settings, correction_mode="off"), run),
         "model_only": compared["off"],
         "corrected": compared["integral"],
     }

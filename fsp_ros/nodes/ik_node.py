@@ -31,18 +31,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
-from fsp_ros.core.controller import (
-    COMMAND_DEADBAND,
-    CORRECTIONS,
-    HOLD_RATE,
-    LOAD_SOURCES,
-    Controller,
-    ControllerSettings,
-    MotionState,
-)
-from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER
+from fsp_ros.core.controller import Controller, MotionState
+from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
 from fsp_ros.core.monitor import Level
-from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion
 from fsp_ros.nodes.description import DescriptionPublisher
@@ -65,7 +56,9 @@ from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
-_DEFAULT_LIMITS = MotionLimits()
+#: The controller's defaults: the specs below take theirs from here.
+_DEFAULT = ControllerSettings()
+_DEFAULT_LIMITS = _DEFAULT.limits
 #: Ticks over which the loop's timing is reported in the status.
 TIMING_WINDOW = 2000
 #: A move starts this many times the last planning time after its target arrived (within the
@@ -78,23 +71,23 @@ SPECS = (
     *platform_specs(),
     ParameterSpec("frame_id", "fsp_base", "frame target poses and load wrenches must be given in"),
     ParameterSpec(
-        "compensate", True,
+        "compensate", _DEFAULT.policy.compensate,
         "add the PZT compression δ (and the feedback correction) to the commanded lengths and drive "
         "the stacks; false commands the geometric lengths with the stacks undriven (0 V)",
     ),
     ParameterSpec(
-        "saturation_policy", "reject",
+        "saturation_policy", _DEFAULT.policy.saturation_policy,
         "what to do with a command whose voltage or force exceeds a limit: reject (a path is refused, "
         "a tick holds the last command) or clamp (voltage clamped to [V_min, V_max], status ERROR)",
         choices=SATURATION_POLICIES,
     ),
     ParameterSpec(
-        "wrench_timeout", 0.5,
+        "wrench_timeout", _DEFAULT.wrench_timeout,
         "age of the last load_wrench after which it is stale: nominal load is used, status WARN (s)",
         bounds=(1e-3, 3600.0),
     ),
     ParameterSpec(
-        "max_condition_number", MAX_CONDITION_NUMBER,
+        "max_condition_number", _DEFAULT.policy.max_condition,
         "poses whose statics Jacobian condition number exceeds this are too close to a singularity: "
         "a path through one is refused (dimensionless, m-based)",
         bounds=(1.0, math.inf),
@@ -109,7 +102,8 @@ SPECS = (
         "target is rejected",
         bounds=(0.0, 0.5),
     ),
-    ParameterSpec("control_rate", 1000.0, "rate of the control loop (Hz)", read_only=True, bounds=(1.0, 10000.0)),
+    ParameterSpec("control_rate", _DEFAULT.control_rate, "rate of the control loop (Hz)", read_only=True,
+                  bounds=(1.0, 10000.0)),
     ParameterSpec(
         "planning_share", 0.5,
         "largest share of the node's time spent planning moves under a target stream faster than "
@@ -118,13 +112,13 @@ SPECS = (
         bounds=(0.01, 1.0),
     ),
     ParameterSpec(
-        "hold_rate", HOLD_RATE,
+        "hold_rate", _DEFAULT.hold_rate,
         "rate at which an unchanged command is published again, for late joiners (Hz); "
         "the feedback correction sees it only when it is published",
         bounds=(0.1, 10000.0),
     ),
     ParameterSpec(
-        "command_deadband", COMMAND_DEADBAND,
+        "command_deadband", _DEFAULT.command_deadband,
         "a tick publishes when a commanded length changed by more than this since the last published command (m); "
         "feedback is compared with the published commands only",
         bounds=(0.0, 1e-3),
@@ -139,28 +133,29 @@ SPECS = (
                   "largest angular acceleration of the platform (rad/s^2)", bounds=(1e-9, 10000.0)),
     PIVOT_SPEC,
     ParameterSpec(
-        "feedback_correction", "integral",
+        "feedback_correction", _DEFAULT.correction_mode,
         "integral: an integrator per leg drives the measured length to the setpoint's; off: the model alone",
         choices=CORRECTIONS,
     ),
-    ParameterSpec("correction.gain", 50.0, "integral gain of the correction (1/s)", bounds=(1e-6, 1e6)),
+    ParameterSpec("correction.gain", _DEFAULT.gain, "integral gain of the correction (1/s)", bounds=(1e-6, 1e6)),
     ParameterSpec(
-        "correction.limit", 2e-7,
+        "correction.limit", _DEFAULT.correction_limit,
         "largest correction of a leg (m): there it is held and the status is ERROR", bounds=(1e-12, 1e-3),
     ),
     ParameterSpec(
-        "feedback_timeout", 0.1,
+        "feedback_timeout", _DEFAULT.feedback_timeout,
         "age of the latest leg_length_feedback after which the correction is frozen, status WARN (s)",
         bounds=(1e-4, 3600.0),
     ),
     ParameterSpec(
-        "load_source", "topic",
+        "load_source", _DEFAULT.load_source,
         "load the statics use: topic (load_wrench, as from a force sensor), estimated (from the "
         "feedback) or nominal (gravity of load.mass only)",
         choices=LOAD_SOURCES,
     ),
     ParameterSpec(
-        "estimate_time_constant", 0.05, "low-pass time constant of the load estimate (s); 0 takes each sample",
+        "estimate_time_constant", _DEFAULT.estimate_time_constant,
+        "low-pass time constant of the load estimate (s); 0 takes each sample",
         bounds=(0.0, 3600.0),
     ),
 )
@@ -372,7 +367,7 @@ class IkNode(FspNode[IkConfig]):
             "ticks that held the last command (refused)": controller.tick_refusals,
             "compensation": "on" if config.policy.compensate else "off",
             "saturation_policy": config.policy.saturation_policy,
-            "feedback_correction": config.correction,
+            "feedback_correction": config.correction_mode,
             "load_source": config.load_source,
             "feedback received": self.feedbacks,
             "feedback without a matching command": controller.feedback_unmatched,
@@ -399,7 +394,7 @@ class IkNode(FspNode[IkConfig]):
             return Level.ERROR, f"holding the last command: {self.held_refusal}", values
         if command is not None and command.clamped:
             return Level.ERROR, f"clamped command held: {command.clamped}", values
-        if config.correction == "integral" and np.any(controller.at_limit()):
+        if config.correction_mode == "integral" and np.any(controller.at_limit()):
             legs = " ".join(str(i + 1) for i in np.flatnonzero(controller.at_limit()))
             return Level.ERROR, f"correction held at its limit on leg(s) {legs}", values
         if controller.state is not MotionState.IDLE and controller.correction_frozen(now):

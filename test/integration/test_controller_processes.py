@@ -13,13 +13,14 @@ from ros_harness import Harness, colcon_install, ros_context, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.nodes import CONTROL_LOOP
 from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import LAYOUTS, NodeProcesses
 
 START = 120.0  # s; four Python processes starting on a loaded 2-core machine
-CONTROL_RATE = 1000.0  # Hz, the shipped control_rate
+CONTROL_RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
 #: 10 mm along x and 3 degrees about z from home.
 MOVE = np.array([0.010, 0.0, 0.270, 0.0, 0.0, math.radians(3.0)])
 

@@ -42,9 +42,10 @@ from ros_helpers import (
 )
 from sensor_msgs.msg import JointState
 
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.platform import Platform, load_parameters_file
 
-RATE = 1000.0  # Hz
+RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
 DURATION = 30.0  # s
 WARM_UP = 3.0  # s at RATE before memory is first measured
 BURST_RATE = 10_000.0  # Hz

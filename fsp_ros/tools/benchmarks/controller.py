@@ -28,6 +28,7 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
 from fsp_ros.core.rotations import rpy_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
@@ -40,7 +41,7 @@ from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
 
 TITLE = "Controller: one tick vs a bare rclpy timer, the 1 kHz loop as four processes vs one suite process, CPU at rest"
 
-RATE = 1000.0  # Hz, the shipped control_rate
+RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
 HOME_Z = 0.270  # m
 
 

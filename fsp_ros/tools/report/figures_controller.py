@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from fsp_ros.core.command import Command, CommandPolicy
-from fsp_ros.core.controller import Controller, ControllerSettings
+from fsp_ros.core.controller import Controller
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.rotations import rotations_about
 from fsp_ros.core.plant import reach
@@ -25,17 +26,16 @@ from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.tools.report.plotting import COLOURS, new_figure, save_figure
 
-RATE = 1000.0  # Hz
+RATE = ControllerSettings().control_rate  # Hz, ik_node's
 #: The mismatched plant's feedback: every 10 ms, 3 ms late, 1 nm noise.
 FEEDBACK_PERIOD, LATENCY, NOISE = 0.010, 0.003, 1e-9
 STEP = np.array([0.0, 0.0, -100.0, 0.0, 0.0, 0.0])  # N, at STEP_TIME
 STEP_TIME = 1.0  # s
 
 
-def settings(correction: str = "integral") -> ControllerSettings:
-    """The shipped controller settings."""
-    return ControllerSettings(CommandPolicy(), MotionLimits(), np.zeros(3), RATE, correction, 50.0, 2e-7, 0.1,
-                              "topic", 0.5, 0.05)
+def settings(correction_mode: str = "integral") -> ControllerSettings:
+    """The shipped controller settings (ik_node's defaults) at the figure's tick rate."""
+    return ControllerSettings(control_rate=RATE, correction_mode=correction_mode)
 
 
 def mismatched(platform: Platform) -> Platform:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from matplotlib.ticker import NullFormatter
 
-from fsp_ros.core.controller import ControllerSettings
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.hysteresis import HysteresisShape
 from fsp_ros.core.motion import MotionLimits

@@ -12,16 +12,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from fsp_ros.core.command import Command, CommandPolicy, Refusal
-from fsp_ros.core.controller import (
-    CONTROLLER_PARAMETERS,
-    CommandHistory,
-    Controller,
-    ControllerSettings,
-    MotionState,
-    estimate_load,
-)
+from fsp_ros.core.command_history import CommandHistory
+from fsp_ros.core.controller import Controller, MotionState
+from fsp_ros.core.controller_settings import CONTROLLER_PARAMETERS, ControllerSettings
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.core.load_estimate import estimate_load
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import reach
 from fsp_ros.core.platform import default_config_path, node_parameters
@@ -32,11 +28,8 @@ NOISE = 1e-9  # m
 
 
 def _settings(**changes) -> ControllerSettings:
-    values = dict(policy=CommandPolicy(), limits=MotionLimits(), pivot=np.zeros(3), control_rate=1000.0,
-                  correction="integral", gain=50.0, correction_limit=2e-7, feedback_timeout=0.1, load_source="topic",
-                  wrench_timeout=0.5, estimate_time_constant=0.05)
-    values.update(changes)
-    return ControllerSettings(**values)
+    """ik_node's defaults with ``changes``."""
+    return ControllerSettings(**changes)
 
 
 def _run(controller, plant, seconds, feedback_period=0.01, latency=0.003, noise=NOISE, start=0.0, seed=0):
@@ -79,7 +72,7 @@ def test_the_correction_holds_a_mismatched_plant_to_the_noise_and_off_misses(pla
     plant = _mismatched(platform)
     misses = {}
     for mode in ("integral", "off"):
-        controller = Controller(platform, _settings(correction=mode))
+        controller = Controller(platform, _settings(correction_mode=mode))
         assert controller.request(TARGET, TARGET_ROTATION, 0.0) is None
         errors = _run(controller, plant, 1.5)
         misses[mode] = np.max(np.abs(errors[-30:]))
@@ -128,7 +121,7 @@ def test_without_feedback_the_correction_is_frozen(platform) -> None:
 
 def test_the_load_estimate_is_the_statics_of_the_measured_compression(platform) -> None:
     payload = platform.replace(mass=platform.mass + 5.0, com=np.array([0.006, -0.003, 0.02]))
-    controller = Controller(platform, _settings(correction="off", estimate_time_constant=0.0))
+    controller = Controller(platform, _settings(correction_mode="off", estimate_time_constant=0.0))
     controller.request(TARGET, TARGET_ROTATION, 0.0)
     _run(controller, payload, 1.5, noise=0.0)
     estimate = controller.estimate
@@ -160,7 +153,7 @@ def test_a_refused_target_leaves_the_move_going(platform) -> None:
 
 
 def test_late_ticks_slow_the_move_and_a_new_target_mid_move_needs_no_jump(platform) -> None:
-    controller = Controller(platform, _settings(correction="off"))
+    controller = Controller(platform, _settings(correction_mode="off"))
     assert controller.request(platform.home_position + [0.008, 0.0, 0.0], np.eye(3), 0.0, lead=0.005) is None
     rng = np.random.default_rng(3)
     now, commands, requested = 0.0, [], False
@@ -179,7 +172,7 @@ def test_late_ticks_slow_the_move_and_a_new_target_mid_move_needs_no_jump(platfo
 
 
 def test_a_stream_of_targets_faster_than_the_lead_still_moves(platform) -> None:
-    controller = Controller(platform, _settings(correction="off"))
+    controller = Controller(platform, _settings(correction_mode="off"))
     lead, started = 0.005, None
     for k in range(200):  # a new target every 1 ms tick, each 10 nm further along x
         now = k * 1e-3
@@ -318,12 +311,12 @@ def test_from_parameters_reads_ik_nodes_parameters_and_names_a_missing_one() -> 
     assert all(name in parameters for name in CONTROLLER_PARAMETERS)
     settings = ControllerSettings.from_parameters(parameters)
     assert settings.command_deadband == parameters["command_deadband"] and settings.hold_rate == parameters["hold_rate"]
-    assert settings.gain == parameters["correction.gain"] and settings.correction == parameters["feedback_correction"]
+    assert settings.gain == parameters["correction.gain"] and settings.correction_mode == parameters["feedback_correction"]
     assert settings.limits.max_linear_velocity == parameters["motion.max_linear_velocity"]
     np.testing.assert_array_equal(settings.pivot, parameters["motion.pivot"])
     fast = MotionLimits(max_linear_velocity=0.05)
-    replaced = ControllerSettings.from_parameters(parameters, correction="off", limits=fast)
-    assert replaced.correction == "off" and replaced.limits is fast
+    replaced = ControllerSettings.from_parameters(parameters, correction_mode="off", limits=fast)
+    assert replaced.correction_mode == "off" and replaced.limits is fast
     with pytest.raises(ConfigError, match=r"motion\.pivot must be \[x, y, z\]"):
         ControllerSettings.from_parameters({**parameters, "motion.pivot": [0.0, 0.0]})
     with pytest.raises(ConfigError, match="command_deadband"):
@@ -334,7 +327,7 @@ def test_from_parameters_reads_ik_nodes_parameters_and_names_a_missing_one() -> 
 
 
 def test_a_refused_tick_sends_the_held_command_again_at_the_hold_rate_and_records_nothing_new(platform) -> None:
-    controller = Controller(platform, _settings(correction="off"))
+    controller = Controller(platform, _settings(correction_mode="off"))
     controller.request(TARGET, TARGET_ROTATION, 0.0)
     now = 0.0
     while controller.state is not MotionState.HOLDING:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.core.controller import ControllerSettings
+from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import PlantMismatch
 from fsp_ros.core.platform import default_config_path, load_parameters_file, node_parameters
@@ -86,7 +86,8 @@ def test_an_exact_plant_is_held_to_round_off_in_both_modes(platform, settings) -
 
 def test_model_only_under_a_stiffness_mismatch_misses_as_the_statics_say(platform, settings) -> None:
     scenario = HoldScenario()
-    result = simulate_hold(platform, PlantMismatch(stiffness_scale=SCALE), replace(settings, correction="off"), scenario)
+    model_only = replace(settings, correction_mode="off")
+    result = simulate_hold(platform, PlantMismatch(stiffness_scale=SCALE), model_only, scenario)
     position, rotation = _target(platform, scenario)
     target_lengths, _ = _legs(platform, position, rotation)
     forces = _forces(platform, position, rotation)
@@ -139,7 +140,8 @@ def test_under_ik_nodes_deadband_the_hold_settles_to_round_off_with_hold_rate_co
         assert long.commands - short.commands == round(0.3 * held.hold_rate)
         np.testing.assert_allclose(long.correction, short.correction, rtol=0, atol=1e-16)  # round-off of 0.27 m: 5.6e-17 m
     # the payload error is far above the deadband: there was something to learn
-    uncorrected = simulate_hold(platform, PlantMismatch(mass_offset=10.0), replace(held, correction="off"), HoldScenario())
+    model_only = replace(held, correction_mode="off")
+    uncorrected = simulate_hold(platform, PlantMismatch(mass_offset=10.0), model_only, HoldScenario())
     assert uncorrected.position_rms > 50 * deadband
 
 

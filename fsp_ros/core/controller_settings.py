@@ -1,0 +1,100 @@
+"""The controller's settings: ik_node's parameters as one validated value (SI units), and their defaults."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fsp_ros.core.command import CommandPolicy
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.motion import MotionLimits
+from fsp_ros.core.platform import pivot_of
+from fsp_ros.core.rotations import FloatArray
+
+#: Choices of ``feedback_correction``.
+CORRECTIONS = ("integral", "off")
+#: Choices of ``load_source``.
+LOAD_SOURCES = ("topic", "estimated", "nominal")
+#: ik_node's flat parameters (as in the parameters YAML) :meth:`ControllerSettings.from_parameters` reads.
+CONTROLLER_PARAMETERS = (
+    "compensate", "saturation_policy", "max_condition_number", "motion.max_linear_velocity",
+    "motion.max_linear_acceleration", "motion.max_angular_velocity", "motion.max_angular_acceleration",
+    "motion.pivot", "control_rate", "feedback_correction", "correction.gain", "correction.limit",
+    "feedback_timeout", "load_source", "wrench_timeout", "estimate_time_constant", "command_deadband", "hold_rate",
+)
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Validated settings of the controller (SI units). The defaults are ik_node's: its parameter
+    specs take them from here."""
+
+    policy: CommandPolicy = field(default_factory=CommandPolicy)
+    limits: MotionLimits = field(default_factory=MotionLimits)
+    pivot: FloatArray = field(default_factory=lambda: np.zeros(3))  # (3,) m, in fsp_platform
+    control_rate: float = 1000.0  # Hz
+    correction_mode: str = "integral"  # one of CORRECTIONS
+    gain: float = 50.0  # 1/s
+    correction_limit: float = 2e-7  # m
+    feedback_timeout: float = 0.1  # s
+    load_source: str = "topic"  # one of LOAD_SOURCES
+    wrench_timeout: float = 0.5  # s
+    estimate_time_constant: float = 0.05  # s
+    command_deadband: float = 1e-11  # m: a command is sent when a length changed by more than this
+    hold_rate: float = 10.0  # Hz: an unchanged command is sent again at this rate
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "pivot", pivot_of(self.pivot))
+        if self.correction_mode not in CORRECTIONS:
+            raise ConfigError(f"feedback_correction must be one of {CORRECTIONS}, got {self.correction_mode!r}")
+        if self.load_source not in LOAD_SOURCES:
+            raise ConfigError(f"load_source must be one of {LOAD_SOURCES}, got {self.load_source!r}")
+        for name in ("control_rate", "gain", "correction_limit", "feedback_timeout", "wrench_timeout", "hold_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+        for name in ("estimate_time_constant", "command_deadband"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def from_parameters(
+        cls, values: Mapping[str, Any], correction_mode: str | None = None, limits: MotionLimits | None = None
+    ) -> ControllerSettings:
+        """The settings from ik_node's flat parameters (:data:`CONTROLLER_PARAMETERS`; the node's, or
+        ``node_parameters(path, "/**/ik_node")`` of a parameters file).
+
+        ``correction_mode`` (one of ``integral``, ``off``) replaces ``feedback_correction``; ``limits``
+        replaces the ``motion.*`` limits. A missing parameter is a ConfigError naming it.
+        """
+        missing = [name for name in CONTROLLER_PARAMETERS if name not in values]
+        if missing:
+            raise ConfigError(f"ik_node parameters missing for the controller: {', '.join(missing)}")
+        if limits is None:
+            limits = MotionLimits(
+                max_linear_velocity=float(values["motion.max_linear_velocity"]),
+                max_linear_acceleration=float(values["motion.max_linear_acceleration"]),
+                max_angular_velocity=float(values["motion.max_angular_velocity"]),
+                max_angular_acceleration=float(values["motion.max_angular_acceleration"]),
+            )
+        return cls(
+            policy=CommandPolicy(compensate=bool(values["compensate"]), saturation_policy=str(values["saturation_policy"]),
+                                 max_condition=float(values["max_condition_number"])),
+            limits=limits,
+            pivot=pivot_of(values["motion.pivot"]),
+            control_rate=float(values["control_rate"]),
+            correction_mode=str(values["feedback_correction"] if correction_mode is None else correction_mode),
+            gain=float(values["correction.gain"]),
+            correction_limit=float(values["correction.limit"]),
+            feedback_timeout=float(values["feedback_timeout"]),
+            load_source=str(values["load_source"]),
+            wrench_timeout=float(values["wrench_timeout"]),
+            estimate_time_constant=float(values["estimate_time_constant"]),
+            command_deadband=float(values["command_deadband"]),
+            hold_rate=float(values["hold_rate"]),
+        )
