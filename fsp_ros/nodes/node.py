@@ -75,6 +75,15 @@ COMMON_SPECS = (
         bounds=(0.0, 3600.0),
     ),
 )
+
+
+def node_specs(specs: Sequence[ParameterSpec]) -> list[ParameterSpec]:
+    """Every parameter of a node: its own ``specs``, then :data:`COMMON_SPECS` it does not declare
+    itself (a node's own spec of a common name gives that node its default)."""
+    own = {spec.name for spec in specs}
+    return [*specs, *(spec for spec in COMMON_SPECS if spec.name not in own)]
+
+
 #: ``hardware_id`` of every status the nodes publish.
 HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those
@@ -132,7 +141,7 @@ class FspNode(Node, Generic[Config]):
         super().__init__(name, **kwargs)
         #: The ``--params-file`` files of the process, for the ready line.
         self.parameter_files = tuple(parameter_files)
-        self._specs = {spec.name: spec for spec in (*specs, *COMMON_SPECS)}
+        self._specs = {spec.name: spec for spec in node_specs(specs)}
         self._coerce_overrides()
         for spec in self._specs.values():
             self.declare_parameter(spec.name, spec.default, descriptor(spec))

@@ -24,7 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 from fsp_ros.core.errors import ConfigError, FspError
 from fsp_ros.core.platform import check_parameters_file
 from fsp_ros.nodes.messages import bounded
-from fsp_ros.nodes.node import COMMON_SPECS, EXECUTORS, MAX_TEXT, FspNode
+from fsp_ros.nodes.node import EXECUTORS, MAX_TEXT, FspNode, node_specs
 
 #: Longest wait of one spin (s); the loop then checks that it should go on.
 SPIN_PERIOD = 0.1
@@ -196,7 +196,7 @@ def usage(factory: NodeFactory) -> str:
     name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
     name = getattr(module, "__name__", name).rsplit(".", 1)[-1] if module is not None else name
     about = (getattr(module, "__doc__", None) or "").strip()
-    specs = [*getattr(module, "SPECS", ()), *COMMON_SPECS]
+    specs = node_specs(getattr(module, "SPECS", ()))
     lines = [
         f"usage: ros2 run fsp_ros {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]",
         "",

@@ -41,6 +41,10 @@ SPECS = (
     ParameterSpec(
         "stale_timeout", 1.0, "an input older than this makes the legs STALE (s)", bounds=(1e-3, 3600.0),
     ),
+    ParameterSpec(
+        "diagnostics_period", 0.5, "period of the monitor's statuses on /diagnostics (s)",
+        read_only=True, bounds=(0.01, 60.0),
+    ),
 )
 
 
