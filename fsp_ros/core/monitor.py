@@ -165,8 +165,8 @@ def _judge(
     level = Level(int(levels(value, low, high, settings.warn_fraction, two_sided)))
     fraction = float(usage(value, low, high, two_sided))
     room = float(headroom(value, low, high))
-    values[f"{quantity} ({unit})"] = value * scale
-    values[f"{quantity} headroom ({unit})"] = room * scale
+    values[f"{quantity}_{unit}"] = value * scale
+    values[f"{quantity}_headroom_{unit}"] = room * scale
     text = f"{quantity} {value * scale:.4g} {unit}"
     if level == Level.ERROR:
         return level, math.inf if not math.isfinite(fraction) else fraction, (

@@ -245,15 +245,15 @@ class PlantMismatch:
         return self.actuator_time_constant > 0.0 or self.feedback_latency > 0.0
 
     def active(self) -> dict[str, str]:
-        """Every mismatch that is not at its default, by parameter name, with its value and unit."""
+        """Every mismatch that is not at its default, by parameter name (unit last: ``mass_offset_kg``), with its value."""
         default = PlantMismatch()
         found: dict[str, str] = {}
         if self.stiffness_scale != default.stiffness_scale:
             found["stiffness_scale"] = " ".join(f"{value:.4g}" for value in self.stiffness_scale)
         if self.mass_offset != 0.0:
-            found["mass_offset (kg)"] = f"{self.mass_offset:.6g}"
+            found["mass_offset_kg"] = f"{self.mass_offset:.6g}"
         if self.com_offset != default.com_offset:
-            found["com_offset (m)"] = " ".join(f"{value:.6g}" for value in self.com_offset)
+            found["com_offset_m"] = " ".join(f"{value:.6g}" for value in self.com_offset)
         if self.hysteresis.enabled:
             shape = self.hysteresis
             found["hysteresis"] = (
@@ -263,7 +263,7 @@ class PlantMismatch:
         for name, unit in (("actuator_time_constant", "s"), ("feedback_latency", "s"), ("noise_std", "m"),
                            ("sensor_resolution", "m")):
             if getattr(self, name) != 0.0:
-                found[f"{name} ({unit})"] = f"{getattr(self, name):.6g}"
+                found[f"{name}_{unit}"] = f"{getattr(self, name):.6g}"
         return found
 
 

@@ -22,6 +22,7 @@ from fsp_ros.core.description import Description, model_digest
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import Rejected
 from fsp_ros.nodes.node import FspNode
 from fsp_ros.nodes.parameters import ParameterSpec
@@ -67,8 +68,8 @@ class DescriptionPublisher:
     def status(self, level: Level, message: str, values: dict[str, Any]) -> tuple[Level, str, dict[str, Any]]:
         """The node's status with the published digest and the number of publications."""
         assert self.published is not None
-        return level, message, {**values, "platform digest (published)": self.published.digest,
-                                f"{TOPIC} publications": self.publications}
+        return level, message, {**values, status_keys.PLATFORM_DIGEST_PUBLISHED: self.published.digest,
+                                status_keys.DESCRIPTION_PUBLICATIONS: self.publications}
 
 
 class DescriptionFollower:
@@ -115,11 +116,12 @@ class DescriptionFollower:
     def status(self, level: Level, message: str, values: dict[str, Any]) -> tuple[Level, str, dict[str, Any]]:
         """The node's status with the digests in use and published; WARN (from OK) while they differ."""
         digest = self.digest
-        values = {**values, "platform source": self.source, "platform digest": digest, f"{TOPIC} adoptions": self.adoptions}
+        values = {**values, status_keys.PLATFORM_SOURCE: self.source, status_keys.PLATFORM_DIGEST: digest,
+                  status_keys.DESCRIPTION_ADOPTIONS: self.adoptions}
         if self.published is None:
-            values[f"{TOPIC} digest"] = "none received"
+            values[status_keys.DESCRIPTION_DIGEST] = "none received"
             return level, message, values
-        values[f"{TOPIC} digest"] = self.published.digest
+        values[status_keys.DESCRIPTION_DIGEST] = self.published.digest
         if self.published.digest != digest:
             note = f"platform model {digest[:12]} differs from the published {TOPIC} {self.published.digest[:12]}"
             if level == Level.OK:

@@ -46,6 +46,7 @@ from fsp_ros.core.motion import pivot_positions
 from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.learning.dataset import workspaces_from_parameters
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.node import FspNode, Reception
@@ -263,17 +264,17 @@ class FkNode(FspNode[FkConfig]):
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         values: dict[str, Any] = {
-            "method": self.config.method,
-            "network": self.model_origin,
-            "solves": self.solves,
-            "poses published": self.published,
-            "last iterations": self.last_iterations,
-            "last residual (m)": self.last_residual,
+            status_keys.METHOD: self.config.method,
+            status_keys.NETWORK: self.model_origin,
+            status_keys.SOLVES: self.solves,
+            status_keys.POSES_PUBLISHED: self.published,
+            status_keys.LAST_ITERATIONS: self.last_iterations,
+            status_keys.LAST_RESIDUAL: self.last_residual,
         }
         age = self.age(self.last_feedback)
         if age is None:
             return Level.STALE, "no leg_length_feedback received yet", values
-        values["feedback age (s)"] = age
+        values[status_keys.FEEDBACK_AGE] = age
         if age > self.config.stale_timeout:
             return Level.STALE, f"no leg_length_feedback for {age:.2f} s", values
         if not self.started:

@@ -36,6 +36,7 @@ from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, Controll
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
@@ -351,44 +352,45 @@ class IkNode(FspNode[IkConfig]):
         controller, now = self.controller, self.seconds_now()
         config = self.config.controller
         values: dict[str, Any] = {
-            "motion state": controller.state.value,
-            "targets received": self.targets,
-            "valid targets (planned, or superseded by a newer one first)": self.valid_targets,
-            "moves started": controller.moves,
-            "moves refused": controller.refused,
-            "last planning time (s)": self.planning_time,
-            "ticks": self.ticks,
-            "ticks missed (total)": self.ticks_missed,
-            **_timing("tick interval", self.tick_intervals, 1e3, "ms"),
-            **_timing("tick compute", self.tick_computes, 1e6, "us"),
-            **_timing("feedback -> next command", self.feedback_to_command, 1e3, "ms"),
-            "commands published": self.published,
-            "commands clamped (total)": self.clamped,
-            "ticks that held the last command (refused)": controller.tick_refusals,
-            "compensation": "on" if config.policy.compensate else "off",
-            "saturation_policy": config.policy.saturation_policy,
-            "feedback_correction": config.correction_mode,
-            "load_source": config.load_source,
-            "feedback received": self.feedbacks,
-            "feedback without a matching command": controller.feedback_unmatched,
+            status_keys.MOTION_STATE: controller.state.value,
+            status_keys.TARGETS_RECEIVED: self.targets,
+            status_keys.TARGETS_VALID: self.valid_targets,
+            status_keys.MOVES_STARTED: controller.moves,
+            status_keys.MOVES_REFUSED: controller.refused,
+            status_keys.LAST_PLANNING_TIME: self.planning_time,
+            status_keys.TICKS: self.ticks,
+            status_keys.TICKS_MISSED_TOTAL: self.ticks_missed,
+            **_timing(status_keys.TICK_INTERVAL_P50, status_keys.TICK_INTERVAL_P99, self.tick_intervals, 1e3),
+            **_timing(status_keys.TICK_COMPUTE_P50, status_keys.TICK_COMPUTE_P99, self.tick_computes, 1e6),
+            **_timing(status_keys.FEEDBACK_TO_COMMAND_P50, status_keys.FEEDBACK_TO_COMMAND_P99,
+                      self.feedback_to_command, 1e3),
+            status_keys.COMMANDS_PUBLISHED: self.published,
+            status_keys.COMMANDS_CLAMPED_TOTAL: self.clamped,
+            status_keys.TICKS_HELD: controller.tick_refusals,
+            status_keys.COMPENSATION: "on" if config.policy.compensate else "off",
+            status_keys.SATURATION_POLICY: config.policy.saturation_policy,
+            status_keys.FEEDBACK_CORRECTION: config.correction_mode,
+            status_keys.LOAD_SOURCE: config.load_source,
+            status_keys.FEEDBACK_RECEIVED: self.feedbacks,
+            status_keys.FEEDBACK_UNMATCHED: controller.feedback_unmatched,
         }
         if controller.last_refusal:
-            values["last refused move"] = controller.last_refusal
-        values["correction per leg (nm)"] = _legs(controller.correction * 1e9)
-        values["correction headroom per leg (nm)"] = _legs((config.correction_limit - np.abs(controller.correction)) * 1e9)
-        values["last feedback error per leg (nm)"] = _legs(controller.last_error * 1e9)
+            values[status_keys.LAST_REFUSED_MOVE] = controller.last_refusal
+        values[status_keys.CORRECTION] = _legs(controller.correction * 1e9)
+        values[status_keys.CORRECTION_HEADROOM] = _legs((config.correction_limit - np.abs(controller.correction)) * 1e9)
+        values[status_keys.LAST_FEEDBACK_ERROR] = _legs(controller.last_error * 1e9)
         feedback_age = controller.feedback_age(now)
-        values["leg_length_feedback age (s)"] = "none received" if feedback_age is None else feedback_age
+        values[status_keys.FEEDBACK_AGE] = "none received" if feedback_age is None else feedback_age
         if controller.estimate is not None:
-            values["estimated wrench [Fx Fy Fz Mx My Mz]"] = _legs(controller.estimate.wrench)
-            values["estimated payload mass (kg)"] = controller.estimate.mass
-            values["estimated CoM offset x y (m, fsp_base)"] = _legs(controller.estimate.com_offset)
+            values[status_keys.ESTIMATED_WRENCH] = _legs(controller.estimate.wrench)
+            values[status_keys.ESTIMATED_MASS] = controller.estimate.mass
+            values[status_keys.ESTIMATED_COM_OFFSET] = _legs(controller.estimate.com_offset)
         age = controller.wrench_age(now)
         if age is None:
-            values["load_wrench"] = "none received: nominal load"
+            values[status_keys.LOAD_WRENCH] = "none received: nominal load"
         else:
-            values["load_wrench age (s)"] = age
-            values["load_wrench [Fx Fy Fz Mx My Mz]"] = _legs(controller.disturbance)
+            values[status_keys.LOAD_WRENCH_AGE] = age
+            values[status_keys.LOAD_WRENCH] = _legs(controller.disturbance)
         command = controller.command
         if self.held_refusal:
             return Level.ERROR, f"holding the last command: {self.held_refusal}", values
@@ -404,13 +406,13 @@ class IkNode(FspNode[IkConfig]):
         return Level.OK, controller.state.value, values
 
 
-def _timing(name: str, samples: deque[float], scale: float, unit: str) -> dict[str, float]:
-    """p50 and p99 of the recent ``samples`` (s) in ``unit``; empty without samples."""
+def _timing(p50: str, p99: str, samples: deque[float], scale: float) -> dict[str, float]:
+    """p50 and p99 of the recent ``samples`` (s) times ``scale`` under the keys ``p50`` and ``p99``;
+    empty without samples."""
     if not samples:
         return {}
     values = np.asarray(samples) * scale
-    return {f"{name} p50 ({unit})": float(np.percentile(values, 50)),
-            f"{name} p99 ({unit})": float(np.percentile(values, 99))}
+    return {p50: float(np.percentile(values, 50)), p99: float(np.percentile(values, 99))}
 
 
 def _legs(values: np.ndarray) -> str:

@@ -70,6 +70,7 @@ from fsp_ros.core.plant import PLANT_PREFIX as PLANT
 from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState, pose_error
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import (
     Rejected,
     joint_state_message,
@@ -600,39 +601,39 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         config = self.config
         mismatches = config.mismatch.active()
         values: dict[str, Any] = {
-            "profile": config.profile.kind,
-            "profile time (s)": self.profile_time(),
-            "disturbance [Fx Fy Fz Mx My Mz]": " ".join(f"{v:.6g}" for v in wrench),
-            "load_wrench published": self.wrenches,
-            "load_wrench": (
+            status_keys.PROFILE: config.profile.kind,
+            status_keys.PROFILE_TIME: self.profile_time(),
+            status_keys.DISTURBANCE: " ".join(f"{v:.6g}" for v in wrench),
+            status_keys.LOAD_WRENCH_PUBLISHED: self.wrenches,
+            status_keys.LOAD_WRENCH_RULE: (
                 f"profile evaluated at {config.publish_rate:g} Hz, published on a change > "
                 f"{config.wrench_deadband:g} N or N·m, else at {config.hold_rate:g} Hz"
             ),
-            "profile tick": "paused (steady load), keep-alive tick only" if self.paused else "running",
-            "restarts at a clock jump": self.clock_restarts,
-            "commands received": self.commands,
-            "commands superseded (a newer one was queued)": self.superseded,
-            "pzt_voltage received": self.voltages,
-            "commands acting without their own voltage (it was late)": self.unpaired,
-            "feedback published": self.feedbacks,
-            "feedback": (
+            status_keys.PROFILE_TICK: "paused (steady load), keep-alive tick only" if self.paused else "running",
+            status_keys.CLOCK_RESTARTS: self.clock_restarts,
+            status_keys.COMMANDS_RECEIVED: self.commands,
+            status_keys.COMMANDS_SUPERSEDED: self.superseded,
+            status_keys.VOLTAGES_RECEIVED: self.voltages,
+            status_keys.COMMANDS_UNPAIRED: self.unpaired,
+            status_keys.FEEDBACK_PUBLISHED: self.feedbacks,
+            status_keys.FEEDBACK_MODE: (
                 f"stream at {config.feedback_rate:g} Hz, stamped with the sampling time" if config.stream
                 else "each command answered with its stamp"
             ),
-            "noise std (m)": config.mismatch.noise_std,
-            "plant": "the model (no mismatch)" if not mismatches else f"{len(mismatches)} mismatch(es)",
+            status_keys.NOISE_STD: config.mismatch.noise_std,
+            status_keys.PLANT: "the model (no mismatch)" if not mismatches else f"{len(mismatches)} mismatch(es)",
         }
-        values.update({f"mismatch: {name}": text for name, text in mismatches.items()})
+        values.update({status_keys.mismatch(name): text for name, text in mismatches.items()})
         reached = self.plant.reached
         if reached is not None:
-            values["reached pose [x y z roll pitch yaw]"] = " ".join(f"{v:.12g}" for v in reached.poses[0])
-            values["max compression (nm)"] = float(np.max(reached.compression)) * 1e9
+            values[status_keys.REACHED_POSE] = " ".join(f"{v:.12g}" for v in reached.poses[0])
+            values[status_keys.MAX_COMPRESSION] = float(np.max(reached.compression)) * 1e9
             intended = self.plant.intended_pose(wrench)
             if intended is not None:
                 position, angle = pose_error(reached.poses[0], intended)
-                values["intended pose [x y z roll pitch yaw]"] = " ".join(f"{v:.12g}" for v in intended)
-                values["reached - intended position error (nm)"] = position * 1e9
-                values["reached - intended orientation error (nrad)"] = angle * 1e9
+                values[status_keys.INTENDED_POSE] = " ".join(f"{v:.12g}" for v in intended)
+                values[status_keys.POSITION_ERROR] = position * 1e9
+                values[status_keys.ORIENTATION_ERROR] = angle * 1e9
         return Level.OK, f"profile {config.profile.kind}", values
 
 

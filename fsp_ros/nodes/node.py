@@ -42,6 +42,7 @@ from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
 from fsp_ros.nodes.parameters import (
     NUMERIC_TEXT_NOTE,
@@ -363,10 +364,10 @@ class FspNode(Node, Generic[Config]):
             message = f"{self.withheld} output(s) withheld: a value was not finite (last {self.last_withheld})"
         if self.fatal_error:
             level, message = Level.ERROR, f"stopping: {self.fatal_error}"
-        values = {**values, "rejected (total)": total, "outputs withheld, not finite (total)": self.withheld}
-        values.update({f"rejected: {category}": count for category, count in sorted(self.rejections.items())})
+        values = {**values, status_keys.REJECTED_TOTAL: total, status_keys.OUTPUTS_WITHHELD_TOTAL: self.withheld}
+        values.update({status_keys.rejected(category): count for category, count in sorted(self.rejections.items())})
         if self.last_rejection:
-            values["last rejection"] = self.last_rejection
+            values[status_keys.LAST_REJECTION] = self.last_rejection
         status = DiagnosticStatus(
             level=bytes([int(level)]),
             name=self.get_fully_qualified_name(),

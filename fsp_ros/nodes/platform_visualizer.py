@@ -31,6 +31,7 @@ from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import origin_poses
 from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import DEFAULT_QUATERNION_TOLERANCE, Rejected, parse_joint_state, parse_pose
 from fsp_ros.nodes.node import FspNode, Reception
@@ -231,9 +232,9 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         age = self.age(self.levels_received)
         values: dict[str, Any] = {
-            "marker arrays published": self.published,
-            "estimated pose": "received" if self.estimate is not None else "none yet: drawn at home",
-            "leg levels age (s)": "none received" if age is None else age,
+            status_keys.MARKER_ARRAYS_PUBLISHED: self.published,
+            status_keys.ESTIMATED_POSE: "received" if self.estimate is not None else "none yet: drawn at home",
+            status_keys.LEG_LEVELS_AGE: "none received" if age is None else age,
         }
         return Level.OK, "publishing platform_markers", values
 

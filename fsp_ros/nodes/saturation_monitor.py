@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
 from fsp_ros.core.platform import Platform
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
 from fsp_ros.nodes.node import HARDWARE_ID, FspNode, Reception, key_values
@@ -120,8 +121,8 @@ class SaturationMonitor(FspNode[MonitorConfig]):
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         return Level.OK, "monitoring", {
-            "warn_fraction": self.config.settings.warn_fraction,
-            "stale_timeout (s)": self.config.settings.stale_timeout,
+            status_keys.WARN_FRACTION: self.config.settings.warn_fraction,
+            status_keys.STALE_TIMEOUT: self.config.settings.stale_timeout,
         }
 
 

@@ -19,6 +19,7 @@ import sys
 import pytest
 from ros_helpers import INSTALL, REPOSITORY, isolated_domain
 
+from fsp_ros.nodes import status_keys
 from fsp_ros.tools.cli.bench import available
 
 #: Generous cap: the quick run is meant to take under a minute; this only stops a hang.
@@ -123,7 +124,8 @@ def test_ros_pipeline_counts_the_targets_ik_node_received_in_a_stream_and_a_swee
     (stream,) = matching(rows, "case", "1 kHz stream: ik_node process")
     assert stream["sent"] > 0 and 0 <= stream["received"] <= stream["sent"], stream
     assert stream["drops"] == stream["sent"] - stream["received"], stream
-    for column in ("moves started", "commands published", "ticks missed (total)", "tick interval p99 (ms)"):
+    for column in (status_keys.MOVES_STARTED, status_keys.COMMANDS_PUBLISHED, status_keys.TICKS_MISSED_TOTAL,
+                   status_keys.TICK_INTERVAL_P99):
         assert filled(stream.get(column)), (stream, column)
     (sweep,) = matching(rows, "case", "rate sweep")
     tried = {float(rate.split(" Hz")[0]): int(drops) for rate, drops in
@@ -141,6 +143,6 @@ def test_controller_compares_four_processes_with_one_suite_process(quick_bench: 
     for layout in ("4 processes", "1 control_suite process"):
         moving = matching(rows, "case", f"{layout}, moving")
         assert len(moving) == 1 and moving[0]["ticks"] > 0, rows
-        assert moving[0]["tick interval p50 (ms)"] > 0.0
+        assert moving[0][status_keys.TICK_INTERVAL_P50] > 0.0
         rest = matching(rows, "case", f"{layout} at rest")
         assert len(rest) == 1 and rest[0]["suite (% of a core)"] > 0.0, rows

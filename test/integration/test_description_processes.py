@@ -11,6 +11,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import NodeProcess, Probe, isolated_domain, node_arguments, node_processes, ros_context
 
 from fsp_ros.core.description import model_digest
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import TOPIC
 
 FOLLOWERS = ("fk_node", "saturation_monitor", "platform_visualizer")
@@ -20,7 +21,7 @@ STARTUP = 120.0
 PERIOD = 0.1
 
 
-def _digests(probe: Probe, name: str, since: float, key: str = "platform digest") -> list[tuple[float, str]]:
+def _digests(probe: Probe, name: str, since: float, key: str = status_keys.PLATFORM_DIGEST) -> list[tuple[float, str]]:
     """(arrival time, value of ``key``) of the statuses of ``/name`` that arrived after ``since``."""
     found = []
     for arrival, status in probe.statuses.get(f"/{name}", []):
@@ -32,7 +33,7 @@ def _digests(probe: Probe, name: str, since: float, key: str = "platform digest"
 
 def _received(probe: Probe, name: str, digest: str) -> bool:
     """Whether the last status of ``/name`` says it received the description ``digest``."""
-    received = _digests(probe, name, 0.0, f"{TOPIC} digest")
+    received = _digests(probe, name, 0.0, status_keys.DESCRIPTION_DIGEST)
     return bool(received) and received[-1][1] == digest
 
 
@@ -65,7 +66,7 @@ def test_a_mass_change_set_on_ik_node_reaches_the_follower_processes_within_a_se
                 assert probe.spin_until(lambda: all(arrived(name) is not None for name in FOLLOWERS), 10.0)
                 delays = {name: arrived(name) - accepted for name in FOLLOWERS}
                 assert all(delay < 1.0 for delay in delays.values()), delays
-                published = "platform digest (published)"
+                published = status_keys.PLATFORM_DIGEST_PUBLISHED
                 assert probe.spin_until(
                     lambda: any(digest == new for _, digest in _digests(probe, "ik_node", accepted, published)), 10.0)
                 for name in FOLLOWERS:

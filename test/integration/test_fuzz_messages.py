@@ -10,7 +10,7 @@ Pass criteria, checked message by message:
 - no callback raises (an exception would leave ``spin_once``) and the node stays in the executor;
 - every message the topic contract calls malformed (judged here from the message alone) is
   rejected and gives no output; every other message gives an output or exactly one counted
-  rejection, and the count in ``/diagnostics`` ("rejected (total)") equals the node's own;
+  rejection, and the count in ``/diagnostics`` (status_keys.REJECTED_TOTAL) equals the node's own;
 - every published value is finite; commands are inside stroke, voltage and force limits, except
   with ``saturation_policy: clamp``, where a published saturated command must raise ERROR.
 """
@@ -41,6 +41,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.nodes import status_keys
 
 #: Messages per subscribed topic.
 MESSAGES_PER_TOPIC = 10_000
@@ -342,7 +343,7 @@ class Rig:
         self.diagnostics.clear()
         assert spin_until(self.executor, lambda: bool(self.node_statuses()), DELIVERY_TIMEOUT)
         values = {item.key: item.value for item in self.node_statuses()[-1].values}
-        return int(values["rejected (total)"])
+        return int(values[status_keys.REJECTED_TOTAL])
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
@@ -732,4 +733,4 @@ def test_a_non_finite_output_is_withheld_counted_and_reported_as_error(shipped: 
         status = rig.node_statuses()[-1]
         assert status.level[0] == 2 and "not finite" in status.message and "probe_pose" in status.message, status
         values = {item.key: item.value for item in status.values}
-        assert values["outputs withheld, not finite (total)"] == "3"
+        assert values[status_keys.OUTPUTS_WITHHELD_TOTAL] == "3"

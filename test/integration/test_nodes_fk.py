@@ -14,6 +14,7 @@ from sensor_msgs.msg import JointState
 
 from fsp_ros.core.kinematics import leg_lengths
 from fsp_ros.learning.model_cache import cache_directory
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.messages import LEG_NAMES, stamp_seconds
 from fsp_ros.nodes.node import MAX_BATCH
@@ -125,8 +126,8 @@ def test_bad_feedback_publishes_nothing_and_is_counted(platform, case: str, cate
         fk.estimate(_feedback(_lengths(platform, POSES[1]), 60.0))
         assert all(stamp_seconds(p.header.stamp) == 60.0 for p in fk.poses)
         assert set(fk.node.rejections) == {category}
-        status = rig.fresh_status("/fk_node", lambda s: f"rejected: {category}" in status_values(s))
-        assert "leg_length_feedback" in status_values(status)["last rejection"]
+        status = rig.fresh_status("/fk_node", lambda s: status_keys.rejected(category) in status_values(s))
+        assert "leg_length_feedback" in status_values(status)[status_keys.LAST_REJECTION]
 
 
 def test_empty_model_path_trains_once_and_caches(platform, tmp_path, monkeypatch, capfd) -> None:

@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, stamp_seconds, wrench_message
 
@@ -137,10 +138,10 @@ def test_a_path_that_leaves_the_stroke_is_refused_and_nothing_moves(platform) ->
         rig.spin_until(lambda: False, timeout=0.3)
         assert all(np.array_equal(message.position, held) for message in ik.lengths[-3:])
         assert ik.node.rejections == {"stroke": 1}
-        status = rig.fresh_status("/ik_node", lambda s: "last refused move" in status_values(s))
-        reason = status_values(status)["last refused move"]
+        status = rig.fresh_status("/ik_node", lambda s: status_keys.LAST_REFUSED_MOVE in status_values(s))
+        reason = status_values(status)[status_keys.LAST_REFUSED_MOVE]
         assert "along the move" in reason and "outside the stroke" in reason and "leg " in reason
-        assert status_values(status)["moves refused"] == "1"
+        assert status_values(status)[status_keys.MOVES_REFUSED] == "1"
 
 
 @pytest.mark.parametrize(("case", "category"), [("nan", "non_finite"), ("frame", "frame_id"), ("quaternion", "quaternion")])
@@ -158,8 +159,8 @@ def test_bad_targets_move_nothing_and_are_counted(case: str, category: str) -> N
         assert rig.spin_until(lambda: ik.node.rejections[category] == 1)
         rig.spin_until(lambda: False, timeout=0.2)
         assert len(ik.lengths) == 0 and ik.node.controller.state.value == "idle"
-        status = rig.fresh_status("/ik_node", lambda s: f"rejected: {category}" in status_values(s))
-        assert "target_pose" in status_values(status)["last rejection"]
+        status = rig.fresh_status("/ik_node", lambda s: status_keys.rejected(category) in status_values(s))
+        assert "target_pose" in status_values(status)[status_keys.LAST_REJECTION]
 
 
 def test_feedback_drives_the_measured_length_to_the_setpoint_and_the_load_is_estimated(platform) -> None:
@@ -181,8 +182,8 @@ def test_feedback_drives_the_measured_length_to_the_setpoint_and_the_load_is_est
         np.testing.assert_allclose(ik.compensation[-1].data, 1.2 * model.compression, rtol=1e-3)
         estimate = ik.node.controller.estimate
         assert estimate.mass == pytest.approx(1.2 * platform.mass, rel=1e-3)
-        status = rig.fresh_status("/ik_node", lambda s: "estimated payload mass (kg)" in status_values(s))
-        assert float(status_values(status)["estimated payload mass (kg)"]) == pytest.approx(60.0, rel=1e-3)
+        status = rig.fresh_status("/ik_node", lambda s: status_keys.ESTIMATED_MASS in status_values(s))
+        assert float(status_values(status)[status_keys.ESTIMATED_MASS]) == pytest.approx(60.0, rel=1e-3)
         # then no feedback: the correction is frozen and the status says so
         frozen = ik.node.controller.correction.copy()
         status = rig.fresh_status("/ik_node", lambda s: level(s) == 1)

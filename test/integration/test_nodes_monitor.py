@@ -8,6 +8,7 @@ from ros_harness import harness, level, overrides, stamp, status_values
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
@@ -71,7 +72,7 @@ def test_levels_below_near_and_over_each_limit(platform, index, value_of, expect
         summary = rig.diagnostics[f"{NAME}: legs"]
         assert level(summary) == expected
         leg = status_values(rig.diagnostics[f"{NAME}: leg_4"])
-        quantity = ("voltage (V)", "length (mm)", "force (N)")[index]
+        quantity = ("voltage_V", "length_mm", "force_N")[index]
         scale = 1e3 if index == 1 else 1.0
         assert float(leg[quantity]) == pytest.approx(value_of(platform) * scale, rel=1e-5)
         assert any("headroom" in key for key in leg)
@@ -107,5 +108,5 @@ def test_bad_inputs_are_counted_and_do_not_change_the_levels(platform, case: str
             monitor.legs.publish(message)
         assert rig.spin_until(lambda: sum(monitor.node.rejections.values()) == 1)
         assert monitor.levels() == [OK] * 6
-        status = rig.fresh_status(NAME, lambda s: "last rejection" in status_values(s))
-        assert status_values(status)["rejected (total)"] == "1"
+        status = rig.fresh_status(NAME, lambda s: status_keys.LAST_REJECTION in status_values(s))
+        assert status_values(status)[status_keys.REJECTED_TOTAL] == "1"

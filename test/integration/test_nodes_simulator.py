@@ -22,6 +22,7 @@ from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.loads import LoadProfile
 from fsp_ros.core.plant import Plant, PlantMismatch
 from fsp_ros.core.platform import default_config_path, load_parameters_file
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.load_simulator import LoadSimulator
 from fsp_ros.nodes.messages import LEG_NAMES, joint_state_message, leg_array_message, stamp_seconds
 
@@ -100,7 +101,7 @@ def test_load_wrench_is_published_when_it_changes_and_else_kept_alive_at_hold_ra
                 rig.executor.spin_once(timeout_sec=0.002)
             paused[float(seconds)] = sim.node.paused
         rig.spin_until(lambda: False, timeout=0.2)  # the last messages arrive
-        assert sim.node.node_status()[2]["profile tick"].startswith("paused")
+        assert sim.node.node_status()[2][status_keys.PROFILE_TICK].startswith("paused")
     stamps = [stamp_seconds(w.header.stamp) for w in sim.wrenches]
     forces = [w.wrench.force.z for w in sim.wrenches]
     expected = [0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.01, 1.1, 1.2, 1.3, 1.4, 1.5]
@@ -267,7 +268,7 @@ def test_without_hysteresis_the_voltage_changes_nothing(platform) -> None:
         sim.voltages.publish(leg_array_message(solution.voltages))
         assert rig.spin_until(lambda: sim.node.voltages == 2)
         values = sim.node.node_status()[2]
-        assert values["reached - intended position error (nm)"] < 1e-3
+        assert values[status_keys.POSITION_ERROR] < 1e-3
         np.testing.assert_array_equal(sim.node.plant.command_voltages, solution.voltages)
 
 
@@ -323,21 +324,21 @@ def test_diagnostics_report_the_reached_pose_its_error_and_every_mismatch(platfo
         exact.advance(0.5)
         exact.settle(solution.commanded_lengths, 100.0)
         values = exact.node.node_status()[2]
-        assert float(values["reached - intended position error (nm)"]) < 1e-3
+        assert float(values[status_keys.POSITION_ERROR]) < 1e-3
     with harness() as rig:
         sim = SimRig(rig, plant__stiffness_scale=[0.92, 1.05, 0.95, 1.08, 0.94, 1.03], plant__mass_offset=10.0,
                      plant__com_offset=[0.004, 0.003, 0.0], noise_std=5e-10)
         sim.advance(0.5)
         sim.settle(solution.commanded_lengths, 100.0)
         values = sim.node.node_status()[2]
-    assert {"mismatch: stiffness_scale", "mismatch: mass_offset (kg)", "mismatch: com_offset (m)",
-            "mismatch: noise_std (m)"} <= set(values)
-    reached = np.array([float(v) for v in values["reached pose [x y z roll pitch yaw]"].split()])
-    intended = np.array([float(v) for v in values["intended pose [x y z roll pitch yaw]"].split()])
+    active = ("stiffness_scale", "mass_offset_kg", "com_offset_m", "noise_std_m")
+    assert {status_keys.mismatch(name) for name in active} <= set(values)
+    reached = np.array([float(v) for v in values[status_keys.REACHED_POSE].split()])
+    intended = np.array([float(v) for v in values[status_keys.INTENDED_POSE].split()])
     np.testing.assert_allclose(intended, POSE, atol=1e-12)  # printed to 12 digits: pm
-    assert values["reached - intended position error (nm)"] == pytest.approx(np.linalg.norm(reached[:3] - POSE[:3]) * 1e9,
+    assert values[status_keys.POSITION_ERROR] == pytest.approx(np.linalg.norm(reached[:3] - POSE[:3]) * 1e9,
                                                                            rel=1e-3)
-    assert 1.0 < values["reached - intended position error (nm)"] < 100.0
+    assert 1.0 < values[status_keys.POSITION_ERROR] < 100.0
 
 
 def test_invalid_plant_parameters_are_refused_with_a_reason() -> None:

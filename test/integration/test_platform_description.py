@@ -14,6 +14,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from fsp_ros.core.description import model_digest
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import QOS, TOPIC
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
@@ -67,11 +68,11 @@ def test_a_mass_change_on_ik_node_reaches_fk_node_and_the_monitor_within_a_secon
             assert node.get_parameter("load.mass").value == 60.0  # adopted as a parameter change
             status = rig.fresh_status(node.get_fully_qualified_name())
             values = status_values(status)
-            assert values["platform digest"] == values[f"{TOPIC} digest"] == digest
+            assert values[status_keys.PLATFORM_DIGEST] == values[status_keys.DESCRIPTION_DIGEST] == digest
             assert "differs" not in status.message
         ik_values = status_values(rig.fresh_status("/ik_node"))
-        assert ik_values["platform digest (published)"] == digest
-        assert ik_values[f"{TOPIC} publications"] == "2"
+        assert ik_values[status_keys.PLATFORM_DIGEST_PUBLISHED] == digest
+        assert ik_values[status_keys.DESCRIPTION_PUBLICATIONS] == "2"
 
 
 def test_a_geometry_change_on_ik_node_changes_the_estimates_of_fk_node(platform) -> None:
@@ -126,18 +127,18 @@ def test_a_node_on_its_own_parameters_warns_while_its_model_differs(platform) ->
         published = model_digest(platform)
         own = model_digest(platform.replace(mass=55.0))
         assert rig.spin_until(lambda: model_digest(loop.fk.config.platform) == published)  # follows: adopts 50 kg
-        status = rig.fresh_status("/saturation_monitor", lambda s: f"{TOPIC} digest" in status_values(s)
-                                  and status_values(s)[f"{TOPIC} digest"] == published)
+        status = rig.fresh_status("/saturation_monitor", lambda s: status_keys.DESCRIPTION_DIGEST in status_values(s)
+                                  and status_values(s)[status_keys.DESCRIPTION_DIGEST] == published)
         assert level(status) == WARN
         assert f"differs from the published {TOPIC}" in status.message
-        assert status_values(status)["platform digest"] == own
+        assert status_values(status)[status_keys.PLATFORM_DIGEST] == own
         assert loop.monitor.config.platform.mass == 55.0
         fk_status = rig.fresh_status("/fk_node")
         assert "differs" not in fk_status.message
-        assert status_values(fk_status)["platform digest"] == published
+        assert status_values(fk_status)[status_keys.PLATFORM_DIGEST] == published
         # once ik_node uses the monitor's model the two agree and the warning goes
         loop.change_ik(load__mass=55.0)
-        status = rig.fresh_status("/saturation_monitor", lambda s: status_values(s)[f"{TOPIC} digest"] == own)
+        status = rig.fresh_status("/saturation_monitor", lambda s: status_values(s)[status_keys.DESCRIPTION_DIGEST] == own)
         assert level(status) == OK and "differs" not in status.message
 
 

@@ -10,6 +10,7 @@ from geometry_msgs.msg import PoseStamped
 from ros_harness import Harness, colcon_install, ros_context, target_message
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import NodeProcesses
 
@@ -47,7 +48,7 @@ def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_inst
                 nodes.exited(), {n: nodes.log_tail(n) for n in NODES})
             rig.wait_connected(targets, "estimated_pose", timeout=START)
             targets.publish(target_message(TARGET, 1.0))
-            status = rig.fresh_status("/ik_node", lambda s: any(v.key == "motion state" and v.value == "holding"
+            status = rig.fresh_status("/ik_node", lambda s: any(v.key == status_keys.MOTION_STATE and v.value == "holding"
                                                                   for v in s.values), timeout=60.0)
             settled = rig.now() + 0.5
             rig.spin_until(lambda: rig.now() > settled + WINDOW, timeout=30.0)

@@ -44,6 +44,7 @@ from sensor_msgs.msg import JointState
 
 from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.platform import Platform, load_parameters_file
+from fsp_ros.nodes import status_keys
 
 RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
 DURATION = 30.0  # s
@@ -56,14 +57,15 @@ STARTUP_TIMEOUT = 60.0
 TARGET_DEPTH = 1000  # ik_node's shipped target_depth
 #: Seconds to wait for an ik_node status that has counted the targets sent (one comes a second).
 STATUS_TIMEOUT = 5.0
-TARGETS = "targets received"
-MOVES = "moves started"
-PUBLISHED = "commands published"
-MISSED = "ticks missed (total)"
-TICKS = "ticks"
+TARGETS = status_keys.TARGETS_RECEIVED
+MOVES = status_keys.MOVES_STARTED
+PUBLISHED = status_keys.COMMANDS_PUBLISHED
+MISSED = status_keys.TICKS_MISSED_TOTAL
+TICKS = status_keys.TICKS
 #: ik_node status values recorded as they stand after the sustained run (its recent ticks).
-TIMING = ("tick interval p50 (ms)", "tick interval p99 (ms)", "tick compute p50 (us)", "tick compute p99 (us)",
-          "feedback -> next command p50 (ms)", "feedback -> next command p99 (ms)", "moves refused")
+TIMING = (status_keys.TICK_INTERVAL_P50, status_keys.TICK_INTERVAL_P99, status_keys.TICK_COMPUTE_P50,
+          status_keys.TICK_COMPUTE_P99,
+          status_keys.FEEDBACK_TO_COMMAND_P50, status_keys.FEEDBACK_TO_COMMAND_P99, status_keys.MOVES_REFUSED)
 
 
 class Arrivals:

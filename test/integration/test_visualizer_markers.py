@@ -15,6 +15,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from fsp_ros.core.description import Description
 from fsp_ros.core.markers import LEVEL_COLOURS, UNKNOWN_COLOUR
 from fsp_ros.core.monitor import Level
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import QOS, TOPIC
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message
 from fsp_ros.nodes.platform_visualizer import PlatformVisualizer
@@ -158,7 +159,7 @@ def test_statuses_of_another_monitor_or_none_leave_the_legs_unknown(platform) ->
         unknown = tuple(round(value, 6) for value in UNKNOWN_COLOUR)
         markers = viz.latest()
         assert all(_rgba(c) == unknown for c in markers["legs"].colors)
-        assert status_values(rig.fresh_status("/platform_visualizer"))["leg levels age (s)"] == "none received"
+        assert status_values(rig.fresh_status("/platform_visualizer"))[status_keys.LEG_LEVELS_AGE] == "none received"
 
 
 def test_the_markers_follow_a_published_model(platform) -> None:

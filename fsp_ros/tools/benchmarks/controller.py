@@ -33,7 +33,7 @@ from fsp_ros.core.platform import default_config_path, load_parameters_file, loa
 from fsp_ros.core.rotations import rpy_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
-from fsp_ros.nodes import CONTROL_LOOP
+from fsp_ros.nodes import CONTROL_LOOP, status_keys
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import pose_message
 from fsp_ros.tools.benchmarks.ros_pipeline import probe_context
@@ -79,8 +79,8 @@ def _row(case: str, intervals: np.ndarray, computes: np.ndarray) -> dict[str, ob
         "ticks missed": missed,
         "interval p50 (ms)": float(np.percentile(intervals, 50)) * 1e3,
         "interval p99 (ms)": float(np.percentile(intervals, 99)) * 1e3,
-        "tick compute p50 (us)": float(np.percentile(computes, 50)) * 1e6,
-        "tick compute p99 (us)": float(np.percentile(computes, 99)) * 1e6,
+        status_keys.TICK_COMPUTE_P50: float(np.percentile(computes, 50)) * 1e6,
+        status_keys.TICK_COMPUTE_P99: float(np.percentile(computes, 99)) * 1e6,
     }
 
 
@@ -142,7 +142,7 @@ class Probe:
         for status in array.status:
             self.statuses.add(status.name)
             values = {item.key: item.value for item in status.values}
-            if status.name == "/ik_node" and values.get("motion state") == "moving":
+            if status.name == "/ik_node" and values.get(status_keys.MOTION_STATE) == "moving":
                 self.moving_status = values
 
     def spin_until(self, condition: Any, timeout: float) -> bool:
@@ -189,9 +189,9 @@ def process_rows(prefix: Path, layout: str, move_seconds: float, rest_seconds: f
         cpu = {name: (_cpu_seconds(pid) - before[name]) / rest_seconds * 100.0 for name, pid in pids.items()}
     what = "4 processes" if layout == "processes" else "1 control_suite process"
     row: dict[str, object] = {"case": f"{what}, moving at 1 kHz (ik_node's status while it moves)"}
-    for key in ("ticks", "ticks missed (total)", "tick interval p50 (ms)", "tick interval p99 (ms)",
-                "tick compute p50 (us)", "tick compute p99 (us)", "feedback -> next command p50 (ms)",
-                "feedback -> next command p99 (ms)"):
+    for key in (status_keys.TICKS, status_keys.TICKS_MISSED_TOTAL, status_keys.TICK_INTERVAL_P50,
+                status_keys.TICK_INTERVAL_P99, status_keys.TICK_COMPUTE_P50, status_keys.TICK_COMPUTE_P99,
+                status_keys.FEEDBACK_TO_COMMAND_P50, status_keys.FEEDBACK_TO_COMMAND_P99):
         row[key] = float(moving[key]) if key in moving else float("nan")
     row["target -> first command (ms)"] = float("nan") if first is None else (first - sent) * 1e3
     rest: dict[str, object] = {"case": f"{what} at rest (holding, nominal load), CPU over {rest_seconds:g} s"}

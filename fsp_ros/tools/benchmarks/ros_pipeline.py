@@ -45,6 +45,7 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import default_config_path, load_platform
 from fsp_ros.core.rotations import rpy_to_matrix
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message, stamp_seconds
 from fsp_ros.nodes.runner import run as run_node
@@ -68,8 +69,9 @@ QUIET = 0.03
 #: The stream's targets go round a circle of this radius (m) about home, one turn a second.
 STREAM_RADIUS = 5e-6
 #: ik_node's status counters the stream rows read.
-TARGETS_RECEIVED = "targets received"
-STREAM_COUNTERS = (TARGETS_RECEIVED, "moves started", "moves refused", "commands published", "ticks missed (total)")
+TARGETS_RECEIVED = status_keys.TARGETS_RECEIVED
+STREAM_COUNTERS = (TARGETS_RECEIVED, status_keys.MOVES_STARTED, status_keys.MOVES_REFUSED, status_keys.COMMANDS_PUBLISHED,
+                   status_keys.TICKS_MISSED_TOTAL)
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])  # quaternion x y z w
 
 
@@ -298,7 +300,7 @@ def _ik_stream(probe: Probe, counters: dict[str, str], before: dict[str, str], s
     after = dict(counters)
     count = StreamCount(
         sent=len(stamps), lag=lag, counted={key: int(after[key]) - int(before[key]) for key in STREAM_COUNTERS},
-        tick_interval_p99=float(after.get("tick interval p99 (ms)", "nan")),
+        tick_interval_p99=float(after.get(status_keys.TICK_INTERVAL_P99, "nan")),
     )
     return count, after
 
@@ -351,7 +353,7 @@ def process_rows(prefix: Path, count: int, seconds: float, sweep_seconds: float,
         {"case": "1 kHz stream: ik_node process, shipped parameters (its status)", "sent": stream.sent,
          "received": stream.counted[TARGETS_RECEIVED], "drops": stream.drops, "sender max lag (ms)": stream.lag * 1e3,
          **{key: stream.counted[key] for key in STREAM_COUNTERS[1:]},
-         "tick interval p99 (ms)": stream.tick_interval_p99},
+         status_keys.TICK_INTERVAL_P99: stream.tick_interval_p99},
         {"case": "ik_node process: target rate sweep (its status)",
          "highest sustained rate (Hz)": max(clean) if clean else 0.0,
          "drops per rate tried": ", ".join(f"{rate:.0f} Hz: {counted.drops}" for rate, counted in sweep.items()),
@@ -391,9 +393,9 @@ def simulator_rows(prefix: Path, seconds: float, log_directory: Path) -> list[di
 
 
 #: load_simulator's /diagnostics counters the realistic-plant row reads.
-RECEIVED = "commands received"
-UNPAIRED = "commands acting without their own voltage (it was late)"
-PUBLISHED = "feedback published"
+RECEIVED = status_keys.COMMANDS_RECEIVED
+UNPAIRED = status_keys.COMMANDS_UNPAIRED
+PUBLISHED = status_keys.FEEDBACK_PUBLISHED
 #: Key under which :func:`_node_counters` keeps the status's stamp (s).
 STATUS_TIME = "status stamp (s)"
 

@@ -74,10 +74,10 @@ def test_leg_levels_below_near_and_over_each_limit(platform, quantity, value_of,
 def test_values_carry_headroom_in_printed_units(platform) -> None:
     report = assess(platform, _inputs(platform, voltage=140.0, length=0.3), SETTINGS)
     values = report.legs[0].values
-    assert values["voltage (V)"] == pytest.approx(140.0)
-    assert values["voltage headroom (V)"] == pytest.approx(platform.max_voltage - 140.0)
-    assert values["length (mm)"] == pytest.approx(300.0)
-    assert values["length headroom (mm)"] == pytest.approx((platform.max_length - 0.3) * 1e3)
+    assert values["voltage_V"] == pytest.approx(140.0)
+    assert values["voltage_headroom_V"] == pytest.approx(platform.max_voltage - 140.0)
+    assert values["length_mm"] == pytest.approx(300.0)
+    assert values["length_headroom_mm"] == pytest.approx((platform.max_length - 0.3) * 1e3)
 
 
 def test_silence_is_stale(platform) -> None:
