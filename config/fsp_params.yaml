@@ -16,18 +16,23 @@
     frame_id: fsp_base
     control_rate: 1000.0        # Hz, the control loop
     hold_rate: 10.0             # Hz, an unchanged command is published again at this rate
-    planning_share: 0.5         # largest share of the time spent planning under a fast target stream
+    planning_share: 0.5         # largest share of a core spent planning (on its own thread) under a fast target stream
+    max_catch_up: 5             # control periods a late tick advances the setpoint by at most
+    ticks_missed_warn: 1.0      # %, status WARN above this share of the last second's ticks missed
     command_deadband: 1.0e-11   # m, a tick publishes when a commanded length moved more than this since the last published one
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point
       max_linear_acceleration: 0.05    # m/s^2
       max_angular_velocity: 0.05       # rad/s
       max_angular_acceleration: 0.5    # rad/s^2
+      max_duration: 300.0              # s, a longer move is refused before its path is checked
     feedback_correction: integral      # integral | off
     correction:
       gain: 50.0                # 1/s (the step per feedback sample is min(gain * interval, 1))
       limit: 2.0e-7             # m, largest correction of a leg; held there with status ERROR
+      settle_time: 0.05         # s after a move's end before feedback feeds the correction (the legs lag)
     feedback_timeout: 0.1       # s without leg_length_feedback -> correction frozen, WARN
+    feedback_stamp_tolerance: 0.05  # s a feedback stamp may lie ahead of the node clock; later ones are rejected
     load_source: topic          # topic (load_wrench) | estimated (from the feedback) | nominal
     estimate_time_constant: 0.05  # s, low-pass of the load estimate
     compensate: true            # command ℓ + δ + c and drive the PZT stacks

@@ -35,6 +35,7 @@ measured lengths ``ℓ_m`` at ``t_f``:
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -57,6 +58,14 @@ DISTURBANCE_LOG_LENGTH = 64
 HOLD_TOLERANCE = 1e-9
 
 
+class Feedback(enum.Enum):
+    """What became of a feedback sample."""
+
+    USED = "used"
+    UNMATCHED = "unmatched"  # no command in force at its stamp, or out of order / repeated
+    AHEAD = "ahead"  # stamped further ahead of the clock than feedback_stamp_tolerance: refused
+
+
 class MotionState(enum.Enum):
     """What the setpoint does."""
 
@@ -74,6 +83,17 @@ class TickResult:
     rotation: FloatArray  # (3, 3)
     verdict: Command | Refusal
     sent: Command | None  # the command to send now (the verdict, or the held one again); None: send nothing
+
+
+@dataclass(frozen=True)
+class PlannedMove:
+    """A checked move ready to start: from ``base`` (the move it leaves at its clock ``switch``; None
+    and None from rest) at the node clock ``start`` (s)."""
+
+    trajectory: Trajectory
+    base: Trajectory | None
+    switch: float | None
+    start: float
 
 
 @dataclass(frozen=True)
@@ -103,8 +123,7 @@ class Controller:
         self.settings = settings
         self.state = MotionState.IDLE
         self.trajectory: Trajectory | None = None
-        # an accepted move not yet started: the old move's clock at the switch (None: from rest), start time
-        self.pending: tuple[Trajectory, float | None, float] | None = None
+        self.pending: PlannedMove | None = None  # an accepted move not yet started
         self.move_clock = 0.0  # s along the current move
         self.last_tick: float | None = None  # s
         self.hold_position = platform.home_position + settings.pivot  # the pivot at home
@@ -124,8 +143,11 @@ class Controller:
         # the samples integrated under the command in force at the latest feedback: its send time, Σ α_i, Σ α_i e_i (m)
         self._integrated: tuple[float, float, FloatArray] | None = None
         self._held: tuple[tuple[int, int, bytes, bytes], _Computed] | None = None  # the held verdict and its inputs
+        self.moved_until = -math.inf  # s, when the last move ended (the legs may still lag behind it)
         self.moves = 0
         self.refused = 0
+        self.rate_limited = 0  # commands brought within leg.max_velocity of the one in force
+        self.feedback_ahead = 0
         self.last_refusal = ""
         self.tick_refusals = 0
         self.feedback_unmatched = 0
@@ -189,10 +211,7 @@ class Controller:
 
     def _state(self, clock: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Pivot position, rotation, linear and angular velocity at ``clock`` s along the current move."""
-        if self.trajectory is None:
-            return self.hold_position, self.hold_rotation, np.zeros(3), np.zeros(3)
-        samples = self.trajectory.sample(clock)
-        return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
+        return _state_of(self.trajectory, clock, self.hold_position, self.hold_rotation)
 
     def _clock_at(self, when: float) -> float:
         """The move's clock at ``when`` (s) if no tick is missed until then."""
@@ -203,28 +222,51 @@ class Controller:
         return self._state(self._clock_at(when))
 
     def request(self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0) -> PathRefusal | None:
-        """Start a move of the pivot frame to a target ``lead`` s after ``now`` (longer than planning and
-        checking take), from the setpoint and its velocity then, without a jump.
+        """Start a move of the pivot frame to a target ``lead`` s after ``now``: :meth:`plan_move`, then
+        :meth:`accept` (what ik_node does on two threads, in one call)."""
+        return self.accept(self.plan_move(position, rotation, now, lead))
 
-        The whole path is checked first (under the load and correction in use); a refused path
-        changes nothing: the current move, if any, goes on. An accepted move replaces one that was
-        accepted but has not started, and keeps its start (never earlier than ``now``): a stream of
-        targets faster than the lead would otherwise put the start off for ever.
+    def plan_move(
+        self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0
+    ) -> PlannedMove | PathRefusal:
+        """The move of the pivot frame to a target starting ``lead`` s after ``now`` (longer than planning
+        and checking take), from the setpoint and its velocity then, without a jump; or why not.
+
+        The target is judged first, then the move's duration (``motion.max_duration``), then the whole
+        path (under the load and correction in use). Nothing changes: the controller's state is only
+        read, so it may run off the tick's thread (:meth:`accept` then commits it on the tick's). A move
+        that replaces one accepted but not started keeps its start (never earlier than ``now``): a
+        stream of targets faster than the lead would otherwise put the start off for ever.
         """
-        end = self._judge_end(np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64), now)
+        target = np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64)
+        end = self._judge_end(*target, now)
         if end is not None:
-            return self._refuse(end)
-        start = now + lead if self.pending is None else max(now, min(now + lead, self.pending[2]))
-        switch = None if self.trajectory is None else min(self._clock_at(start), self.trajectory.duration)
-        p, r, v, w = self._state(0.0 if switch is None else switch)
-        trajectory = plan(self.platform, self.settings.limits, self.settings.pivot, p, r, position, rotation, v, w)
+            return end
+        settings, pending, base = self.settings, self.pending, self.trajectory
+        start = now + lead if pending is None else max(now, min(now + lead, pending.start))
+        switch = None if base is None else min(self._clock_at(start), base.duration)
+        p, r, v, w = _state_of(base, 0.0 if switch is None else switch, self.hold_position, self.hold_rotation)
+        trajectory = plan(self.platform, settings.limits, settings.pivot, p, r, *target, v, w)
+        if trajectory.duration > settings.limits.max_duration:
+            return PathRefusal(0.0, "duration", None,
+                               f"the move would take {trajectory.duration:.3g} s, longer than motion.max_duration "
+                               f"{settings.limits.max_duration:g} s")
         refusal = check_path(
-            self.platform, trajectory, self.settings.pivot, self.settings.policy, self.load_in_use(r, now),
-            self.correction if self.settings.correction_mode == "integral" else None, 1.0 / self.settings.control_rate,
+            self.platform, trajectory, settings.pivot, settings.policy, self.load_in_use(r, now),
+            self.correction if settings.correction_mode == "integral" else None, 1.0 / settings.control_rate,
         )
-        if refusal is not None:
-            return self._refuse(refusal)
-        self.pending = (trajectory, switch, start)
+        return PlannedMove(trajectory, base, switch, start) if refusal is None else refusal
+
+    def current(self, planned: PlannedMove | PathRefusal) -> bool:
+        """Whether ``planned`` still starts from the move in progress (else it must be planned again)."""
+        return isinstance(planned, PathRefusal) or planned.base is self.trajectory
+
+    def accept(self, planned: PlannedMove | PathRefusal) -> PathRefusal | None:
+        """Commit what :meth:`plan_move` gave: a refusal is counted and changes nothing else (the move
+        in progress goes on); a move is pending until its start. ``planned`` must be :meth:`current`."""
+        if isinstance(planned, PathRefusal):
+            return self._refuse(planned)
+        self.pending = planned
         self.moves += 1
         return None
 
@@ -248,40 +290,50 @@ class Controller:
         return refusal
 
     def _advance(self, now: float) -> None:
-        """One tick of the move's clock (never more than one control period: a late tick slows the
-        move instead of jumping it), the switch to an accepted move, and the end of a move."""
+        """The move's clock follows the node clock, a late tick catching up by at most ``max_catch_up``
+        control periods (later than that, the move slows down instead of jumping); the switch to an
+        accepted move, and the end of a move."""
         period = 1.0 / self.settings.control_rate
-        advance = period if self.last_tick is None else min(max(now - self.last_tick, 0.0), period)
+        elapsed = period if self.last_tick is None else max(now - self.last_tick, 0.0)
+        advance = min(elapsed, self.settings.max_catch_up * period)
         self.last_tick = now
         if self.trajectory is not None:
             self.move_clock += advance
         if self.pending is not None:
-            trajectory, switch, start = self.pending
-            if switch is None and now >= start:  # from rest
-                self.trajectory, self.move_clock, self.pending = trajectory, 0.0, None
+            pending = self.pending
+            if pending.switch is None and now >= pending.start:  # from rest
+                self.trajectory, self.move_clock, self.pending = pending.trajectory, 0.0, None
                 self.state = MotionState.MOVING
-            elif switch is not None and self.trajectory is not None and self.move_clock >= switch:
+            elif pending.switch is not None and self.trajectory is not None and self.move_clock >= pending.switch:
                 # the old move's state at the switch is where the new one starts
-                self.trajectory, self.move_clock, self.pending = trajectory, self.move_clock - switch, None
+                self.trajectory, self.move_clock, self.pending = pending.trajectory, self.move_clock - pending.switch, None
                 self.state = MotionState.MOVING
         if self.trajectory is not None and self.move_clock >= self.trajectory.duration:
             self.hold_position, self.hold_rotation = self.trajectory.target_position, self.trajectory.target_rotation
             self.trajectory = None
+            self.moved_until = now
             if self.state is MotionState.MOVING:
                 self.state = MotionState.HOLDING
 
-    def on_feedback(self, measured: ArrayLike, stamp: float, now: float) -> bool:
-        """Measured geometric lengths (m) sampled at ``stamp`` (s); False if no command matches it."""
+    def on_feedback(self, measured: ArrayLike, stamp: float, now: float) -> Feedback:
+        """Measured geometric lengths (m) sampled at ``stamp`` (s), received at ``now`` (s); what became of them.
+
+        A stamp further ahead of ``now`` than ``feedback_stamp_tolerance`` is refused: taken, it would
+        make every later sample look out of order and freeze the correction.
+        """
+        if stamp > now + self.settings.feedback_stamp_tolerance:
+            self.feedback_ahead += 1
+            return Feedback.AHEAD
         slot = self.history.in_force(stamp)
         if slot is None:
             self.feedback_unmatched += 1
-            return False
+            return Feedback.UNMATCHED
         lengths = np.asarray(measured, dtype=np.float64)
         settings = self.settings
         interval = settings.feedback_timeout if self.feedback_stamp is None else stamp - self.feedback_stamp
         if interval <= 0.0 and self.feedback_stamp is not None:
             self.feedback_unmatched += 1  # out of order or repeated
-            return False
+            return Feedback.UNMATCHED
         self.feedback_stamp, self.feedback_time = stamp, now
         history = self.history
         error = history.geometric[slot] - lengths
@@ -289,7 +341,8 @@ class Controller:
         # While the setpoint moves, the error is mostly the legs' lag behind it, which the next
         # samples take back: integrating it winds the correction up (to the voltage limit with a
         # realistic lag), so the correction in force is held until the move ends.
-        if settings.correction_mode == "integral" and self.state is not MotionState.MOVING:
+        settled = self.state is not MotionState.MOVING and stamp >= self.moved_until + settings.settle_time
+        if settings.correction_mode == "integral" and settled:
             # what the model explains of the error, the load that changed since that command, the
             # next command adds anyway: the integrator gets only what the model cannot explain
             jacobian = history.jacobians[slot]
@@ -297,12 +350,15 @@ class Controller:
             explained = np.linalg.solve(jacobian.T, -change) / self.platform.stiffness if np.any(change) else 0.0
             step = min(settings.gain * min(interval, settings.feedback_timeout), 1.0)
             # the samples taken under this command add up, to once their mean error at most: a command
-            # held within the deadband still gets all of the error it leaves, and no more
+            # held within the deadband still gets all of the error it leaves, and no more; past one
+            # full step the mean forgets older samples, so a burst of bad feedback fades within a few
             sent_at = float(history.times[slot])
             steps, integrated = 0.0, np.zeros(6)
             if self._integrated is not None and self._integrated[0] == sent_at:
                 _, steps, integrated = self._integrated
             steps, integrated = steps + step, integrated + step * (error - explained)
+            if steps > 1.0:  # a bounded memory: beyond one full step the older samples fade (a moving mean)
+                steps, integrated = 1.0, integrated / steps
             self._integrated = (sent_at, steps, integrated)
             # from the correction really applied then (a clamped command applied less): no windup
             updated = history.corrections[slot] + integrated / max(steps, 1.0)
@@ -314,7 +370,7 @@ class Controller:
             weight = 1.0 - math.exp(-interval / settings.estimate_time_constant)
             wrench = self.estimate.wrench + weight * (raw.wrench - self.estimate.wrench)
         self.estimate = load_of_wrench(self.platform, np.asarray(wrench, dtype=np.float64))
-        return True
+        return Feedback.USED
 
     def feedback_age(self, now: float) -> float | None:
         """Seconds since the latest feedback arrived (node clock), None if none did."""
@@ -331,7 +387,14 @@ class Controller:
 
     # -- the tick ---------------------------------------------------------------------------------
     def tick(self, now: float) -> TickResult | None:
-        """The command at ``now`` and whether it is sent; None while idle (no target yet)."""
+        """The command at ``now`` and whether it is sent; None while idle (no target yet).
+
+        A refused tick holds the command in force and the move's clock where it was, so the setpoint
+        does not run away from the platform; a command that would step a leg faster than
+        ``leg.max_velocity`` since the one in force (after refused ticks, a parameter or load change)
+        is brought toward it along the way, at that speed.
+        """
+        clock = (self.trajectory, self.move_clock)
         self._advance(now)
         if self.state is MotionState.IDLE:
             return None
@@ -339,13 +402,42 @@ class Controller:
         verdict = computed.verdict
         if isinstance(verdict, Refusal):
             self.tick_refusals += 1
+            if self.trajectory is clock[0]:
+                self.move_clock = clock[1]
             candidate, entry = self.command, self._in_force  # the held command, sent again at hold_rate
         else:
-            candidate, entry = verdict, computed.entry
+            candidate, entry = self._within_speed(verdict, computed.entry, now)
         sent = candidate if candidate is not None and self._due(candidate, now) else None
         if sent is not None and entry is not None:
             self._send(sent, entry, now)
         return TickResult(computed.position, computed.rotation, verdict, sent)
+
+    def _within_speed(self, command: Command, entry: _Entry | None, now: float) -> tuple[Command, _Entry | None]:
+        """``command``, or the point on the way to it from the command in force that no leg reaches
+        faster than ``leg.max_velocity`` over the time since that one was sent (at most ``max_catch_up``
+        control periods): every quantity of the two commands blended in the same proportion."""
+        held, held_entry = self.command, self._in_force
+        if held is None or held_entry is None or entry is None:
+            return command, entry
+        settings = self.settings
+        interval = min(now - self.sent_at, settings.max_catch_up / settings.control_rate)
+        step = float(np.max(np.abs(command.lengths - held.lengths)))
+        allowed = self.platform.max_leg_velocity * max(interval, 0.0)
+        if step <= allowed:
+            return command, entry
+        self.rate_limited += 1
+        share = allowed / step
+
+        def blend(old: FloatArray, new: FloatArray) -> FloatArray:
+            return np.asarray(old + share * (new - old), dtype=np.float64)
+
+        blended = dataclasses.replace(
+            command, lengths=blend(held.lengths, command.lengths),
+            geometric_lengths=blend(held.geometric_lengths, command.geometric_lengths),
+            forces=blend(held.forces, command.forces), compression=blend(held.compression, command.compression),
+            voltages=blend(held.voltages, command.voltages),
+        )
+        return blended, dataclasses.replace(entry, correction=blend(held_entry.correction, entry.correction))
 
     def _due(self, command: Command, now: float) -> bool:
         """Send ``command`` at ``now``: a length differs from the command in force by more than the
@@ -385,3 +477,13 @@ class Controller:
         computed = _Computed(position, rotation, verdict, entry)
         self._held = (key, computed) if self.trajectory is None else None
         return computed
+
+
+def _state_of(trajectory: Trajectory | None, clock: float, hold_position: FloatArray,
+              hold_rotation: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Pivot position (m), rotation, linear (m/s) and angular velocity (rad/s) at ``clock`` s along
+    ``trajectory``; the hold pose at rest without one."""
+    if trajectory is None:
+        return hold_position, hold_rotation, np.zeros(3), np.zeros(3)
+    samples = trajectory.sample(clock)
+    return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]

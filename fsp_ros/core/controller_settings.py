@@ -25,6 +25,7 @@ CONTROLLER_PARAMETERS = (
     "motion.max_linear_acceleration", "motion.max_angular_velocity", "motion.max_angular_acceleration",
     "motion.pivot", "control_rate", "feedback_correction", "correction.gain", "correction.limit",
     "feedback_timeout", "load_source", "wrench_timeout", "estimate_time_constant", "command_deadband", "hold_rate",
+    "motion.max_duration", "max_catch_up", "correction.settle_time", "feedback_stamp_tolerance",
 )
 
 
@@ -46,6 +47,9 @@ class ControllerSettings:
     estimate_time_constant: float = 0.05  # s
     command_deadband: float = 1e-11  # m: a command is sent when a length changed by more than this
     hold_rate: float = 10.0  # Hz: an unchanged command is sent again at this rate
+    max_catch_up: int = 5  # control periods a late tick may advance the setpoint by
+    settle_time: float = 0.05  # s after a move's end before its feedback feeds the correction (the legs lag)
+    feedback_stamp_tolerance: float = 0.05  # s a feedback stamp may lie ahead of the clock
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "pivot", pivot_of(self.pivot))
@@ -57,7 +61,9 @@ class ControllerSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-        for name in ("estimate_time_constant", "command_deadband"):
+        if isinstance(self.max_catch_up, bool) or not (isinstance(self.max_catch_up, int) and self.max_catch_up >= 1):
+            raise ConfigError(f"max_catch_up must be an integer >= 1, got {self.max_catch_up!r}")
+        for name in ("estimate_time_constant", "command_deadband", "settle_time", "feedback_stamp_tolerance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -81,6 +87,7 @@ class ControllerSettings:
                 max_linear_acceleration=float(values["motion.max_linear_acceleration"]),
                 max_angular_velocity=float(values["motion.max_angular_velocity"]),
                 max_angular_acceleration=float(values["motion.max_angular_acceleration"]),
+                max_duration=float(values["motion.max_duration"]),
             )
         return cls(
             policy=CommandPolicy(compensate=bool(values["compensate"]), saturation_policy=str(values["saturation_policy"]),
@@ -97,4 +104,7 @@ class ControllerSettings:
             estimate_time_constant=float(values["estimate_time_constant"]),
             command_deadband=float(values["command_deadband"]),
             hold_rate=float(values["hold_rate"]),
+            max_catch_up=int(values["max_catch_up"]),
+            settle_time=float(values["correction.settle_time"]),
+            feedback_stamp_tolerance=float(values["feedback_stamp_tolerance"]),
         )

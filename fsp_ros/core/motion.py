@@ -35,7 +35,8 @@ from fsp_ros.core.rotations import FloatArray, RotationAxis, rotation_exp, rotat
 PLANNING_SAMPLES = 201
 #: Fraction of each limit the planner aims for (the rest absorbs sampling and rounding).
 PLANNING_MARGIN = 0.99
-#: Largest number of leg-rate samples :func:`check_path` takes.
+#: Largest number of leg-rate samples, and of judged poses, :func:`check_path` takes (a move longer than
+#: ``MotionLimits.max_duration`` is refused before it is checked, so the cost stays bounded).
 MAX_CHECK_SAMPLES = 100000
 #: Interval (s) of the poses :func:`check_path` judges between the end points and the legs' extrema.
 CHECK_INTERVAL = 0.01
@@ -47,16 +48,18 @@ BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 USAGE_SAMPLES = 501
 @dataclass(frozen=True)
 class MotionLimits:
-    """Limits of a move of the pivot frame (m/s, m/s², rad/s, rad/s²); each leg's is the platform's."""
+    """Limits of a move of the pivot frame (m/s, m/s², rad/s, rad/s², and its longest duration in s);
+    each leg's speed limit is the platform's."""
 
     max_linear_velocity: float = 0.005
     max_linear_acceleration: float = 0.05
     max_angular_velocity: float = 0.05
     max_angular_acceleration: float = 0.5
+    max_duration: float = 300.0  # s: a longer move is refused before it is checked
 
     def __post_init__(self) -> None:
         for name in ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
-                     "max_angular_acceleration"):
+                     "max_angular_acceleration", "max_duration"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
@@ -320,7 +323,7 @@ def check_path(
         dense.times[i] + (dense.times[i + 1] - dense.times[i]) * before[i, leg] / (before[i, leg] - after[i, leg])
         for i, leg in turning
     ]
-    coarse = np.linspace(0.0, duration, max(2, math.ceil(duration / CHECK_INTERVAL) + 1))
+    coarse = np.linspace(0.0, duration, int(min(MAX_CHECK_SAMPLES, max(2, math.ceil(duration / CHECK_INTERVAL) + 1))))
     times = np.unique(np.concatenate([coarse, np.asarray(extrema, dtype=np.float64)]))
     samples = trajectory.sample(times)
     origins = origin_poses(samples.positions, samples.rotations, arm)

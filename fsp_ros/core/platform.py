@@ -49,6 +49,9 @@ PLATFORM_PARAMETERS: dict[str, str] = {
 MIN_HINGE_SEPARATION = 1e-4
 #: Largest condition number of the statics Jacobian accepted at the home pose.
 MAX_HOME_CONDITION = 1e6
+#: Sensible range of ``leg.max_velocity`` (m/s): a stack-driven leg creeps at µm/s, a fast hexapod leg does not
+#: exceed 1 m/s; outside it a move's planned duration (and its check's cost) would be absurd.
+LEG_VELOCITY_BOUNDS = (1e-6, 1.0)
 #: Largest parameters file read (bytes); a real one is a few kB.
 MAX_PARAMETERS_FILE_BYTES = 1 << 20
 
@@ -396,6 +399,9 @@ def _validate(platform: Platform) -> None:
             raise ConfigError(f"{name} must be > 0, got {value!r}")
     if not (math.isfinite(platform.mass) and platform.mass >= 0):
         raise ConfigError(f"load.mass must be >= 0, got {platform.mass!r}")
+    low, high = LEG_VELOCITY_BOUNDS
+    if not low <= platform.max_leg_velocity <= high:
+        raise ConfigError(f"leg.max_velocity must be in [{low:g}, {high:g}] m/s, got {platform.max_leg_velocity!r}")
     if not platform.max_length > platform.min_length:
         raise ConfigError(
             f"leg.max_length must exceed leg.min_length ({platform.min_length!r}),"

@@ -134,7 +134,7 @@ def simulate_hold(
     refusal = controller.request(target_position, target_rotation, 0.0)
     if refusal is not None:
         raise PoseError(f"target {scenario.target_offset} about home refused: {refusal.reason}")
-    move_duration = 0.0 if controller.pending is None else controller.pending[0].duration
+    move_duration = 0.0 if controller.pending is None else controller.pending.trajectory.duration
 
     last_tick = round(scenario.duration * settings.control_rate)
     last_sample = math.floor(scenario.duration * scenario.sensor_rate + 1e-9)

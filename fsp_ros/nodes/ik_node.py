@@ -5,19 +5,23 @@ frame at ``motion.pivot`` in fsp_platform), ``load_wrench`` (geometry_msgs/Wrenc
 effort: the disturbance on top of gravity, fsp_base axes about the platform origin) and
 ``leg_length_feedback`` (sensor_msgs/JointState, best effort: measured geometric lengths, stamped
 with their sampling time). A target starts a move from the current setpoint and velocity along a
-limited trajectory whose whole path is checked first (:mod:`fsp_ros.core.motion`); a refused path
-moves nothing and is counted with its reason. Every tick at ``control_rate`` runs
-:class:`fsp_ros.core.controller.Controller` and publishes ``leg_lengths`` (JointState, ``position``
-= commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
+limited trajectory whose whole path is checked first (:mod:`fsp_ros.core.motion`), on a planning
+thread of its own (:mod:`fsp_ros.nodes.planner`), so that a stream of targets never starves the
+tick: targets that arrive faster than they can be planned are coalesced to the newest and counted.
+A refused path moves nothing and is counted with its reason. Every tick at ``control_rate`` runs
+:class:`fsp_ros.core.controller.Controller` (the setpoint follows the clock, a late tick catching up
+by at most ``max_catch_up`` periods) and publishes ``leg_lengths`` (JointState, ``position`` =
+commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
 ``setpoint_pose`` (PoseStamped) when the controller sends a command: when it changed by more than
-``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped, stamped with each feedback's
-sampling time) is the load the feedback implies.
+``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped,
+stamped with each feedback's sampling time) is the load the feedback implies.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -31,7 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
-from fsp_ros.core.controller import Controller, MotionState
+from fsp_ros.core.controller import Controller, Feedback, MotionState
 from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform, check_home_condition
@@ -53,6 +57,7 @@ from fsp_ros.nodes.messages import (
 )
 from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
+from fsp_ros.nodes.planner import BackgroundPlanner
 from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
@@ -62,11 +67,9 @@ _DEFAULT = ControllerSettings()
 _DEFAULT_LIMITS = _DEFAULT.limits
 #: Ticks over which the loop's timing is reported in the status.
 TIMING_WINDOW = 2000
-#: A move starts this many times the last planning time after its target arrived (within the
-#: bounds below, s), so that the setpoint switches to it seamlessly after the check.
-PLANNING_LEAD_FACTOR = 2.0
-MIN_PLANNING_LEAD = 0.005
-MAX_PLANNING_LEAD = 0.25
+#: The GIL switch interval of the process (s): a tick waiting for the interpreter gets it from the
+#: planner's thread within this time (Python's default, 5 ms, is five control periods).
+SWITCH_INTERVAL = 2e-4
 
 SPECS = (
     *platform_specs(),
@@ -107,10 +110,27 @@ SPECS = (
                   bounds=(1.0, 10000.0)),
     ParameterSpec(
         "planning_share", 0.5,
-        "largest share of the node's time spent planning moves under a target stream faster than "
-        "planning: the newest target waits (for the tick) while the last planning ended less than "
-        "(1/share - 1) planning times ago; 1.0 plans every target at once",
+        "largest share of a core spent planning moves (on a thread of its own) under a target stream "
+        "faster than planning: after each plan the planner pauses (1/share - 1) planning times, and the "
+        "targets that arrive meanwhile are coalesced to the newest",
         bounds=(0.01, 1.0),
+    ),
+    ParameterSpec(
+        "max_catch_up", _DEFAULT.max_catch_up,
+        "control periods a late tick advances the setpoint by at most (the time that really passed, up "
+        "to this): a move keeps its planned time under mild lateness, later ticks slow it",
+        read_only=True, bounds=(1, 100),
+    ),
+    ParameterSpec(
+        "ticks_missed_warn", 1.0,
+        "the status is WARN while more than this percentage of the last second's ticks was missed (%)",
+        bounds=(0.0, 100.0),
+    ),
+    ParameterSpec(
+        "feedback_stamp_tolerance", _DEFAULT.feedback_stamp_tolerance,
+        "largest time a leg_length_feedback stamp may lie ahead of the node clock (s); later stamps are "
+        "rejected (a sensor clock that runs ahead would freeze the correction)",
+        bounds=(0.0, 10.0),
     ),
     ParameterSpec(
         "hold_rate", _DEFAULT.hold_rate,
@@ -132,6 +152,9 @@ SPECS = (
                   "fastest turn of the platform (rad/s)", bounds=(1e-9, 100.0)),
     ParameterSpec("motion.max_angular_acceleration", _DEFAULT_LIMITS.max_angular_acceleration,
                   "largest angular acceleration of the platform (rad/s^2)", bounds=(1e-9, 10000.0)),
+    ParameterSpec("motion.max_duration", _DEFAULT_LIMITS.max_duration,
+                  "longest move (s): a target whose move would take longer is refused before its path is "
+                  "checked, which bounds the cost of planning whatever the limits", bounds=(0.01, 3600.0)),
     PIVOT_SPEC,
     ParameterSpec(
         "feedback_correction", _DEFAULT.correction_mode,
@@ -139,6 +162,12 @@ SPECS = (
         choices=CORRECTIONS,
     ),
     ParameterSpec("correction.gain", _DEFAULT.gain, "integral gain of the correction (1/s)", bounds=(1e-6, 1e6)),
+    ParameterSpec(
+        "correction.settle_time", _DEFAULT.settle_time,
+        "after a move ends, feedback sampled within this time does not feed the correction: the legs "
+        "still lag behind the setpoint (s)",
+        bounds=(0.0, 10.0),
+    ),
     ParameterSpec(
         "correction.limit", _DEFAULT.correction_limit,
         "largest correction of a leg (m): there it is held and the status is ERROR", bounds=(1e-12, 1e-3),
@@ -170,7 +199,8 @@ class IkConfig:
     frame_id: str
     controller: ControllerSettings
     quaternion_tolerance: float
-    planning_share: float  # largest share of the time spent planning
+    planning_share: float  # largest share of a core spent planning
+    ticks_missed_warn: float  # %, of the last second's ticks
 
 
 class IkNode(FspNode[IkConfig]):
@@ -186,9 +216,9 @@ class IkNode(FspNode[IkConfig]):
         self.ticks = 0
         self.feedbacks = 0
         self.held_refusal = ""  # why the last tick held the previous command
-        self.planning_time = 0.02  # s, how long the last target took to plan and check
-        self.planned_at = -math.inf  # time.monotonic() when the last planning ended
-        self.waiting_target: Pose | None = None  # the newest valid target not planned yet
+        self.last_feedback_problem = ""  # why the last refused leg_length_feedback was refused
+        sys.setswitchinterval(SWITCH_INTERVAL)
+        self.planner = BackgroundPlanner(self.controller, self.seconds_now, self.config.planning_share)
         self.last_tick_time: float | None = None  # node clock, s
         self.tick_intervals: deque[float] = deque(maxlen=TIMING_WINDOW)  # s between ticks
         self.tick_computes: deque[float] = deque(maxlen=TIMING_WINDOW)  # s of work per tick
@@ -220,12 +250,21 @@ class IkNode(FspNode[IkConfig]):
             controller=ControllerSettings.from_parameters(values),
             quaternion_tolerance=values["quaternion_tolerance"],
             planning_share=values["planning_share"],
+            ticks_missed_warn=values["ticks_missed_warn"],
         )
 
     def apply_config(self, config: IkConfig) -> None:
         super().apply_config(config)
         if hasattr(self, "controller"):
             self.controller.configure(config.platform, config.controller)
+            self.planner.share = config.planning_share
+
+    def destroy_node(self) -> None:
+        """Stop the planner's thread before the node goes."""
+        planner = getattr(self, "planner", None)
+        if planner is not None:
+            planner.stop()
+        super().destroy_node()
 
     # -- inputs -----------------------------------------------------------------------------------
     def on_wrench(self, message: WrenchStamped) -> None:
@@ -244,7 +283,16 @@ class IkNode(FspNode[IkConfig]):
             return
         self.follow_clock()
         now = self.seconds_now()
-        if self.controller.on_feedback(arrays["position"], stamp_seconds(message.header.stamp), now):
+        stamp = stamp_seconds(message.header.stamp)
+        outcome = self.controller.on_feedback(arrays["position"], stamp, now)
+        if outcome is Feedback.AHEAD:
+            self.last_feedback_problem = (
+                f"stamped {stamp - now:.3g} s ahead of the node clock, more than feedback_stamp_tolerance "
+                f"{self.config.controller.feedback_stamp_tolerance:g} s")
+            self.reject("leg_length_feedback", Rejected("stamp_ahead", self.last_feedback_problem))
+            return
+        if outcome is Feedback.USED:
+            self.last_feedback_problem = ""
             self.feedbacks += 1
             estimate = self.controller.estimate
             if estimate is not None:  # the load this feedback implies, stamped with its sampling time
@@ -255,33 +303,35 @@ class IkNode(FspNode[IkConfig]):
                 self.feedback_arrived = now
 
     def on_target(self, message: PoseStamped) -> None:
-        """Start a move to the newest valid target of this one and those queued behind it."""
+        """Hand the newest valid target of this one and those queued behind it to the planner (older
+        valid ones are coalesced); nothing is planned on the executor's thread."""
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
         config = self.config
+        newest: Pose | None = None
         for item in batch:
             pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
-            else:
-                self.valid_targets += 1
-                self.waiting_target = pose  # a newer target supersedes one not yet planned
-        self.plan_waiting()
+                continue
+            self.valid_targets += 1
+            if newest is not None:
+                self.planner.coalesced += 1
+            newest = pose
+        if newest is not None:
+            self.planner.submit(newest)
 
-    def plan_waiting(self) -> None:
-        """Plan and check the move to the newest target not yet planned, unless the last planning
-        ended too recently: planning then takes at most ``planning_share`` of the node's time and
-        the ticks go on under a target stream faster than planning (the tick plans it later)."""
-        newest = self.waiting_target
-        pause = self.planning_time * (1.0 / self.config.planning_share - 1.0)
-        if newest is None or time.monotonic() - self.planned_at < pause:
+    def accept_planned(self) -> None:
+        """Commit the planner's newest outcome: a move starts at its start, a refusal is counted; a plan
+        that started from a move no longer in progress is planned again."""
+        outcome = self.planner.take()
+        if outcome is None:
             return
-        self.waiting_target = None
-        began = time.monotonic()
-        lead = min(max(PLANNING_LEAD_FACTOR * self.planning_time, MIN_PLANNING_LEAD), MAX_PLANNING_LEAD)
-        refusal = self.controller.request(newest.position, newest.rotation, self.seconds_now(), lead)
-        self.planned_at = time.monotonic()
-        self.planning_time = self.planned_at - began
+        pose, planned = outcome
+        if not self.controller.current(planned):
+            self.planner.retry(pose)
+            return
+        refusal = self.controller.accept(planned)
         if refusal is not None:
             self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
 
@@ -310,7 +360,7 @@ class IkNode(FspNode[IkConfig]):
             self.ticks_missed += max(0, round(interval * self.config.controller.control_rate) - 1)
         self.last_tick_time = now
         self.follow_clock()
-        self.plan_waiting()
+        self.accept_planned()
         try:
             self.tick(now, stamp)
         finally:
@@ -351,15 +401,19 @@ class IkNode(FspNode[IkConfig]):
         self.follow_clock()
         controller, now = self.controller, self.seconds_now()
         config = self.config.controller
+        missed_percent = _missed_percent(self.tick_intervals, config.control_rate)
         values: dict[str, Any] = {
             status_keys.MOTION_STATE: controller.state.value,
             status_keys.TARGETS_RECEIVED: self.targets,
             status_keys.TARGETS_VALID: self.valid_targets,
             status_keys.MOVES_STARTED: controller.moves,
             status_keys.MOVES_REFUSED: controller.refused,
-            status_keys.LAST_PLANNING_TIME: self.planning_time,
+            status_keys.TARGETS_COALESCED: self.planner.coalesced,
+            status_keys.LAST_PLANNING_TIME: self.planner.planning_time,
             status_keys.TICKS: self.ticks,
             status_keys.TICKS_MISSED_TOTAL: self.ticks_missed,
+            status_keys.TICKS_MISSED_PERCENT: missed_percent,
+            status_keys.COMMANDS_RATE_LIMITED: controller.rate_limited,
             **_timing(status_keys.TICK_INTERVAL_P50, status_keys.TICK_INTERVAL_P99, self.tick_intervals, 1e3),
             **_timing(status_keys.TICK_COMPUTE_P50, status_keys.TICK_COMPUTE_P99, self.tick_computes, 1e6),
             **_timing(status_keys.FEEDBACK_TO_COMMAND_P50, status_keys.FEEDBACK_TO_COMMAND_P99,
@@ -400,10 +454,22 @@ class IkNode(FspNode[IkConfig]):
             legs = " ".join(str(i + 1) for i in np.flatnonzero(controller.at_limit()))
             return Level.ERROR, f"correction held at its limit on leg(s) {legs}", values
         if controller.state is not MotionState.IDLE and controller.correction_frozen(now):
-            return Level.WARN, "no recent leg_length_feedback: correction frozen", values
+            cause = f" (the last one was refused: {self.last_feedback_problem})" if self.last_feedback_problem else ""
+            return Level.WARN, f"no recent usable leg_length_feedback: correction frozen{cause}", values
         if config.load_source == "topic" and age is not None and age > config.wrench_timeout:
             return Level.WARN, "load_wrench stale: commanding for the nominal load", values
+        if missed_percent > self.config.ticks_missed_warn:
+            late = (f"the control loop is late: {missed_percent:.2g} % of the last second's ticks missed "
+                    f"(above ticks_missed_warn {self.config.ticks_missed_warn:g} %)")
+            return Level.WARN, late, values
         return Level.OK, controller.state.value, values
+
+
+def _missed_percent(intervals: deque[float], rate: float) -> float:
+    """Percentage of the ticks due over the last second of ``intervals`` (s between ticks) that were missed."""
+    recent = list(intervals)[-max(1, round(rate)):]
+    due = [max(1, round(interval * rate)) for interval in recent]
+    return 100.0 * sum(count - 1 for count in due) / sum(due) if due else 0.0
 
 
 def _timing(p50: str, p99: str, samples: deque[float], scale: float) -> dict[str, float]:

@@ -22,13 +22,16 @@ def rejected(category: str) -> str:
 # -- ik_node --------------------------------------------------------------------------------------
 MOTION_STATE = "motion_state"
 TARGETS_RECEIVED = "targets_received"
-TARGETS_VALID = "targets_valid"  # planned, or superseded by a newer one before they were
+TARGETS_VALID = "targets_valid"  # planned, or coalesced: superseded by a newer one before they were
+TARGETS_COALESCED = "targets_coalesced"
 MOVES_STARTED = "moves_started"
 MOVES_REFUSED = "moves_refused"
 LAST_REFUSED_MOVE = "last_refused_move"
 LAST_PLANNING_TIME = "last_planning_time_s"
 TICKS = "ticks"
 TICKS_MISSED_TOTAL = "ticks_missed_total"
+TICKS_MISSED_PERCENT = "ticks_missed_percent"  # of the ticks due over the last second
+COMMANDS_RATE_LIMITED = "commands_rate_limited"  # brought within leg.max_velocity of the one in force
 TICK_INTERVAL_P50 = "tick_interval_p50_ms"
 TICK_INTERVAL_P99 = "tick_interval_p99_ms"
 TICK_COMPUTE_P50 = "tick_compute_p50_us"

@@ -422,11 +422,11 @@ def test_ik_node_survives_fuzzed_targets_and_wrenches(shipped: Platform) -> None
     from fsp_ros.nodes.ik_node import IkNode
 
     outputs = {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray, "pzt_compensation": Float64MultiArray}
-    # planning_share 1: every valid target is planned in its own callback, as the judge needs
-    with make_rig(IkNode, outputs, diagnostics_period=0.2, warn_throttle=3600.0, planning_share=1.0) as rig:
+    with make_rig(IkNode, outputs, diagnostics_period=0.2, warn_throttle=3600.0) as rig:
         node = rig.node
-        # a valid target starts a move (or its path is refused): the ticks publish the commands
-        rig.watch("target_pose", malformed_pose, lambda: node.controller.moves)
+        # a valid target is taken for the planner (which starts its move or refuses its path off the
+        # executor's thread): the ticks publish the commands
+        rig.watch("target_pose", malformed_pose, lambda: node.valid_targets)
         rig.watch("load_wrench", malformed_wrench, lambda: node.controller.disturbance)
         rig.wait_matched()
         fuzz = Generator(shipped, seed=1)

@@ -211,7 +211,7 @@ def in_process_rows(count: int) -> list[dict[str, object]]:
         ik = IkNode(context=context)
         probe.executor.add_node(ik)
         move_latencies = probe.move_ping_pong(count)
-        planning = ik.planning_time
+        planning = ik.planner.planning_time
         probe.close()
         ik.destroy_node()
     peer = float(np.median(echo_latencies))

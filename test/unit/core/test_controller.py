@@ -152,23 +152,45 @@ def test_a_refused_target_leaves_the_move_going(platform) -> None:
     np.testing.assert_allclose(controller.trajectory.target_position, TARGET)
 
 
-def test_late_ticks_slow_the_move_and_a_new_target_mid_move_needs_no_jump(platform) -> None:
-    controller = Controller(platform, _settings(correction_mode="off"))
+def test_late_ticks_catch_up_within_their_bound_and_a_new_target_mid_move_needs_no_jump(platform) -> None:
+    settings = _settings(correction_mode="off")
+    controller = Controller(platform, settings)
     assert controller.request(platform.home_position + [0.008, 0.0, 0.0], np.eye(3), 0.0, lead=0.005) is None
     rng = np.random.default_rng(3)
-    now, commands, requested = 0.0, [], False
+    now, times, commands, requested = 0.0, [], [], False
     while controller.state is not MotionState.HOLDING or not requested:
         now += 1e-3 if rng.random() < 0.9 else 0.025  # one tick in ten comes 25 ms late
         result = controller.tick(now)
-        if result is not None:
-            commands.append(result.verdict.lengths)
+        if result is not None and result.sent is not None:
+            times.append(now)
+            commands.append(result.sent.lengths)
         if not requested and now > 0.8:
             assert controller.request(platform.home_position + [0.0, 0.006, 0.003], TARGET_ROTATION, now, lead=0.01) is None
             requested = True
     steps = np.max(np.abs(np.diff(np.array(commands), axis=0)), axis=1)
-    assert np.max(steps) <= platform.max_leg_velocity * 1e-3 * 1.01
+    allowed = platform.max_leg_velocity * np.minimum(np.diff(times), settings.max_catch_up * 1e-3)
+    assert np.all(steps <= allowed * 1.01), np.max(steps / allowed)
+    assert np.max(steps) > platform.max_leg_velocity * 1e-3 * 1.5  # a late tick did catch up
     np.testing.assert_allclose(commands[-1], solve_inverse(platform, platform.home_position + [0.0, 0.006, 0.003],
                                                            TARGET_ROTATION).commanded_lengths, atol=1e-15)
+
+
+@pytest.mark.parametrize(("late_by", "slower_by"), [(3e-3, 0.0), (12e-3, 8e-3)])
+def test_a_move_keeps_its_planned_time_under_lateness_the_catch_up_covers(platform, late_by, slower_by) -> None:
+    """Every tenth tick late by ``late_by`` s: within max_catch_up (5 ms) the move ends on time; beyond
+    it the move is longer by what each late interval exceeds 5 periods by (``slower_by`` each)."""
+    controller = Controller(platform, _settings(correction_mode="off"))
+    assert controller.request(platform.home_position + [0.002, 0.0, 0.0], np.eye(3), 0.0, lead=0.005) is None
+    planned = 0.005 + controller.pending.trajectory.duration
+    now, tick, lost = 0.0, 0, 0.0
+    while controller.state is not MotionState.HOLDING:
+        tick += 1
+        late = tick % 10 == 0
+        now += 1e-3 + (late_by if late else 0.0)
+        if late and controller.state is MotionState.MOVING:
+            lost += slower_by
+        controller.tick(now)
+    assert planned + lost - 1e-3 <= now <= planned + lost + late_by + 1e-3
 
 
 def test_a_stream_of_targets_faster_than_the_lead_still_moves(platform) -> None:
@@ -186,7 +208,7 @@ def test_a_stream_of_targets_faster_than_the_lead_still_moves(platform) -> None:
     assert np.linalg.norm(position - TARGET) > 1e-7  # the setpoint went towards the stream's targets
 
 
-def test_the_correction_is_held_while_the_setpoint_moves(platform) -> None:
+def test_the_correction_is_held_while_the_setpoint_moves_and_the_legs_settle(platform) -> None:
     controller = Controller(platform, _settings())
     assert controller.request(TARGET + np.array([0.002, 0.0, 0.0]), TARGET_ROTATION, 0.0) is None
     now, lagging = 0.0, None
@@ -201,6 +223,10 @@ def test_the_correction_is_held_while_the_setpoint_moves(platform) -> None:
         now += 1e-3
         result = controller.tick(now)
     controller.on_feedback(result.verdict.geometric_lengths - 1e-9, now, now)  # holding: 1 nm short
+    assert np.all(controller.correction == 0.0)  # within correction.settle_time of the move's end: the legs lag
+    now += controller.settings.settle_time
+    result = controller.tick(now)
+    controller.on_feedback(result.verdict.geometric_lengths - 1e-9, now, now)  # settled: 1 nm short
     assert np.all(controller.correction > 0.0) and np.all(controller.correction <= 1.001e-9)
 
 
