@@ -2,9 +2,9 @@
 the way ik_node and load_simulator run them, and the reached-pose error that is left.
 
 One clock (s). The controller ticks at ``control_rate`` (``t_k = k / control_rate``); the sensor
-samples the plant at ``sensor_rate`` (``t_j = j / sensor_rate``, a stream that runs whether or not
-anything changed), each sample stamped with its instant and delivered ``feedback_latency`` later
-(:class:`~fsp_ros.core.plant.DelayLine`). At one instant the order is:
+samples the plant at ``sensor_rate`` (``t_j = j / sensor_rate``): the sensor stream of load_simulator,
+:class:`~fsp_ros.core.sensor.SensorStream`, each sample stamped with its instant and delivered
+``feedback_latency`` later. At one instant the order is:
 
 1. the feedback delivered by then goes to :meth:`Controller.on_feedback` (stamp = sampling instant);
 2. the load_wrench of that instant (the disturbance the plant is under, as a force sensor reports
@@ -47,9 +47,10 @@ from fsp_ros.core.controller_settings import CORRECTIONS, ControllerSettings
 from fsp_ros.core.errors import ConfigError, PoseError
 from fsp_ros.core.loads import LoadProfile
 from fsp_ros.core.motion import MotionLimits, origin_poses
-from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState
+from fsp_ros.core.plant import Plant, PlantMismatch
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, matrix_to_rpy, rpy_to_matrix
+from fsp_ros.core.sensor import SensorStream
 
 
 @dataclass(frozen=True)
@@ -112,8 +113,9 @@ def simulate_hold(
     scenario = HoldScenario() if scenario is None else scenario
     controller = Controller(platform, settings)
     plant = Plant(platform, mismatch)
-    rng = np.random.default_rng(scenario.seed)
-    delay: DelayLine[FloatArray] = DelayLine(mismatch.feedback_latency)
+    stream: SensorStream[float] = SensorStream(plant, scenario.sensor_rate, np.random.default_rng(scenario.seed))
+    stream.restart(0.0)
+    half_sample = 0.5 / scenario.sensor_rate
     offset = np.asarray(scenario.target_offset, dtype=np.float64)
     target_position = platform.home_position + settings.pivot + offset[:3]
     target_rotation = rpy_to_matrix(offset[3:])
@@ -141,7 +143,6 @@ def simulate_hold(
     times: list[float] = []
     poses: list[FloatArray] = []  # reached pose of each sample, NaN where there was no equilibrium
     applied: FloatArray | None = None
-    settled: tuple[FloatArray, FloatArray, PlantState] | None = None  # free lengths, disturbance, equilibrium
     reached_pose = np.full(6, np.nan)
     reached_lengths = np.full(6, np.nan)
     peak_voltage = -math.inf
@@ -151,8 +152,8 @@ def simulate_hold(
         tick_time = tick / settings.control_rate
         sample_time = sample / scenario.sensor_rate
         if tick <= last_tick and (sample > last_sample or tick_time <= sample_time):
-            for stamp, measured in delay.due(tick_time):
-                controller.on_feedback(measured, stamp, tick_time)
+            for reading in stream.delivered(tick_time):
+                controller.on_feedback(reading.measured, reading.stamp, tick_time)
             controller.set_disturbance(disturbance(tick_time), tick_time)
             result = controller.tick(tick_time)
             tick += 1
@@ -168,15 +169,9 @@ def simulate_hold(
                 commands += 1
             continue
         sample += 1
-        if plant.command_lengths is None:
+        state = stream.sample_if_due(sample_time, sample_time, disturbance(sample_time), half_sample)
+        if state is None:
             continue
-        plant.advance(sample_time)
-        free, wrench = plant.free_lengths(), disturbance(sample_time)
-        if settled is not None and np.array_equal(free, settled[0]) and np.array_equal(wrench, settled[1]):
-            state = settled[2]
-        else:
-            state = plant.settle(wrench)
-            settled = (free, wrench, state)
         times.append(sample_time)
         if not state.converged[0]:
             failed += 1
@@ -184,7 +179,6 @@ def simulate_hold(
             continue
         reached_pose, reached_lengths = state.poses[0], state.lengths[0]
         poses.append(reached_pose)
-        delay.push(sample_time, plant.measure(state, rng))
 
     sample_times = np.asarray(times, dtype=np.float64)
     position_errors, orientation_errors = pose_errors(np.reshape(poses, (-1, 6)), target_pose)

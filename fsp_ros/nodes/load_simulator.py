@@ -67,9 +67,10 @@ from fsp_ros.core.hysteresis import MAX_THRESHOLD_SPAN, HysteresisShape
 from fsp_ros.core.loads import PARAMETER_PREFIX, PROFILE_KINDS, LoadProfile, wrench_due
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.plant import PLANT_PREFIX as PLANT
-from fsp_ros.core.plant import DelayLine, Plant, PlantMismatch, PlantState, pose_error
+from fsp_ros.core.plant import Plant, PlantMismatch, PlantState, pose_error
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix
+from fsp_ros.core.sensor import SensorStream
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import (
     Rejected,
@@ -245,9 +246,9 @@ class LoadSimulator(FspNode[SimulatorConfig]):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("load_simulator", SPECS, **kwargs)
         self.profile_origin = self.seconds_now()
-        self.rng = np.random.default_rng(self.config.noise_seed)
         self.plant = Plant(self.config.platform, self.config.mismatch)
-        self.delay: DelayLine[tuple[Time, FloatArray, FloatArray]] = DelayLine(self.config.mismatch.feedback_latency)
+        self.stream: SensorStream[Time] = SensorStream(
+            self.plant, self.config.feedback_rate, np.random.default_rng(self.config.noise_seed))
         self.voltage: FloatArray | None = None  # (6,) latest pzt_voltage, V
         self.balance = 0  # voltages minus commands since the first voltage (pairing with hysteresis)
         self.waiting: WaitingCommand | None = None
@@ -279,7 +280,6 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         self.paused = False  # the profile's tick is paused: the load is steady, the keep-alive ticks
         self.keepalive_timer: Timer = self.create_timer(1.0 / self.config.hold_rate, self.on_keepalive)
         self.sensor_timer: Timer | None = None  # the simulator's step, while streaming
-        self.next_sample = self.seconds_now()  # node clock of the stream's next sample, s
         self.arrange_timers(None)
 
     def build_config(self, values: dict[str, Any]) -> SimulatorConfig:
@@ -328,11 +328,12 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.get_logger().info(f"load profile {config.profile.kind} (profile clock restarted)")
         self.resume_ticks()  # whatever changed, the next tick decides again
         if config.noise_seed != old.noise_seed:
-            self.rng = np.random.default_rng(config.noise_seed)
+            self.stream.rng = np.random.default_rng(config.noise_seed)
         if config.mismatch != old.mismatch or config.platform.to_parameters() != old.platform.to_parameters():
             previous, self.plant = self.plant, Plant(config.platform, config.mismatch)
             self.plant.take_over(previous, self.seconds_now())
-            self.delay.latency = config.mismatch.feedback_latency
+            self.stream.replace_plant(self.plant)
+        self.stream.rate = config.feedback_rate
         if config.publish_rate != old.publish_rate:
             self.timer.cancel()
             self.destroy_timer(self.timer)
@@ -353,10 +354,10 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             self.sensor_timer = None
         config = self.config
         if config.mismatch.feedback_latency == 0.0:
-            for _, sample in self.delay.due(np.inf):  # nothing stays held once the latency is gone
-                self.publish_feedback(*sample)
+            for reading in self.stream.delivered(np.inf):  # nothing stays held once the latency is gone
+                self.publish_feedback(reading.stamp, reading.measured, reading.forces)
         if config.stream:
-            self.next_sample = self.seconds_now()
+            self.stream.restart(self.seconds_now())
             self.sensor_timer = self.create_timer(self.step_period(), self.on_step)
 
     def step_period(self) -> float:
@@ -383,8 +384,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         now = min(self.jumped_to, self.seconds_now())
         self.profile_origin = now
         self.plant.restart_clock(now)
-        self.delay.clear()
-        self.next_sample = now
+        self.stream.restart(now)
         self.resettled_at = -np.inf
         self.published_wrench, self.published_at = None, -np.inf
         if self.waiting is not None:
@@ -481,7 +481,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
             return  # the stream's next sample shows it
         state = self.settle(self.true_wrench())
         if state is not None:
-            self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
+            self.publish_feedback(stamp, self.plant.measure(state, self.stream.rng), state.forces[0])
 
     def settle(self, wrench: np.ndarray) -> PlantState | None:
         """The equilibrium under ``wrench`` now; None (the command counted as unreachable) if there is none."""
@@ -522,7 +522,7 @@ class LoadSimulator(FspNode[SimulatorConfig]):
                 self.resettled_at = seconds
                 state = self.settle(wrench)
                 if state is not None:
-                    self.publish_feedback(stamp, self.plant.measure(state, self.rng), state.forces[0])
+                    self.publish_feedback(stamp, self.plant.measure(state, self.stream.rng), state.forces[0])
         if self.steady(wrench):
             if not self.paused:
                 self.timer.cancel()
@@ -566,33 +566,15 @@ class LoadSimulator(FspNode[SimulatorConfig]):
         sample while messages keep it busy.
         """
         self.follow_clock()
-        now = self.seconds_now()
-        half_step = 0.5 * self.step_period()
-        if now >= self.next_sample - half_step:
-            self.next_sample = max(self.next_sample + 1.0 / self.config.feedback_rate, now + half_step)
-            sample = self.sample()
-            if sample is not None:
-                if self.config.mismatch.feedback_latency > 0.0:
-                    self.delay.push(now, sample)
-                else:
-                    self.publish_feedback(*sample)
-        for _, delivered in self.delay.due(now):
-            self.publish_feedback(*delivered)
-
-    def sample(self) -> tuple[Time, FloatArray, FloatArray] | None:
-        """What the sensor reads now of the legs now under the load now, stamped now; None without a reading."""
-        if self.plant.command_lengths is None:
-            return None
         now = self.get_clock().now()
-        self.plant.advance(now.nanoseconds * 1e-9)
-        state = self.plant.settle(self.true_wrench())
-        if not state.converged[0]:
-            if not self.sampled_command:  # counted once per command, not once per sample
+        seconds = now.nanoseconds * 1e-9
+        state = self.stream.sample_if_due(seconds, now.to_msg(), self.true_wrench(), 0.5 * self.step_period())
+        if state is not None:
+            if not state.converged[0] and not self.sampled_command:  # counted once per command, not per sample
                 self.reject("leg_lengths", Rejected("unreachable", f"command not reachable: {state.reasons[0]}"))
             self.sampled_command = True
-            return None
-        self.sampled_command = True
-        return now.to_msg(), self.plant.measure(state, self.rng), state.forces[0]
+        for reading in self.stream.delivered(seconds):
+            self.publish_feedback(reading.stamp, reading.measured, reading.forces)
 
     # -- diagnostics ------------------------------------------------------------------------------
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
