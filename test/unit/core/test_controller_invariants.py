@@ -118,26 +118,55 @@ def test_one_feedback_stamped_far_ahead_is_refused_and_the_correction_goes_on(pl
     np.testing.assert_allclose(controller.correction, needed, rtol=0, atol=1e-11)
 
 
-def test_the_correction_forgets_a_burst_of_noisy_feedback_within_a_few_samples(platform) -> None:
+@pytest.mark.parametrize("burst", ["bias", "noise"])
+def test_the_correction_forgets_a_burst_of_bad_feedback(platform, burst) -> None:
+    """1 s of feedback 0.1 mm off (a bias on every leg, or noise), then sane feedback of the model's
+    plant (which needs no correction): the correction leaves its limit and returns to zero.
+
+    A bias holds every leg at the limit, so the command does not change and every sample of the
+    burst is integrated under that one command; with an unbounded mean the sane samples after it
+    would take 500 s to outweigh the burst (1000 samples of 1e-4 m against 2e-7 m each)."""
     settings = ControllerSettings(correction_limit=2e-7)
     controller = Controller(platform, settings)
     target = platform.home_position + [0.0005, 0.0, 0.0]
     assert controller.request(target, np.eye(3), 0.0) is None
     rng = np.random.default_rng(5)
     recovered_at = []
+    at_limit = []
 
     def feedback(now: float) -> None:
         command = controller.command
         if command is None:
             return
-        noise = rng.normal(0.0, 1e-4, 6) if 0.8 <= now < 1.8 else 0.0  # 1 s of 0.1 mm noise
+        bad = 0.8 <= now < 1.8
+        offset = (np.full(6, 1e-4) if burst == "bias" else rng.normal(0.0, 1e-4, 6)) if bad else 0.0
         exact = command.lengths - command.forces / platform.stiffness  # the model's plant: ℓ + c reached
-        controller.on_feedback(exact + noise, now, now)
-        if now >= 1.8 and not recovered_at and np.max(np.abs(controller.correction)) < 1e-12:
+        controller.on_feedback(exact - offset, now, now)
+        if bad:
+            at_limit.append(bool(np.all(controller.at_limit())))
+        elif now >= 1.8 and not recovered_at and np.max(np.abs(controller.correction)) < 1e-12:
             recovered_at.append(now)
 
-    _run(controller, 0.0, 2.5, feedback)
-    assert recovered_at, f"correction still {controller.correction} after the noise stopped"
-    # the exact plant: the sane feedback says the correction needed is 0; gain 50/s at 1 kHz
-    # (alpha 0.05) takes it from its 200 nm limit below 1 pm in about ln(2e5)/0.05 = 244 samples
-    assert recovered_at[0] - 1.8 < 0.5
+    _run(controller, 0.0, 3.0, feedback)
+    if burst == "bias":
+        assert all(at_limit[50:])  # the burst held every leg at the limit
+    assert recovered_at, f"correction still {controller.correction} after the burst"
+    # one step's memory: ln(1e-4 / 2e-7) / 0.049 ~ 130 samples to leave the limit, then gain 50/s at
+    # 1 kHz (alpha 0.05) takes 200 nm below 1 pm in ln(2e5) / 0.05 ~ 244 samples
+    assert recovered_at[0] - 1.8 < 1.0
+
+
+def test_legs_that_lag_behind_a_move_do_not_wind_the_correction_up(platform) -> None:
+    """A 10 ms actuator lag: the legs trail the setpoint at the end of the move. Fed to the
+    integrator at once, that trail winds the correction up until ticks saturate and are refused;
+    waiting correction.settle_time (50 ms, five time constants) lets the legs arrive first."""
+    from fsp_ros.core.plant import PlantMismatch
+    from fsp_ros.core.simulation import HoldScenario, simulate_hold
+
+    lagging = PlantMismatch(actuator_time_constant=0.01)
+    scenario = HoldScenario(duration=1.0)
+    eager = simulate_hold(platform, lagging, ControllerSettings(settle_time=0.0), scenario)
+    patient = simulate_hold(platform, lagging, ControllerSettings(), scenario)
+    assert eager.refused_ticks > 0  # the wound-up correction saturated commands
+    assert patient.refused_ticks == 0
+    assert np.max(np.abs(patient.correction)) < 1e-12 and patient.position_rms < 1e-14
