@@ -23,6 +23,7 @@ its network's training box) can converge to another pose with the same lengths.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Protocol
@@ -32,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fsp_ros.core.errors import LegLengthError
 from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER, RANK_DEFICIENT_CONDITION, BoolArray, condition_number
+from fsp_ros.core.one_pose import Rows, Vector, all_finite, max_abs, solve
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_to_matrix, rpy_to_quaternion
 
@@ -390,8 +392,21 @@ def solve_forward(
 
     Invalid lengths (non-finite, non-positive) and lengths outside the stroke are flagged per pose,
     never raised; only a malformed call (wrong shape, unknown method, missing network) raises
-    :class:`LegLengthError`.
+    :class:`LegLengthError`. One set of lengths that Newton solves (methods newton and hybrid) is
+    iterated on floats (:func:`_solve_forward_one`), the steps of :func:`solve_forward_batch`
+    term by term; what that path does not finish (invalid input, outside the stroke, no
+    convergence) and every batch is :func:`solve_forward_batch`.
     """
+    _check_call(method, network, tolerance, max_iterations)
+    target = _check_lengths(platform, lengths)
+    if target.shape[0] == 1 and method in ("newton", "hybrid"):
+        one = _solve_forward_one(platform, target, method, network, initial, tolerance, max_iterations)
+        if one is not None:
+            return one
+    return solve_forward_batch(platform, target, method, network, initial, tolerance, max_iterations)
+
+
+def _check_call(method: str, network: PoseEstimator | None, tolerance: float, max_iterations: int) -> None:
     if method not in METHODS:
         raise LegLengthError(f"unknown forward-kinematics method {method!r}; use one of {METHODS}")
     if method in NETWORK_ONLY_METHODS and network is None:
@@ -400,6 +415,19 @@ def solve_forward(
         raise LegLengthError(f"tolerance must be a finite length > 0 (m), got {tolerance!r}")
     if max_iterations < 0:
         raise LegLengthError(f"max_iterations must be >= 0, got {max_iterations!r}")
+
+
+def solve_forward_batch(
+    platform: Platform,
+    lengths: ArrayLike,
+    method: str = "hybrid",
+    network: PoseEstimator | None = None,
+    initial: ArrayLike | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    max_iterations: int = DEFAULT_MAX_ITERATIONS,
+) -> ForwardSolution:
+    """:func:`solve_forward` vectorised over the batch whatever its size: the reference of its one-pose path."""
+    _check_call(method, network, tolerance, max_iterations)
     target = _check_lengths(platform, lengths)
     count = target.shape[0]
     start = _initial_poses(platform, initial, count)
@@ -449,6 +477,119 @@ def solve_forward(
         iterations=np.where(valid, search.iterations, 0),
         residual=residual,
         status=status,
+        measured=target,
+        method=method,
+        tolerance=float(tolerance),
+        platform=platform,
+    )
+
+
+
+_Hinges = tuple[list[list[float]], list[list[float]]]
+_OneLegs = tuple[Rows, Rows, Vector]
+
+
+def _legs_one(hinges: _Hinges, pose: Vector) -> _OneLegs:
+    """:func:`_legs` of one pose on floats: ``R b_i``, ``l_i`` (each ``(6, 3)``) and ``ℓ`` ``(6,)``, m."""
+    x, y, z, roll, pitch, yaw = pose
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    spcr, spsr = sp * cr, sp * sr
+    xx, xy, xz = cy * cp, cy * spsr - sy * cr, cy * spcr + sy * sr
+    yx, yy, yz = sy * cp, sy * spsr + cy * cr, sy * spcr - cy * sr
+    zx, zy, zz = -sp, cp * sr, cp * cr
+    rotated, legs, lengths = [], [], []
+    for (bx, by, bz), (ax, ay, az) in zip(*hinges, strict=True):
+        rx, ry, rz = xx * bx + xy * by + xz * bz, yx * bx + yy * by + yz * bz, zx * bx + zy * by + zz * bz
+        lx, ly, lz = rx + (x - ax), ry + (y - ay), rz + (z - az)
+        rotated.append([rx, ry, rz])
+        legs.append([lx, ly, lz])
+        lengths.append(math.sqrt(lx * lx + ly * ly + lz * lz))
+    return rotated, legs, lengths
+
+
+def _jacobian_one(parts: _OneLegs, pose: Vector) -> Rows:
+    """:func:`_jacobian` of one pose on floats ``(6, 6)``."""
+    pitch, yaw = pose[4], pose[5]
+    cp, sp, cy, sy = math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    rows = []
+    for (rx, ry, rz), (lx, ly, lz), length in zip(*parts, strict=True):
+        inverse = 1.0 / length
+        ux, uy, uz = lx * inverse, ly * inverse, lz * inverse
+        mx, my, mz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
+        rows.append([ux, uy, uz, (mx * cy + my * sy) * cp - mz * sp, my * cy - mx * sy, mz])
+    return rows
+
+
+def _solve_forward_one(
+    platform: Platform,
+    target: FloatArray,
+    method: str,
+    network: PoseEstimator | None,
+    initial: ArrayLike | None,
+    tolerance: float,
+    max_iterations: int,
+) -> ForwardSolution | None:
+    """:func:`solve_forward_batch` of one set of lengths ``(1, 6)`` on floats, where Newton (and the
+    polishing step) converges from a finite start; None for every other case."""
+    measured = target[0].tolist()
+    if initial is None:
+        start = platform.home_pose.tolist()
+    else:
+        array = np.asarray(initial, dtype=np.float64)
+        if array.shape not in ((6,), (1, 6)):
+            return None
+        start = array.ravel().tolist()
+    low, high = platform.min_length, platform.max_length
+    if not (all_finite(measured) and all_finite(start) and all(low <= value <= high for value in measured)):
+        return None  # invalid or outside the stroke (lengths inside it are > 0): flagged by the batch
+    if network is not None and method != "newton":
+        guess = network.predict(target)[0].tolist()
+        start = [g if math.isfinite(g) else s for g, s in zip(guess, start, strict=True)]
+    hinges = platform.platform_hinges.tolist(), platform.base_hinges.tolist()
+    pose, best, best_residual, best_errors = start, start, math.inf, [0.0] * 6
+    jacobian: Rows | None = None  # the last one a Newton step was taken with
+    iterations = 0
+    for iteration in range(max_iterations + 1):
+        legs = _legs_one(hinges, pose)
+        if 0.0 in legs[2]:
+            return None
+        errors = [length - value for length, value in zip(legs[2], measured, strict=True)]
+        size = max_abs(errors)
+        finite = math.isfinite(size)
+        if finite and size < best_residual:
+            best, best_residual, best_errors = pose, size, errors
+        iterations = iteration
+        if iteration == max_iterations or not (finite and size > tolerance):
+            break
+        jacobian = _jacobian_one(legs, pose)
+        try:
+            step = solve(jacobian, errors)
+        except np.linalg.LinAlgError:
+            return None
+        pose = [value - delta for value, delta in zip(pose, step, strict=True)]
+    if not best_residual <= tolerance:
+        return None  # the damped fallback (hybrid) or the trap classification: the batch's
+    if best_residual > ROUND_OFF:  # _polish
+        if jacobian is None:
+            parts = _legs_one(hinges, best)
+            jacobian = _jacobian_one(parts, best)
+        try:
+            step = solve(jacobian, best_errors)
+        except np.linalg.LinAlgError:
+            return None
+        trial = [value - delta for value, delta in zip(best, step, strict=True)]
+        trial_lengths = _legs_one(hinges, trial)[2]
+        size = max_abs([length - value for length, value in zip(trial_lengths, measured, strict=True)])
+        if size < best_residual:
+            best, best_residual = trial, size
+        iterations += 1
+    wrapped = best[:3] + [math.atan2(math.sin(angle), math.cos(angle)) for angle in best[3:]]
+    return ForwardSolution(
+        poses=np.array([wrapped]),
+        converged=np.ones(1, dtype=bool),
+        iterations=np.array([iterations], dtype=np.int64),
+        residual=np.array([best_residual]),
+        status=np.full(1, int(FkStatus.CONVERGED), dtype=np.int64),
         measured=target,
         method=method,
         tolerance=float(tolerance),

@@ -12,12 +12,14 @@ along ``u_i``, from base hinge to platform hinge). External wrenches ``[F; M]`` 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fsp_ros.core.errors import PoseError
+from fsp_ros.core.one_pose import Rows, Vector, all_finite
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray
 
@@ -173,8 +175,22 @@ def solve_inverse(
     axes, N and N·m about the platform origin), added to gravity. With ``compensate=False`` the
     commanded lengths are the geometric ones (what an uncompensated controller would send).
     Raises :class:`PoseError` for malformed shapes; singular poses give non-finite forces, which
-    :func:`check_limits` reports as outside every limit.
+    :func:`check_limits` reports as outside every limit. One finite pose (``(3,)`` and ``(3, 3)``,
+    or a batch of one) is solved on floats, the formulas of :func:`solve_inverse_batch` term by
+    term (agreeing with it to round-off); everything else is :func:`solve_inverse_batch`.
     """
+    one = _solve_inverse_one(platform, positions, rotations, disturbance, compensate)
+    return one if one is not None else solve_inverse_batch(platform, positions, rotations, disturbance, compensate)
+
+
+def solve_inverse_batch(
+    platform: Platform,
+    positions: ArrayLike,
+    rotations: ArrayLike,
+    disturbance: ArrayLike | None = None,
+    compensate: bool = True,
+) -> InverseSolution:
+    """:func:`solve_inverse` vectorised over the batch whatever its size: the reference of its one-pose path."""
     jacobian, lengths, units = statics_jacobian(platform, positions, rotations)
     wrench = gravity_wrench(platform, rotations)
     if disturbance is not None:
@@ -195,6 +211,89 @@ def solve_inverse(
         compression=compression,
         voltages=voltages,
         commanded_lengths=commanded,
+    )
+
+
+def pose_statics(platform: Platform, position: Vector, rotation: Rows) -> tuple[Rows, Vector, Rows, Rows] | None:
+    """:func:`statics_jacobian` of one pose on floats: ``R b_i`` ``(6, 3)``, ``ℓ`` ``(6,)``, ``u_i``
+    ``(6, 3)`` and the Jacobian's rows ``(6, 6)`` (m); None where a leg has zero length."""
+    px, py, pz = position
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation
+    rotated, vectors, lengths = [], [], []
+    for (bx, by, bz), (ax, ay, az) in zip(platform.platform_hinges.tolist(), platform.base_hinges.tolist(), strict=True):
+        rx, ry, rz = bx * r00 + by * r01 + bz * r02, bx * r10 + by * r11 + bz * r12, bx * r20 + by * r21 + bz * r22
+        vx, vy, vz = rx + (px - ax), ry + (py - ay), rz + (pz - az)
+        rotated.append([rx, ry, rz])
+        vectors.append((vx, vy, vz))
+        lengths.append(math.sqrt(vx * vx + vy * vy + vz * vz))
+    if 0.0 in lengths:
+        return None
+    units: Rows = []
+    rows: Rows = []
+    for (rx, ry, rz), (vx, vy, vz), length in zip(rotated, vectors, lengths, strict=True):
+        ux, uy, uz = vx / length, vy / length, vz / length
+        units.append([ux, uy, uz])
+        rows.append([ux, uy, uz, ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux])
+    return rotated, lengths, units, rows
+
+
+def pose_wrench(platform: Platform, rotation: Rows, extra: Vector | None) -> Vector:
+    """:func:`gravity_wrench` of one pose plus the disturbance ``extra`` ``(6,)`` (N, N·m), on floats."""
+    cx, cy, cz = platform.com.tolist()
+    weight = platform.weight
+    arm_x, arm_y = [row[0] * cx + row[1] * cy + row[2] * cz for row in rotation[:2]]
+    wrench = [0.0, 0.0, -weight, -weight * arm_y, weight * arm_x, 0.0]
+    return wrench if extra is None else [w + e for w, e in zip(wrench, extra, strict=True)]
+
+
+def pose_forces(jacobian: FloatArray, wrench: Vector) -> FloatArray:
+    """:func:`axial_forces` of one pose ``(6,)`` (N): NaN where the Jacobian ``(6, 6)`` is singular."""
+    try:
+        return np.asarray(np.linalg.solve(jacobian.T, -np.array(wrench)), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        return np.full(6, np.nan)
+
+
+def _solve_inverse_one(
+    platform: Platform, positions: ArrayLike, rotations: ArrayLike, disturbance: ArrayLike | None, compensate: bool
+) -> InverseSolution | None:
+    """:func:`solve_inverse` of one pose on floats; None for a batch, a non-finite or a degenerate pose."""
+    p = np.asarray(positions, dtype=np.float64)
+    r = np.asarray(rotations, dtype=np.float64)
+    batched = p.shape == (1, 3) and r.shape == (1, 3, 3)
+    if not (batched or (p.shape == (3,) and r.shape == (3, 3))):
+        return None
+    extra = None
+    if disturbance is not None:
+        load = np.asarray(disturbance, dtype=np.float64)
+        if not (load.shape == (6,) or (batched and load.shape == (1, 6))):
+            return None
+        extra = load.ravel().tolist()
+    position, rotation = p.ravel().tolist(), r.reshape(3, 3).tolist()
+    if not (all_finite(position) and all_finite([value for row in rotation for value in row])
+            and (extra is None or all_finite(extra))):
+        return None
+    statics = pose_statics(platform, position, rotation)
+    if statics is None:
+        return None
+    _, lengths_list, units_list, rows = statics
+    jacobian = np.array(rows)
+    wrench_list = pose_wrench(platform, rotation, extra)
+    forces = pose_forces(jacobian, wrench_list)
+    lengths, units, wrench = np.array(lengths_list), np.array(units_list), np.array(wrench_list)
+    if batched:
+        lengths, units, jacobian, wrench, forces = lengths[None], units[None], jacobian[None], wrench[None], forces[None]
+    compression = forces / platform.stiffness
+    voltages = compression / platform.stroke_per_volt
+    return InverseSolution(
+        lengths=lengths,
+        unit_vectors=units,
+        jacobian=jacobian,
+        external_wrench=wrench,
+        forces=forces,
+        compression=compression,
+        voltages=voltages,
+        commanded_lengths=lengths + compression if compensate else lengths,
     )
 
 

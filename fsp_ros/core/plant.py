@@ -35,6 +35,7 @@ With every mismatch at its default the plant is the model and :func:`reach` of `
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -46,7 +47,16 @@ from numpy.typing import ArrayLike
 from fsp_ros.core.errors import ConfigError, PoseError
 from fsp_ros.core.forward import DEFAULT_TOLERANCE, solve_forward
 from fsp_ros.core.hysteresis import HysteresisShape, StackHysteresis
-from fsp_ros.core.kinematics import BoolArray, axial_forces, gravity_wrench, statics_jacobian
+from fsp_ros.core.kinematics import (
+    BoolArray,
+    axial_forces,
+    gravity_wrench,
+    pose_forces,
+    pose_statics,
+    pose_wrench,
+    statics_jacobian,
+)
+from fsp_ros.core.one_pose import Rows, Vector, all_finite, max_abs, rpy_rows, solve
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rpy_rate_matrix, rpy_to_matrix
 
@@ -94,8 +104,27 @@ def reach(
     ``compression`` (``(6,)`` or ``(N, 6)`` m, default 0) starts it. ``stiffness`` ``(6,)`` (N/m)
     is each stack's true stiffness, default the platform's ``k`` for all; the payload is the
     platform's (pass the true one, :meth:`Platform.replace`). With ``exact`` the iteration goes on to
-    round-off; without, it stops as soon as the residual is within ``tolerance``.
+    round-off; without, it stops as soon as the residual is within ``tolerance``. One command
+    with a finite ``initial`` iterates on floats (:func:`_reach_one`), the steps of
+    :func:`reach_batch` term by term; everything else is :func:`reach_batch`.
     """
+    one = _reach_one(platform, commanded_lengths, disturbance, initial, tolerance, stiffness, exact)
+    if one is not None:
+        return one
+    return reach_batch(platform, commanded_lengths, disturbance, initial, compression, tolerance, stiffness, exact)
+
+
+def reach_batch(
+    platform: Platform,
+    commanded_lengths: ArrayLike,
+    disturbance: ArrayLike | None = None,
+    initial: ArrayLike | None = None,
+    compression: ArrayLike | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    stiffness: ArrayLike | None = None,
+    exact: bool = True,
+) -> PlantState:
+    """:func:`reach` vectorised over the batch whatever its size: the reference of its one-pose path."""
     commanded = np.atleast_2d(np.asarray(commanded_lengths, dtype=np.float64))
     count = commanded.shape[0]
     reasons = [""] * count
@@ -125,6 +154,21 @@ def reach(
                 poses[active] -= np.linalg.solve(jacobian[active], error[active][..., None])[..., 0]
         except np.linalg.LinAlgError:
             break
+    return _state(platform, poses, lengths, squeezed, forces, residual, jacobian, tolerance, reasons)
+
+
+def _state(
+    platform: Platform,
+    poses: FloatArray,
+    lengths: FloatArray,
+    squeezed: FloatArray,
+    forces: FloatArray,
+    residual: FloatArray,
+    jacobian: FloatArray,
+    tolerance: float,
+    reasons: list[str],
+) -> PlantState:
+    """The :class:`PlantState` of the last iterate, with its convergence and the reasons it failed."""
     inside = np.all((lengths >= platform.min_length) & (lengths <= platform.max_length), axis=1)
     converged = np.isfinite(residual) & (residual <= tolerance) & inside
     for i in np.flatnonzero(~converged):
@@ -150,6 +194,73 @@ def reach(
         converged=converged,
         reasons=tuple(reasons),
     )
+
+
+def _reach_one(
+    platform: Platform,
+    commanded_lengths: ArrayLike,
+    disturbance: ArrayLike | None,
+    initial: ArrayLike | None,
+    tolerance: float,
+    stiffness: ArrayLike | None,
+    exact: bool,
+) -> PlantState | None:
+    """:func:`reach_batch` of one command ``(6,)`` or ``(1, 6)`` from a finite ``initial`` pose, on floats;
+    None for a batch, no or a non-finite start, or a leg of zero length on the way."""
+    commanded = np.asarray(commanded_lengths, dtype=np.float64)
+    if initial is None or commanded.shape not in ((6,), (1, 6)):
+        return None
+    start = np.asarray(initial, dtype=np.float64)
+    extra = None if disturbance is None else np.asarray(disturbance, dtype=np.float64)
+    scale = None if stiffness is None else np.asarray(stiffness, dtype=np.float64)
+    if (start.shape not in ((6,), (1, 6)) or (extra is not None and extra.shape not in ((6,), (1, 6)))
+            or (scale is not None and scale.shape != (6,))):
+        return None
+    pose = start.ravel().tolist()
+    if not all_finite(pose):
+        return None
+    target = commanded.ravel().tolist()
+    load = None if extra is None else extra.ravel().tolist()
+    stiffnesses = [platform.stiffness] * 6 if scale is None else scale.tolist()
+    previous = math.inf
+    for _ in range(MAX_PLANT_ITERATIONS + 1):
+        legs = _loaded_legs_one(platform, pose, load)
+        if legs is None:
+            return None
+        lengths, rows, forces = legs
+        squeezed = [force / k for force, k in zip(forces, stiffnesses, strict=True)]
+        error = [length + squeeze - value for length, squeeze, value in zip(lengths, squeezed, target, strict=True)]
+        residual = max_abs(error)
+        active = (math.isfinite(residual) and residual > ROUND_OFF
+                  and (residual > tolerance or (exact and residual < previous)))
+        previous = residual
+        if not active:
+            break
+        try:
+            step = solve(rows, error)
+        except np.linalg.LinAlgError:
+            break
+        pose = [value - delta for value, delta in zip(pose, step, strict=True)]
+        if not all_finite(pose):
+            return None
+    return _state(platform, np.array([pose]), np.array([lengths]), np.array([squeezed]), np.array([forces]),
+                  np.array([residual]), np.array([rows]), tolerance, [""])
+
+
+def _loaded_legs_one(platform: Platform, pose: Vector, load: Vector | None) -> tuple[Vector, Rows, Vector] | None:
+    """:func:`_loaded_legs` of one pose on floats; None where a leg has zero length."""
+    rotation = rpy_rows(pose[3], pose[4], pose[5])
+    statics = pose_statics(platform, pose[:3], rotation)
+    if statics is None:
+        return None
+    _, lengths, _, rows = statics
+    forces = pose_forces(np.array(rows), pose_wrench(platform, rotation, load)).tolist()
+    pitch, yaw = pose[4], pose[5]
+    cp, cy, sp, sy = math.cos(pitch), math.cos(yaw), math.sin(pitch), math.sin(yaw)
+    e00, e10, e20 = cy * cp, sy * cp, -sp
+    jacobian = [row[:3] + [row[3] * e00 + row[4] * e10 + row[5] * e20, row[3] * -sy + row[4] * cy, row[5]]
+                for row in rows]
+    return lengths, jacobian, forces
 
 
 def _loaded_legs(
