@@ -18,6 +18,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from fsp_ros.core import rotations
+from fsp_ros.core.command import CommandPolicy, Refusal, judge
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.forward import FkStatus, solve_forward
 from fsp_ros.core.kinematics import check_limits, condition_number, leg_lengths, solve_inverse
@@ -33,6 +34,7 @@ PROPERTY = settings(
     suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
 )
 
+EPS = np.finfo(np.float64).eps
 #: Poses per drawn batch, and the pose box about home they are drawn from (m, rad).
 BATCH = 8
 POSITION_SPAN = 0.02
@@ -357,6 +359,39 @@ def test_forward_inverts_inverse_kinematics(platform: Platform, unit) -> None:
     np.testing.assert_allclose(
         leg_lengths(platform, solution.positions, solution.rotations), lengths, atol=1e-11
     )
+
+
+@PROPERTY
+@given(
+    platform=platforms(),
+    unit=unit_box,
+    disturbance=arrays(np.float64, 6, elements=st.floats(-300.0, 300.0)),
+    offset=arrays(np.float64, 6, elements=st.floats(-1e-4, 1e-4)),
+)
+def test_one_pose_takes_the_batch_s_path_to_round_off(platform: Platform, unit, disturbance, offset) -> None:
+    """IK, the judge and FK of one pose (the float fast paths) against the same pose in a batch of eight."""
+    positions, rotation_matrices, rpy = poses_about_home(platform, unit)
+    batch = solve_inverse(platform, positions, rotation_matrices, disturbance=disturbance)
+    verdicts = judge(platform, batch, CommandPolicy(saturation_policy="clamp"))
+    lengths = leg_lengths(platform, positions, rotation_matrices)
+    starts = np.hstack([positions, rpy]) + offset
+    forward = solve_forward(platform, lengths, method="newton", initial=starts)
+    for n in range(BATCH):
+        one = solve_inverse(platform, positions[n], rotation_matrices[n], disturbance=disturbance)
+        kappa = float(condition_number(batch.jacobian[n]))
+        assert np.abs(one.lengths - batch.lengths[n]).max() <= 8 * EPS * np.abs(batch.lengths[n]).max()
+        assert np.abs(one.jacobian - batch.jacobian[n]).max() <= 8 * EPS
+        if kappa < WELL_CONDITIONED:
+            assert np.abs(one.forces - batch.forces[n]).max() <= 8 * kappa * EPS * np.abs(batch.forces[n]).max()
+        # the verdict of the one pose's own solution is the batch's verdict of it
+        (verdict,) = judge(platform, one, CommandPolicy(saturation_policy="clamp"))
+        assert type(verdict) is type(verdicts[n])
+        if isinstance(verdict, Refusal):
+            assert (verdict.category, verdict.leg) == (verdicts[n].category, verdicts[n].leg)  # type: ignore[union-attr]
+        single = solve_forward(platform, lengths[n], method="newton", initial=starts[n])
+        assert (single.status[0], single.iterations[0]) == (forward.status[n], forward.iterations[n])
+        if forward.converged[n]:
+            np.testing.assert_allclose(single.poses[0], forward.poses[n], rtol=0, atol=1e-14 * max(1.0, kappa / 100))
 
 
 length_values = st.one_of(
