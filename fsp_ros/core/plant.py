@@ -206,7 +206,7 @@ def _reach_one(
     exact: bool,
 ) -> PlantState | None:
     """:func:`reach_batch` of one command ``(6,)`` or ``(1, 6)`` from a finite ``initial`` pose, on floats;
-    None for a batch, no or a non-finite start, or a leg of zero length on the way."""
+    None for a batch, no or a non-finite start, or a zero leg or a non-finite step on the way."""
     commanded = np.asarray(commanded_lengths, dtype=np.float64)
     if initial is None or commanded.shape not in ((6,), (1, 6)):
         return None
@@ -227,7 +227,7 @@ def _reach_one(
         legs = _loaded_legs_one(platform, pose, load)
         if legs is None:
             return None
-        lengths, rows, forces = legs
+        lengths, jacobian, forces = legs
         squeezed = [force / k for force, k in zip(forces, stiffnesses, strict=True)]
         error = [length + squeeze - value for length, squeeze, value in zip(lengths, squeezed, target, strict=True)]
         residual = max_abs(error)
@@ -237,14 +237,14 @@ def _reach_one(
         if not active:
             break
         try:
-            step = solve(rows, error)
+            step = solve(jacobian, error)
         except np.linalg.LinAlgError:
             break
         pose = [value - delta for value, delta in zip(pose, step, strict=True)]
         if not all_finite(pose):
             return None
     return _state(platform, np.array([pose]), np.array([lengths]), np.array([squeezed]), np.array([forces]),
-                  np.array([residual]), np.array([rows]), tolerance, [""])
+                  np.array([residual]), np.array([jacobian]), tolerance, [""])
 
 
 def _loaded_legs_one(platform: Platform, pose: Vector, load: Vector | None) -> tuple[Vector, Rows, Vector] | None:

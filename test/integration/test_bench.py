@@ -3,9 +3,9 @@
 Runs the command once as CI would (a subprocess, the install of ``make build`` for the ROS
 pipeline) and checks the JSON it writes: every benchmark module present, every row filled, and the
 rows and columns the benchmark table promises (IK against its baseline, FK solvers against scipy,
-LM against BP training, ik_node's target -> first command in and across processes against an
-echo peer, the targets it received in a stream and a rate sweep). Timings are not
-asserted; they are whatever this machine gives.
+LM against BP training, the one-pose fast paths against the batched reference, ik_node's target ->
+first command in and across processes against an echo peer, the targets it received in a stream
+and a rate sweep). Timings are not asserted; they are whatever this machine gives.
 """
 
 from __future__ import annotations
@@ -144,3 +144,16 @@ def test_controller_compares_four_processes_with_one_suite_process(quick_bench: 
         assert moving[0]["tick interval p50 (ms)"] > 0.0
         rest = matching(rows, "case", f"{layout} at rest")
         assert len(rest) == 1 and rest[0]["suite (% of a core)"] > 0.0, rows
+
+
+def test_one_pose_times_each_fast_path_beside_its_batched_reference(quick_bench: tuple[dict, str]) -> None:
+    rows = rows_of(quick_bench[0], "one_pose")
+    for case in ("solve_inverse (", "judge (", "solve_inverse + judge", "solve_forward", "Plant.settle, every mismatch off",
+                 "Plant.settle, config/realistic_plant.yaml"):
+        assert len(matching(rows, "case", case)) == 1, (case, rows)
+    for row in rows:
+        fast, reference = row["fast path median (us)"], row["batched reference median (us)"]
+        assert fast > 0.0 and reference > 0.0, row
+        assert math.isclose(row["reference / fast"], reference / fast, rel_tol=1e-9), row
+        # the two paths agree to round-off (inf where FK's status or iteration count differed)
+        assert 0.0 <= row["max difference"] <= 1e-13, row
