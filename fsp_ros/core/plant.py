@@ -243,8 +243,12 @@ def _reach_one(
         pose = [value - delta for value, delta in zip(pose, step, strict=True)]
         if not all_finite(pose):
             return None
-    return _state(platform, np.array([pose]), np.array([lengths]), np.array([squeezed]), np.array([forces]),
-                  np.array([residual]), np.array([jacobian]), tolerance, [""])
+    arrays = (np.array([pose]), np.array([lengths]), np.array([squeezed]), np.array([forces]), np.array([residual]),
+              np.array([jacobian]))
+    low, high = platform.min_length, platform.max_length
+    if residual <= tolerance and all(low <= length <= high for length in lengths):  # _state's converged, no reasons
+        return PlantState(*arrays, converged=np.ones(1, dtype=bool), reasons=("",))
+    return _state(platform, *arrays, tolerance, [""])
 
 
 def _loaded_legs_one(platform: Platform, pose: Vector, load: Vector | None) -> tuple[Vector, Rows, Vector] | None:

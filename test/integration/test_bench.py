@@ -150,7 +150,7 @@ def test_one_pose_times_each_fast_path_beside_its_batched_reference(quick_bench:
     rows = rows_of(quick_bench[0], "one_pose")
     for case in ("solve_inverse (", "judge (", "solve_inverse + judge", "solve_forward", "Plant.settle, every mismatch off",
                  "Plant.settle, config/realistic_plant.yaml"):
-        assert len(matching(rows, "case", case)) == 1, (case, rows)
+        assert len([row for row in rows if str(row["case"]).startswith(case)]) == 1, (case, rows)
     for row in rows:
         fast, reference = row["fast path median (us)"], row["batched reference median (us)"]
         assert fast > 0.0 and reference > 0.0, row
