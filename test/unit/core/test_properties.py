@@ -198,7 +198,9 @@ def test_forces_are_linear_in_the_load(platform: Platform, unit, first, second, 
     from_second = forces(platform, second) - gravity
     combined = forces(platform, factor * first + second) - gravity
     scale = np.abs(from_first).max() * abs(factor) + np.abs(from_second).max() + 1e-6
-    assert np.abs(combined - (factor * from_first + from_second)).max() < 1e-9 * scale
+    # each difference inherits the round-off of the gravity forces it subtracts: kappa eps |f_gravity|
+    round_off = WELL_CONDITIONED * 16 * np.finfo(float).eps * np.abs(gravity).max()
+    assert np.abs(combined - (factor * from_first + from_second)).max() < 1e-9 * scale + round_off
     # Gravity alone: forces proportional to the mass (and to g).
     heavier = forces(platform.replace(mass=platform.mass * 2.5), zero)
     np.testing.assert_allclose(heavier, 2.5 * gravity, rtol=1e-10, atol=1e-12 * np.abs(gravity).max())
