@@ -10,12 +10,11 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from rclpy.qos import qos_profile_sensor_data
-from ros_harness import REPO, harness, overrides, stamp, target_message
+from ros_harness import REPOSITORY, harness, overrides, stamp, target_message
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from visualization_msgs.msg import MarkerArray
 
 from fsp_ros.core.description import Description
 from fsp_ros.nodes.description import QOS, TOPIC
@@ -98,7 +97,7 @@ def test_every_topic_reads_back_with_its_type_count_and_content(platform, tmp_pa
     assert {channel.message_encoding for channel in summary.channels.values()} == {"cdr"}
     # the picture of the last array, through the command line
     result = subprocess.run([sys.executable, "-m", "fsp_ros", "markers", str(path), "--out", str(tmp_path / "m.png")],
-                            capture_output=True, text=True, timeout=120, cwd=REPO)
+                            capture_output=True, text=True, timeout=120, cwd=REPOSITORY)
     assert result.returncode == 0, result.stderr
     assert f"({counts['/platform_markers']} arrays in {path})" in result.stdout
     assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -17,7 +17,7 @@ import subprocess
 import sys
 
 import pytest
-from ros_helpers import INSTALL, REPOSITORY, isolated_domain
+from ros_harness import INSTALL, REPOSITORY, isolated_domain
 
 from fsp_ros.tools.cli.bench import available
 

@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from ros_helpers import isolated_domain, ros_context, spin_until
+from ros_harness import isolated_domain, spin_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -30,6 +30,7 @@ from fsp_ros.core.loads import LoadProfile
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message, stamp_seconds, wrench_message
+from fsp_ros.tools.ros_context import probe_context
 
 TIMEOUT = 10.0
 
@@ -66,7 +67,7 @@ class SimClock:
 
 @contextlib.contextmanager
 def on_sim_time(factory: Callable[..., Node], **overrides: Any) -> Iterator[SimClock]:
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         parameters = [Parameter("use_sim_time", value=True)]
         parameters += [Parameter(name, value=value) for name, value in overrides.items()]
         node = factory(context=context, parameter_overrides=parameters)

@@ -9,7 +9,7 @@ import subprocess
 import time
 
 import pytest
-from ros_harness import Harness, colcon_install, ros_context
+from ros_harness import Harness, ros_context
 
 from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes import CONTROL_LOOP, NODES

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
-from ros_harness import Harness, colcon_install, ros_context, target_message
+from ros_harness import Harness, ros_context, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 

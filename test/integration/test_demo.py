@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from ros_harness import REPO, colcon_install
+from ros_harness import REPOSITORY
 from rosbags.rosbag2 import Reader
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
@@ -24,8 +24,8 @@ def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[s
     return subprocess.run(
         [sys.executable, "-m", "fsp_ros", "demo", "--install", str(install), "--fk-model", str(model),
          "--out", str(out), *extra],
-        cwd=REPO, capture_output=True, text=True, timeout=420,
-        env={**os.environ, "PYTHONPATH": str(REPO)},
+        cwd=REPOSITORY, capture_output=True, text=True, timeout=420,
+        env={**os.environ, "PYTHONPATH": str(REPOSITORY)},
     )
 
 

@@ -8,10 +8,11 @@ import time
 
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from ros_helpers import NodeProcess, Probe, isolated_domain, node_arguments, node_processes, ros_context
+from ros_harness import NodeProcess, Probe, isolated_domain, node_arguments, node_processes
 
 from fsp_ros.core.description import model_digest
 from fsp_ros.nodes.description import TOPIC
+from fsp_ros.tools.ros_context import probe_context
 
 FOLLOWERS = ("fk_node", "saturation_monitor", "platform_visualizer")
 #: Start-up of four Python processes on a loaded 2-core machine (s).
@@ -38,7 +39,7 @@ def _received(probe: Probe, name: str, digest: str) -> bool:
 
 def test_a_mass_change_set_on_ik_node_reaches_the_follower_processes_within_a_second(platform, tmp_path) -> None:
     old, new = model_digest(platform), model_digest(platform.replace(mass=60.0))
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         probe = Probe(context)
         nodes = [
             NodeProcess(name, domain, tmp_path, node_arguments(

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from ros_helpers import (
+from ros_harness import (
     NODE_NAMES,
     NodeProcess,
     Probe,
@@ -42,7 +42,6 @@ from ros_helpers import (
     loopback_profile_active,
     node_arguments,
     node_processes,
-    ros_context,
     shipped_parameters_file,
     target_pose,
 )
@@ -56,6 +55,7 @@ from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path
 from fsp_ros.learning.network import FkNetwork
 from fsp_ros.learning.training import train_lm
 from fsp_ros.nodes.messages import joint_state_message
+from fsp_ros.tools.ros_context import probe_context
 
 #: fk_node's input timeout in these tests (s) and its diagnostics period (s).
 FK_STALE_TIMEOUT = 0.5
@@ -109,7 +109,7 @@ def stamp_ns(message: object) -> int:
 
 def test_load_simulator_killed_and_restarted(tmp_path: Path, fk_model_file: Path, platform: Platform) -> None:
     fk_parameters = dict(model_path=fk_model_file, stale_timeout=FK_STALE_TIMEOUT, diagnostics_period=DIAGNOSTICS_PERIOD)
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         probe = Probe(context)
         ik = NodeProcess("ik_node", domain, tmp_path, node_arguments("ik_node", tmp_path))
         simulator = NodeProcess("load_simulator", domain, tmp_path, node_arguments("load_simulator", tmp_path))
@@ -207,7 +207,7 @@ def fk_node_answering_feedback(tmp_path: Path, platform: Platform) -> Iterator[t
 
     Yields once its network is ready and it has published a few estimates.
     """
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         probe = Probe(context)
         fk = NodeProcess("fk_node", domain, tmp_path, node_arguments("fk_node", tmp_path, **TRAINING))
         try:
@@ -308,7 +308,7 @@ def test_fk_node_refuses_a_bad_configured_model_file(tmp_path: Path, platform: P
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_every_node_exits_cleanly_on_a_signal(tmp_path: Path, fk_model_file: Path, platform: Platform, signum: int) -> None:
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         probe = Probe(context)
         nodes = [
             NodeProcess(
@@ -379,7 +379,7 @@ def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-    from ros_helpers import spin_until
+    from ros_harness import spin_until
 
     from fsp_ros.learning import model_cache
     from fsp_ros.nodes.fk_node import FkNode
@@ -388,7 +388,7 @@ def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
         raise MemoryError("the test's allocation failure")
 
     monkeypatch.setattr(model_cache, "prepare_model", exhausted)
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         statuses: list[object] = []
         listener = rclpy.create_node("status_listener", context=context)
         listener.create_subscription(DiagnosticArray, "/diagnostics", statuses.append, 10)
@@ -506,7 +506,7 @@ def cli(*arguments: str, timeout: float = 60.0, stdout: int | None = None) -> tu
     import subprocess
     import sys
 
-    from ros_helpers import REPOSITORY
+    from ros_harness import REPOSITORY
 
     result = subprocess.run(
         [sys.executable, "-m", "fsp_ros", *arguments], stdout=stdout if stdout is not None else subprocess.DEVNULL,
@@ -563,7 +563,7 @@ def test_cli_limit_exit_code_survives_a_closed_pipe() -> None:
     import subprocess
     import sys
 
-    from ros_helpers import REPOSITORY
+    from ros_harness import REPOSITORY
 
     over = ["ik", "--pose", "0", "0", "0.27", "0", "0", "0", "--load-force", "0", "0", "-5000"]
     code, _ = cli(*over)

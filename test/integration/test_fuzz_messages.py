@@ -34,13 +34,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import isolated_domain, ros_context, spin_until
+from ros_harness import isolated_domain, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.tools.ros_context import probe_context
 
 #: Messages per subscribed topic.
 MESSAGES_PER_TOPIC = 10_000
@@ -381,7 +382,7 @@ def shipped() -> Platform:
 @contextlib.contextmanager
 def make_rig(factory: Callable[..., Node], outputs: dict[str, type], **overrides: Any) -> Iterator[Rig]:
     """The node made by ``factory`` with parameter overrides, in a rig on a fresh context and domain."""
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         parameters = [Parameter(name, value=value) for name, value in overrides.items()]
         node = factory(context=context, parameter_overrides=parameters)
         rig = Rig(context, node, outputs)
@@ -559,7 +560,7 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
     # Found by the fuzzing above: a warning, then the clamp's error message, from one node.
     from fsp_ros.nodes.ik_node import IkNode
 
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = IkNode(context=context, parameter_overrides=[
             Parameter("saturation_policy", value="clamp"), Parameter("warn_throttle", value=0.0),
         ])

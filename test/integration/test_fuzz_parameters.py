@@ -26,7 +26,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from ros_helpers import isolated_domain, ros_context, spin_until
+from ros_harness import isolated_domain, spin_until
+
+from fsp_ros.tools.ros_context import probe_context
 
 #: Random invalid values drawn per parameter (on top of the fixed cases).
 RANDOM_PER_PARAMETER = 12
@@ -174,7 +176,7 @@ VALID_CHANGE = {
 @pytest.mark.parametrize("node_name", ["ik_node", "fk_node", "load_simulator", "saturation_monitor"])
 def test_every_parameter_refuses_invalid_values(node_name: str, fk_model_file) -> None:
     rng = np.random.default_rng(zlib.crc32(node_name.encode()))
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = node_factories(fk_model_file)[node_name](context=context)
         try:
             before, config = snapshot(node), node.config
@@ -211,7 +213,7 @@ def test_every_parameter_refuses_invalid_values(node_name: str, fk_model_file) -
 @pytest.mark.parametrize("node_name", ["ik_node", "load_simulator"])
 def test_invalid_values_over_the_parameter_service_are_refused(node_name: str, fk_model_file) -> None:
     rng = np.random.default_rng(zlib.crc32(node_name.encode()) + 1)
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = node_factories(fk_model_file)[node_name](context=context)
         caller = rclpy.create_node("parameter_fuzzer", context=context)
         executor = SingleThreadedExecutor(context=context)
@@ -304,7 +306,7 @@ def test_ik_node_refuses_a_degenerate_model_under_clamp(label: str) -> None:
     from fsp_ros.nodes.ik_node import IkNode
 
     changes = DEGENERATE_SETS[label]
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = IkNode(context=context, parameter_overrides=[Parameter("saturation_policy", value="clamp")])
         try:
             before, config = snapshot(node), node.config
@@ -330,7 +332,7 @@ def test_a_geometry_beyond_max_condition_number_at_home_is_refused(platform) -> 
     from fsp_ros.nodes.ik_node import IkNode
 
     kappa = home_condition(platform)
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         # At start-up: a limit below the home pose's condition number.
         with pytest.raises(ConfigError, match="max_condition_number"):
             IkNode(context=context, parameter_overrides=[Parameter("max_condition_number", value=0.9 * kappa)])
@@ -380,7 +382,7 @@ def test_duplicate_keys_in_a_parameters_file_are_refused(tmp_path, where: str) -
 def test_numeric_text_for_a_double_is_kept_as_the_double(platform) -> None:
     from fsp_ros.nodes.ik_node import IkNode
 
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = IkNode(context=context)
         try:
             assert "numeric text" in node.describe_parameter("pzt.area").additional_constraints
@@ -415,7 +417,7 @@ def test_dump_then_load_with_rclpy_s_loader_round_trips(tmp_path, platform) -> N
     from fsp_ros.core.platform import default_config_path
     from fsp_ros.nodes.ik_node import IkNode
 
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = IkNode(context=context)
         caller = rclpy.create_node("param_loader", context=context)
         executor = SingleThreadedExecutor(context=context)

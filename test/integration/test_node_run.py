@@ -14,10 +14,11 @@ import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
-from ros_helpers import isolated_domain, ros_context
+from ros_harness import isolated_domain
 
 from fsp_ros.nodes.node import EXECUTORS
 from fsp_ros.nodes.runner import SPIN_PERIOD, spin
+from fsp_ros.tools.ros_context import probe_context
 
 #: Slack on top of one bounded wait for the loop to notice (a loaded 2-core machine).
 STOP_SLACK = 2.0
@@ -28,7 +29,7 @@ def spin_then_stop(executor: str, ask_to_stop: Callable[[Context, threading.Even
 
     Returns the ticks, the seconds from asking until the loop returned, and whether it returned.
     """
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = Node("spin_probe", context=context)
         ticks: list[float] = []
         node.create_timer(0.01, lambda: ticks.append(time.monotonic()))

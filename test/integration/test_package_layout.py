@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from ros_harness import colcon_install
 
 from fsp_ros.nodes import EXECUTABLES
 

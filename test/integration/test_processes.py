@@ -12,7 +12,6 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from ros_harness import (
     Harness,
-    colcon_install,
     ros_context,
     target_message,
 )

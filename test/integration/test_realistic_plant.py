@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from ros_harness import Harness, colcon_install, ros_context, target_message
+from ros_harness import Harness, ros_context, target_message
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
 from fsp_ros.nodes.messages import stamp_seconds

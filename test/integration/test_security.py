@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from ros_helpers import (
+from ros_harness import (
     NODE_NAMES,
     REPOSITORY,
     NodeProcess,
@@ -406,9 +406,10 @@ def test_a_node_given_a_tagged_parameters_file_runs_nothing(tmp_path: Path) -> N
 def wait_for_nodes(names: tuple[str, ...], domain: int, timeout: float) -> set[str]:
     """Names of the nodes seen on ``domain`` within ``timeout`` s (an rclpy graph query)."""
     import rclpy
-    from ros_helpers import ros_context
 
-    with ros_context(domain) as context:
+    from fsp_ros.tools.ros_context import probe_context
+
+    with probe_context(domain) as context:
         observer = rclpy.create_node("security_observer", context=context)
         try:
             deadline = time.monotonic() + timeout

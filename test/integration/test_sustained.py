@@ -29,20 +29,20 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.qos import QoSProfile
-from ros_helpers import (
+from ros_harness import (
     NODE_NAMES,
     NodeProcess,
     isolated_domain,
     node_arguments,
     node_processes,
     resident_memory,
-    ros_context,
     shipped_parameters_file,
     target_pose,
 )
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.platform import Platform, load_parameters_file
+from fsp_ros.tools.ros_context import probe_context
 
 RATE = 1000.0  # Hz
 DURATION = 30.0  # s
@@ -141,7 +141,7 @@ def difference(after: dict[str, str], before: dict[str, str], key: str) -> int |
 def test_sustained_1khz_then_10khz_burst(
     tmp_path: Path, fk_model_file: Path, platform: Platform, record_property: pytest.RecordProperty
 ) -> None:
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         probe = rclpy.create_node("load_probe", context=context)
         executor = EventsExecutor(context=context)
         executor.add_node(probe)

@@ -13,11 +13,10 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from ros_harness import REPO, harness, target_message
+from ros_harness import REPOSITORY, harness, target_message
 from test_nodes_ik import IkRig
 
 from fsp_ros.core.command import REFUSALS
-from fsp_ros.nodes.messages import stamp_seconds
 
 HOME = [0.0, 0.0, 0.270, 0.0, 0.0, 0.0]
 #: refusal category ("" where a command is sent) -> (pose [x y z roll pitch yaw], force [Fx Fy Fz] N)
@@ -36,7 +35,7 @@ def cli_verdict(pose: list[float], force: list[float], policy: str) -> tuple[str
     result = subprocess.run(
         [sys.executable, "-m", "fsp_ros", "ik", "--pose", *map(str, pose), "--load-force", *map(str, force),
          "--saturation-policy", policy, "--json"],
-        cwd=REPO, capture_output=True, text=True, timeout=60,
+        cwd=REPOSITORY, capture_output=True, text=True, timeout=60,
     )
     if result.returncode == 2:
         reason = result.stderr.strip().removeprefix("error: ")

@@ -35,8 +35,8 @@ from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, pr
 from fsp_ros.nodes import CONTROL_LOOP
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import pose_message
-from fsp_ros.tools.benchmarks.ros_pipeline import probe_context
 from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
+from fsp_ros.tools.ros_context import probe_context
 
 TITLE = "Controller: one tick vs a bare rclpy timer, the 1 kHz loop as four processes vs one suite process, CPU at rest"
 

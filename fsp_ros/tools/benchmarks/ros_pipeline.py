@@ -18,20 +18,18 @@ The processes are the installed executables (``make build``) with the shipped pa
 
 from __future__ import annotations
 
-import contextlib
 import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from domain_coordinator import domain_id
 from geometry_msgs.msg import PoseStamped, WrenchStamped
@@ -49,6 +47,7 @@ from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import joint_state_message, leg_array_message, pose_message, stamp_seconds
 from fsp_ros.nodes.runner import run as run_node
 from fsp_ros.tools.processes import NodeProcesses, find_install_prefix, node_environment
+from fsp_ros.tools.ros_context import probe_context
 
 TITLE = "ROS pipeline: ik_node target -> first command (one process, as a process), target streams, the plant's streams"
 
@@ -168,17 +167,6 @@ class Probe:
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
-
-
-@contextlib.contextmanager
-def probe_context(domain: int) -> Iterator[Context]:
-    """An initialised rclpy Context on ``domain`` for the probe, shut down on exit."""
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    try:
-        yield context
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def _latency_row(name: str, latencies: np.ndarray, sent: int, peer: float | None) -> dict[str, object]:
