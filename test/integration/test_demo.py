@@ -33,7 +33,7 @@ def _assert_all_stopped(output: str, runs: int) -> None:
     pids = [int(pid) for pid in re.findall(r"\(pid (\d+)\)", output)]
     assert len(pids) == 5 * runs
     for pid in pids:
-        with pytest.raises(ProcessLookupError):
+        with pytest.raises(ProcessLookupError, match="No such process"):
             os.kill(pid, 0)
     stopped = "stopped " + ", ".join(f"{name} (exit 0)" for name in EXECUTABLES)
     assert output.count(stopped) == runs

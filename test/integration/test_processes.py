@@ -66,7 +66,7 @@ def test_installed_nodes_close_the_loop_over_dds(platform, colcon_install, fk_mo
         assert nodes.nodes["ik_node"].wait(timeout=30) == 0
     assert nodes.exit_codes == dict.fromkeys(pids, 0), {n: nodes.log_tail(n) for n in pids}
     for pid in pids.values():
-        with pytest.raises(ProcessLookupError):
+        with pytest.raises(ProcessLookupError, match="No such process"):
             os.kill(pid, 0)
 
 

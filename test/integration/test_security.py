@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import pickle
+import re
 import signal
 import time
 import zipfile
@@ -124,7 +125,7 @@ def test_a_plain_pickle_named_npz_is_refused(tmp_path: Path, platform: Platform)
     marker = tmp_path / "ran"
     path = tmp_path / "model.npz"
     path.write_bytes(pickle.dumps({"hidden_weights": TouchMarker(marker)}))
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match="contains pickled data; refusing to load it"):
         FkNetwork.load(path, platform)
     assert not marker.exists()
     np.load(path, allow_pickle=True)  # the control
@@ -136,7 +137,7 @@ def test_a_torch_checkpoint_named_npz_is_refused(tmp_path: Path, platform: Platf
     marker = tmp_path / "ran"
     path = tmp_path / "model.npz"
     torch.save({"payload": TouchMarker(marker)}, path)
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match="is corrupt: missing format, version"):
         FkNetwork.load(path, platform)
     assert not marker.exists()
 
@@ -146,7 +147,7 @@ def test_a_single_npy_array_named_npz_is_refused(tmp_path: Path, platform: Platf
     path = tmp_path / "model.npz"
     with open(path, "wb") as handle:
         np.save(handle, np.zeros((6, 6)))
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match=re.escape("is corrupt or not a model (not an .npz archive)")):
         FkNetwork.load(path, platform)
 
 
@@ -161,31 +162,31 @@ def test_a_zip_with_raw_members_is_refused(tmp_path: Path, platform: Platform, r
             else:
                 with archive.open(f"{name}.npy", "w") as member:
                     np.save(member, value)
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match="is corrupt: missing format$"):
         FkNetwork.load(path, platform)
 
 
 @pytest.mark.parametrize(
-    ("name", "value"),
+    ("name", "value", "reason"),
     [
-        ("version", np.array("one")),
-        ("version", np.array(1.5)),
-        ("hidden_weights", np.zeros((4, 6), dtype=np.complex128)),
-        ("hidden_weights", np.full((4, 6), np.nan)),
-        ("output_weights", np.zeros((6, 5))),
-        ("input_max", np.full(6, 0.1)),
-        ("platform_digest", np.array("0" * 64)),
-        ("method", np.array("sgd")),
-        ("workspace", np.array([-1.0, 0.1])),
+        ("version", np.array("one"), "corrupt: version must be an integer scalar"),
+        ("version", np.array(1.5), "corrupt: version must be an integer scalar"),
+        ("hidden_weights", np.zeros((4, 6), dtype=np.complex128), "corrupt: hidden_weights must be floats"),
+        ("hidden_weights", np.full((4, 6), np.nan), "corrupt: hidden_weights must be finite floats"),
+        ("output_weights", np.zeros((6, 5)), re.escape("corrupt: output_weights has shape (6, 5), expected (6, 4)")),
+        ("input_max", np.full(6, 0.1), "corrupt: normalisation ranges are empty"),
+        ("platform_digest", np.array("0" * 64), "was trained for another platform configuration"),
+        ("method", np.array("sgd"), "corrupt: unknown training method 'sgd'"),
+        ("workspace", np.array([-1.0, 0.1]), "corrupt: workspace position half-width must be finite and > 0"),
     ],
 )
 def test_malformed_model_fields_are_refused(
-    tmp_path: Path, platform: Platform, rng: np.random.Generator, name: str, value: np.ndarray
+    tmp_path: Path, platform: Platform, rng: np.random.Generator, name: str, value: np.ndarray, reason: str
 ) -> None:
     arrays = model_arrays(platform, rng)
     arrays[name] = value
     path = write_npz(tmp_path / "model.npz", arrays)
-    with pytest.raises(ModelFileError):
+    with pytest.raises(ModelFileError, match=reason):
         FkNetwork.load(path, platform)
 
 
@@ -198,7 +199,7 @@ def test_truncated_and_empty_model_files_are_refused(
     for size in (0, 10, len(content) // 2, len(content) - 1):
         broken = tmp_path / f"cut_{size}.npz"
         broken.write_bytes(content[:size])
-        with pytest.raises(ModelFileError):
+        with pytest.raises(ModelFileError, match=re.escape(f"model file {broken} is corrupt")):
             FkNetwork.load(broken, platform)
 
 
@@ -333,7 +334,8 @@ def test_parameter_files_with_python_tags_are_refused(tmp_path: Path, payload: s
     line = payload.format(marker=str(marker))
     path = tmp_path / "params.yaml"
     path.write_text(f"/**:\n  ros__parameters:\n    {line}\n")
-    with pytest.raises(ConfigError):
+    refusal = "is not valid YAML: could not determine a constructor for the tag 'tag:yaml.org,2002:python/"
+    with pytest.raises(ConfigError, match=re.escape(refusal)):
         load_parameters_file(path)
     assert not marker.exists()
     if "apply" in payload:

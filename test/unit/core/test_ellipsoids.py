@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -73,7 +75,7 @@ def test_compensation_brings_the_platform_to_the_target(platform: Platform, rng)
 
 
 def test_malformed_poses_are_rejected(platform: Platform) -> None:
-    with pytest.raises(PoseError):
+    with pytest.raises(PoseError, match=re.escape("poses must be (N, 6) [x, y, z, roll, pitch, yaw], got (2, 5)")):
         compare_compensation(platform, np.zeros((2, 5)))
-    with pytest.raises(PoseError):
+    with pytest.raises(PoseError, match="poses must be finite"):
         compare_compensation(platform, np.full((1, 6), np.nan))

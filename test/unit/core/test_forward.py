@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -166,13 +167,13 @@ def test_newton_trace_converges_quadratically_near_home(platform):
 
 
 def test_malformed_calls_raise(platform):
-    with pytest.raises(LegLengthError):
+    with pytest.raises(LegLengthError, match=re.escape("leg lengths must be (6,) or (N, 6) in m, got shape (5,)")):
         solve_forward(platform, np.ones(5))
-    with pytest.raises(LegLengthError):
+    with pytest.raises(LegLengthError, match="unknown forward-kinematics method 'quasi'"):
         solve_forward(platform, np.full(6, 0.29), method="quasi")
     with pytest.raises(LegLengthError, match="network"):
         solve_forward(platform, np.full(6, 0.29), method="lm")
-    with pytest.raises(LegLengthError):
+    with pytest.raises(LegLengthError, match=re.escape("initial poses must be (6,) or (2, 6), got shape (3, 6)")):
         solve_forward(platform, np.full((2, 6), 0.29), initial=np.zeros((3, 6)))
 
 

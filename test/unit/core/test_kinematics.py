@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -160,9 +162,10 @@ def test_one_disturbance_for_a_batch_equals_it_given_per_pose(platform: Platform
 
 
 def test_bad_shapes_are_pose_errors(platform: Platform) -> None:
-    with pytest.raises(PoseError):
+    mismatch = "positions must be (..., 3) and rotations (..., 3, 3) with matching batch shape, got (4, 2) and (4, 3, 3)"
+    with pytest.raises(PoseError, match=re.escape(mismatch)):
         solve_inverse(platform, np.zeros((4, 2)), np.tile(np.eye(3), (4, 1, 1)))
-    with pytest.raises(PoseError):
+    with pytest.raises(PoseError, match=re.escape("disturbance must be (..., 6) [Fx, Fy, Fz, Mx, My, Mz], got (5,)")):
         solve_inverse(platform, np.zeros(3) + [0, 0, 0.27], np.eye(3), disturbance=np.zeros(5))
 
 

@@ -106,5 +106,6 @@ def test_summary_counts_the_legs(platform) -> None:
 
 @pytest.mark.parametrize("settings", [dict(warn_fraction=1.0), dict(warn_fraction=0.4), dict(stale_timeout=0.0)])
 def test_settings_validation(settings) -> None:
-    with pytest.raises(ConfigError):
+    name, value = next(iter(settings.items()))
+    with pytest.raises(ConfigError, match=rf"^{name} must be .*, got {value}$"):
         MonitorSettings(**settings)

@@ -35,7 +35,7 @@ def test_parameters_round_trip(platform: Platform) -> None:
 
 
 def test_arrays_are_read_only(platform: Platform) -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         platform.base_hinges[0, 0] = 1.0
 
 

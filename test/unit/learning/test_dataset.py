@@ -36,10 +36,10 @@ def test_missing_or_bad_workspace_parameters_are_config_errors():
         workspaces_from_parameters(incomplete)
     with pytest.raises(ConfigError, match="out_of_range"):
         workspaces_from_parameters({**flat, "workspace.out_of_range.position": -0.01})
-    for bad in (float("nan"), 0.0, "wide", True):
-        with pytest.raises(ConfigError):
+    for bad, reason in ((float("nan"), "finite and > 0"), (0.0, "finite and > 0"), ("wide", "a number"), (True, "a number")):
+        with pytest.raises(ConfigError, match=f"^workspace position (half-width )?must be {reason}, got {bad!r}$"):
             Workspace(bad, 0.1)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match="^workspace angle half-width must be below pi/2 rad, got 2.0$"):
         Workspace(0.01, 2.0)
 
 
@@ -85,7 +85,7 @@ def test_dataset_split_is_7_1_2_disjoint_and_shuffled(platform, workspaces):
     again = make_dataset(platform, workspaces["nominal"], 2000, seed=0)
     assert np.array_equal(again.train.poses, data.train.poses)
     assert split_counts(500) == (350, 50, 100)
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match="needs at least 10 samples for a 7:1:2 split, got 5"):
         split_counts(5)
 
 

@@ -285,15 +285,16 @@ def test_training_goal_stops_at_the_first_epoch_at_or_below_it(platform: Platfor
     assert free.train_mse[: history.epochs + 1] == history.train_mse  # the goal only ends the same run earlier
     _, bp_history = train_bp(platform, workspaces["nominal"], hidden=10, seed=5, dataset=data, epochs=20, goal=10.0)
     assert bp_history.epochs == 0 and bp_history.stop_reason.startswith("performance goal")
-    with pytest.raises(ConfigError):
+    with pytest.raises(ConfigError, match="^the MSE goal must be finite and >= 0, got -1.0$"):
         train_lm(platform, workspaces["nominal"], hidden=10, dataset=data, goal=-1.0)
 
 
 def test_goal_options_of_the_commands() -> None:
     assert report_cli.TRAINING_GOAL == paper.TRAINING_GOAL
     assert report_cli.goal_value("none") is None and report_cli.goal_value("1e-4") == 1e-4
-    for bad in ("-1", "nan", "abc"):
-        with pytest.raises(argparse.ArgumentTypeError):
+    for bad, reason in (("-1", "the goal must be a finite MSE >= 0"), ("nan", "the goal must be a finite MSE >= 0"),
+                        ("abc", "expected a number or 'none'")):
+        with pytest.raises(argparse.ArgumentTypeError, match=f"^{reason}, got '{bad}'$"):
             report_cli.goal_value(bad)
 
 
