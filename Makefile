@@ -1,7 +1,7 @@
 # Two entry points for a fresh machine (both idempotent, see README):
 #   make demo  - set up .venv, build with colcon, run the main job
 #   make test  - set up the same way, lint, run the whole test suite
-# For development: make lint, make test-unit (the ROS-free tests, no build, about 30 s).
+# For development: make lint, make test-unit (the ROS-free tests not marked slow, no build).
 SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 PYTHON ?= python3
@@ -46,7 +46,7 @@ test: lint build
 		python -m pytest test/integration/test_faults.py
 
 test-unit: $(STAMP)
-	source $(VENV)/bin/activate && python -m pytest test -m "not integration"
+	source $(VENV)/bin/activate && python -m pytest test -m "not integration and not slow"
 
 bench: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros bench

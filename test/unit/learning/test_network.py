@@ -28,12 +28,22 @@ from fsp_ros.learning.training import (
 
 #: Components with |true| below this fraction of the workspace half-width are "near zero".
 RELATIVE_FLOOR = 0.25
+#: Hidden units of the small network of the tests that need a network, not the default one's accuracy.
+SMALL_HIDDEN = 8
 
 
 @pytest.fixture(scope="module")
 def trained(platform, workspaces):
-    """The default LM network (H = 30, 2000 samples, seed 0) and its history."""
+    """The default LM network (H = 30, 2000 samples, seed 0, up to 1000 epochs) and its history;
+    the tests that use it are marked slow."""
     return train_lm(platform, workspaces["nominal"])
+
+
+@pytest.fixture(scope="module")
+def network(platform, workspaces):
+    """A small network trained for a few epochs: for model files and solver dispatch, not for accuracy."""
+    small, _ = train_lm(platform, workspaces["nominal"], samples=200, hidden=SMALL_HIDDEN, seed=4, epochs=5)
+    return small
 
 
 @pytest.fixture(scope="module")
@@ -94,6 +104,7 @@ def test_nguyen_widrow_spreads_hidden_units():
     assert np.all(np.abs(w2) <= 1) and np.all(np.abs(b2) <= 1)
 
 
+@pytest.mark.slow
 def test_lm_network_meets_the_nominal_accuracy_targets(trained, test_sets, workspaces):
     network, _ = trained
     nominal = test_sets["nominal"]
@@ -111,6 +122,7 @@ def test_lm_network_meets_the_nominal_accuracy_targets(trained, test_sets, works
     assert np.nanmax(relative) < 0.005
 
 
+@pytest.mark.slow
 def test_training_keeps_the_best_validation_epoch(platform, workspaces, trained):
     network, history = trained
     data = make_dataset(platform, workspaces["nominal"], 2000, 0)
@@ -141,6 +153,7 @@ def test_training_is_deterministic_and_honours_the_epoch_cap(platform, workspace
     assert history.epochs == 5 and "maximum epochs" in history.stop_reason
 
 
+@pytest.mark.slow
 def test_bp_baseline_learns_but_far_less_than_lm_in_the_same_epochs(platform, workspaces, trained):
     _, lm_history = trained
     network, history = train_bp(platform, workspaces["nominal"], epochs=200, max_fail=None)
@@ -149,6 +162,7 @@ def test_bp_baseline_learns_but_far_less_than_lm_in_the_same_epochs(platform, wo
     assert lm_history.validation_mse[200] < 1e-2 * history.best_validation_mse
 
 
+@pytest.mark.slow
 def test_hybrid_with_network_is_exact_on_all_three_test_sets(platform, trained, test_sets):
     network, _ = trained
     for name, test_set in test_sets.items():
@@ -159,6 +173,7 @@ def test_hybrid_with_network_is_exact_on_all_three_test_sets(platform, trained, 
         assert np.all(solution.residual <= DEFAULT_TOLERANCE)
 
 
+@pytest.mark.slow
 def test_hybrid_round_trips_10000_nominal_poses(platform, workspaces, trained):
     network, _ = trained
     poses = sample_poses(platform, workspaces["nominal"], 10000, np.random.default_rng(99))
@@ -167,8 +182,7 @@ def test_hybrid_round_trips_10000_nominal_poses(platform, workspaces, trained):
     assert np.max(np.abs(solution.poses - poses)) <= 1e-9
 
 
-def test_hybrid_flags_lengths_outside_the_stroke(platform, trained):
-    network, _ = trained
+def test_hybrid_flags_lengths_outside_the_stroke(platform, network):
     lengths = np.full((2, 6), 0.39)
     lengths[1] = 0.15
     solution = solve_forward(platform, lengths, network=network)
@@ -176,8 +190,7 @@ def test_hybrid_flags_lengths_outside_the_stroke(platform, trained):
     assert np.all(np.isfinite(solution.poses))
 
 
-def test_network_only_methods_return_the_raw_estimate(platform, trained, test_sets):
-    network, _ = trained
+def test_network_only_methods_return_the_raw_estimate(platform, network, test_sets):
     lengths = test_sets["nominal"].lengths
     solution = solve_forward(platform, lengths, method="lm", network=network)
     assert np.allclose(solution.poses, network.predict(lengths), rtol=0, atol=1e-15)
@@ -194,21 +207,19 @@ def test_newton_from_home_flags_agree_with_the_truth_on_out_of_range(platform, t
     assert np.all(solution.residual[~solution.converged] > DEFAULT_TOLERANCE)
 
 
-def test_model_file_round_trip(tmp_path, platform, trained, test_sets):
-    network, _ = trained
+def test_model_file_round_trip(tmp_path, platform, network, test_sets):
     path = tmp_path / "fk.npz"
     network.save(path)
     loaded = FkNetwork.load(path, platform)
     lengths = test_sets["near_boundary"].lengths
     assert np.array_equal(loaded.predict(lengths), network.predict(lengths))
-    assert loaded.workspace == network.workspace and loaded.hidden == 30
+    assert loaded.workspace == network.workspace and loaded.hidden == SMALL_HIDDEN
     with np.load(path, allow_pickle=False) as archive:
         assert str(archive["platform_digest"]) == platform.digest
         assert all(archive[name].dtype != object for name in archive.files)
 
 
-def test_model_file_errors_are_clear(tmp_path, platform, trained):
-    network, _ = trained
+def test_model_file_errors_are_clear(tmp_path, platform, network):
     with pytest.raises(ModelFileError, match="does not exist"):
         FkNetwork.load(tmp_path / "absent.npz", platform)
     garbage = tmp_path / "garbage.npz"
@@ -232,7 +243,7 @@ def test_model_file_errors_are_clear(tmp_path, platform, trained):
     with pytest.raises(ModelFileError, match="output_bias"):
         FkNetwork.load(wrong_shape, platform)
     not_finite = tmp_path / "nan.npz"
-    np.savez(not_finite, **{**arrays, "hidden_bias": np.full(30, np.nan)})
+    np.savez(not_finite, **{**arrays, "hidden_bias": np.full(SMALL_HIDDEN, np.nan)})
     with pytest.raises(ModelFileError, match="finite"):
         FkNetwork.load(not_finite, platform)
     bare_array = tmp_path / "bare.npy"

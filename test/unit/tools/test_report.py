@@ -27,6 +27,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The whole quick report, written once for this module (the tests that read it are marked slow)."""
     out = tmp_path_factory.mktemp("report")
     lines: list[str] = []
     generate_report(out, quick=True, seed=0, progress=lines.append)
@@ -52,6 +53,7 @@ def _numbers(cell: str) -> list[float]:
     return [float(value) for value in re.findall(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", cell)]
 
 
+@pytest.mark.slow
 def test_every_listed_file_exists_and_every_image_is_a_png(quick_report: Path) -> None:
     text = _report_text(quick_report)
     listed = re.findall(r"^- `([^`]+)`$", text.split("## Files", 1)[1], flags=re.MULTILINE)
@@ -80,6 +82,7 @@ def _statics_forces(platform: Platform, position: np.ndarray) -> tuple[np.ndarra
     return forces, units
 
 
+@pytest.mark.slow
 def test_table3_compensation_range_recomputed_independently(quick_report: Path, platform: Platform) -> None:
     position = np.array([13.6e-3, 3.0e-3, platform.home_height])
     forces, _ = _statics_forces(platform, position)
@@ -89,6 +92,7 @@ def test_table3_compensation_range_recomputed_independently(quick_report: Path, 
     assert high == pytest.approx(compression.max() * 1e9, abs=0.006)
 
 
+@pytest.mark.slow
 def test_nominal_voltage_recomputed_independently(quick_report: Path, platform: Platform) -> None:
     forces, units = _statics_forces(platform, platform.home_position)
     assert forces == pytest.approx(platform.weight / np.sum(units[:, 2]) * np.ones(6), rel=1e-6)
@@ -98,6 +102,7 @@ def test_nominal_voltage_recomputed_independently(quick_report: Path, platform: 
     assert ours == pytest.approx(voltage, abs=0.006)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["nominal", "step", "sine"])
 def test_disturbance_numbers_within_three_percent_of_the_paper(quick_report: Path, case: str) -> None:
     numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
@@ -106,6 +111,7 @@ def test_disturbance_numbers_within_three_percent_of_the_paper(quick_report: Pat
         assert numbers[f"{case}_{quantity}"] == pytest.approx(paper.DISTURBANCE[case][quantity], rel=0.03)
 
 
+@pytest.mark.slow
 def test_nominal_force_contradiction_is_stated(quick_report: Path, platform: Platform) -> None:
     numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
     # No distribution of a pure gravity load over six legs can average below W/6; the paper's 81.2 N does.
@@ -115,6 +121,7 @@ def test_nominal_force_contradiction_is_stated(quick_report: Path, platform: Pla
     assert row[4] == "predicted"
 
 
+@pytest.mark.slow
 def test_manipulability_map_is_zero_free_and_highest_at_the_centre(quick_report: Path) -> None:
     numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
     assert 0.0 < numbers["manipulability_min"] < numbers["manipulability_nominal_min"] <= numbers["manipulability_centre"]
@@ -143,11 +150,13 @@ def test_unusable_output_directory_is_one_line_exit_2(tmp_path: Path, capsys) ->
     assert captured.err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_shipped_config_is_the_default(quick_report: Path) -> None:
     metadata = json.loads((quick_report / "numbers.json").read_text())["metadata"]
     assert metadata["config"] == default_config_path().name and metadata["quick"] is True
 
 
+@pytest.mark.slow
 def test_same_seed_gives_byte_identical_figures_except_timed_ones(quick_report: Path, tmp_path: Path) -> None:
     second = tmp_path / "second"
     generate_report(second, quick=True, seed=0)
@@ -186,6 +195,7 @@ def _least_squares_cos_alpha(platform: Platform) -> float:
     return float(minimize_scalar(residuals, bounds=(0.9, 1.0), method="bounded", options={"xatol": 1e-10}).x)
 
 
+@pytest.mark.slow
 def test_cos_alpha_fit_matches_an_independent_least_squares(quick_report: Path, platform: Platform) -> None:
     numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
     assert numbers["cos_alpha_fit"] == pytest.approx(_least_squares_cos_alpha(platform), abs=1e-6)
@@ -196,6 +206,7 @@ def test_cos_alpha_fit_matches_an_independent_least_squares(quick_report: Path, 
     assert f"{step:.4f}" in text.split("## What the constants were fitted to", 1)[1].split("## ", 1)[0]
 
 
+@pytest.mark.slow
 def test_every_comparison_says_whether_it_was_fitted(quick_report: Path) -> None:
     closing = _report_text(quick_report).split("## Closing comparison", 1)[1].split("## Files", 1)[0]
     rows = [line for line in closing.splitlines() if line.startswith("| ") and "---" not in line][1:]
@@ -211,6 +222,7 @@ def _home_cos_alpha(platform: Platform) -> float:
     return float(np.mean(legs[:, 2] / np.linalg.norm(legs, axis=1)))
 
 
+@pytest.mark.slow
 def test_saturation_margin_at_home_is_the_closed_form(quick_report: Path, platform: Platform) -> None:
     numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
     max_force = (platform.elastic_modulus * platform.area / platform.thickness) * platform.layers * platform.d33 * (
@@ -298,6 +310,7 @@ def test_goal_options_of_the_commands() -> None:
             report_cli.goal_value(bad)
 
 
+@pytest.mark.slow
 def test_report_has_every_item_of_the_second_round(quick_report: Path) -> None:
     text = _report_text(quick_report)
     for heading in ("## Figure 9: hinge layout", "## What the constants were fitted to", "## Table 5: the predicted",
@@ -313,6 +326,7 @@ def test_report_has_every_item_of_the_second_round(quick_report: Path) -> None:
     assert numbers["noise_hybrid_gain_min"] > 1.0  # noisy lengths: the hybrid's error follows the noise
 
 
+@pytest.mark.slow
 def test_fk_sections_report_what_the_solvers_reach(quick_report: Path) -> None:
     numbers = json.loads((quick_report / "numbers.json").read_text())["numbers"]
     assert numbers["hybrid_heatmap_max_error"] < 1e-9  # the hybrid solver resolves nanometres

@@ -14,6 +14,8 @@ from fsp_ros.tools.report import figures_plant, load_context
 from fsp_ros.tools.report.content import Section
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: The section runs the report's plant simulations (quick), many seconds of CPU.
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
