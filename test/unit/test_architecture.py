@@ -3,6 +3,7 @@
 - four rooms with imports running one way: tools -> nodes -> learning -> core;
 - nothing in core/ or learning/ imports ROS; torch only in learning/training.py among them;
 - no import cycle between the package's modules;
+- no test imports a benchmark module;
 - package.xml's run dependencies are exactly what the node executables import.
 """
 
@@ -111,6 +112,17 @@ def test_the_import_graph_has_no_cycle() -> None:
         if module not in state:
             visit(module, [module])
     assert not cycles, cycles
+
+
+def test_the_tests_import_no_benchmark() -> None:
+    """A helper that a test and a benchmark share lives in a neutral module of tools/, not in a benchmark."""
+    found = [
+        f"{path.relative_to(REPOSITORY)}: {name}"
+        for path in sorted((REPOSITORY / "test").rglob("*.py"))
+        for name in imports_of(path)
+        if name == "fsp_ros.tools.benchmarks" or name.startswith("fsp_ros.tools.benchmarks.")
+    ]
+    assert not found, found
 
 
 def executable_imports() -> set[str]:
