@@ -29,14 +29,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.qos import QoSProfile
-from ros_helpers import (
+from ros_harness import (
     NODE_NAMES,
     NodeProcess,
     isolated_domain,
     node_arguments,
     node_processes,
     resident_memory,
-    ros_context,
     shipped_parameters_file,
     target_pose,
 )
@@ -45,6 +44,7 @@ from sensor_msgs.msg import JointState
 from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.platform import Platform, load_parameters_file
 from fsp_ros.nodes import status_keys
+from fsp_ros.tools.ros_context import probe_context
 
 RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
 DURATION = 30.0  # s
@@ -144,7 +144,7 @@ def difference(after: dict[str, str], before: dict[str, str], key: str) -> int |
 def test_sustained_1khz_then_10khz_burst(
     tmp_path: Path, fk_model_file: Path, platform: Platform, record_property: pytest.RecordProperty
 ) -> None:
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         probe = rclpy.create_node("load_probe", context=context)
         executor = EventsExecutor(context=context)
         executor.add_node(probe)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from fsp_ros.core.command import Command, CommandPolicy, Refusal
+from fsp_ros.core.command import Command, Refusal
 from fsp_ros.core.command_history import CommandHistory
 from fsp_ros.core.controller import Controller, MotionState
 from fsp_ros.core.controller_settings import CONTROLLER_PARAMETERS, ControllerSettings
