@@ -56,7 +56,8 @@ def spin(nodes: Node | Sequence[Node], executor: str = "events", stop: threading
             spinner.remove_node(node)
 
 
-#: A node class (or a function) that takes the process's ``parameter_files`` keyword.
+#: A node class or a function that makes a node; an :class:`FspNode` class is given the process's
+#: ``parameter_files``.
 NodeFactory = Callable[..., Node]
 
 
@@ -131,7 +132,8 @@ def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[s
     """Build one node (told the process's parameters files) and append it to ``nodes``; the one-line
     reason it could not start, or None."""
     try:
-        nodes.append(factory(parameter_files=parameter_files))
+        told = isinstance(factory, type) and issubclass(factory, FspNode)  # an FspNode names its files when ready
+        nodes.append(factory(parameter_files=parameter_files) if told else factory())
     except InvalidParameterTypeException as error:
         return (f"{bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
                 "50.0, not 50)")
