@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>fsp_ros</name>
-  <version>0.1.0</version>
+  <version>0.4.0</version>
   <description>
     Inverse kinematics with piezo compensation, forward kinematics (Levenberg-Marquardt network
     refined by Newton steps), load simulation and saturation monitoring for a flexible Stewart

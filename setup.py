@@ -2,16 +2,19 @@
 
 import runpy
 from glob import glob
+from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
 
 PACKAGE = "fsp_ros"
 #: The executables, from the one list in fsp_ros/nodes/__init__.py (which imports nothing).
 EXECUTABLES = runpy.run_path(f"{PACKAGE}/nodes/__init__.py")["EXECUTABLES"]
+#: The version, from package.xml (the one place it is written).
+VERSION = ElementTree.parse("package.xml").getroot().findtext("version", "").strip()
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=VERSION,
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

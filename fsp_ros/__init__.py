@@ -17,7 +17,22 @@ from fsp_ros.core.forward import ForwardSolution, solve_forward
 from fsp_ros.core.kinematics import InverseSolution, check_limits, solve_inverse
 from fsp_ros.core.platform import Platform, load_platform
 
-__version__ = "0.1.0"
+
+def _package_version() -> str:
+    """The installed distribution's version; in a source tree, the version in its package.xml (the
+    one place the version is written)."""
+    from importlib.metadata import PackageNotFoundError, version
+    from pathlib import Path
+    from xml.etree import ElementTree
+
+    try:
+        return version("fsp_ros")
+    except PackageNotFoundError:
+        manifest = Path(__file__).resolve().parents[1] / "package.xml"
+        return ElementTree.parse(manifest).getroot().findtext("version", "").strip()
+
+
+__version__ = _package_version()
 
 __all__ = [
     "Command",
