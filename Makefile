@@ -10,7 +10,7 @@ VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 INSTALL_STAMP := install/.built
 
-.PHONY: setup build lint demo test test-unit bench report clean
+.PHONY: setup build lint demo test test-unit bench report docs clean
 
 setup: $(STAMP)
 
@@ -53,6 +53,10 @@ bench: build
 
 report: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros report --out report
+
+# The parameter reference, generated from the nodes' parameter specs (a test checks it is current).
+docs: $(STAMP)
+	source $(VENV)/bin/activate && python -m fsp_ros docs --out doc/parameters.md
 
 clean:
 	rm -rf build install log $(VENV)

@@ -31,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "report": "regenerate the paper's tables and figures (PNGs) with a report.md comparing numbers",
     "demo": "closed-loop demo: the nodes as processes against three plants, moves and a load step, table and figure",
     "markers": "draw the platform markers of a recorded run (MCAP bag) as a PNG",
+    "docs": "write the parameter reference (doc/parameters.md) generated from the nodes' parameter specs",
 }
 
 USAGE_ERROR = 2
