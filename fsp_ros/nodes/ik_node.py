@@ -5,19 +5,23 @@ frame at ``motion.pivot`` in fsp_platform), ``load_wrench`` (geometry_msgs/Wrenc
 effort: the disturbance on top of gravity, fsp_base axes about the platform origin) and
 ``leg_length_feedback`` (sensor_msgs/JointState, best effort: measured geometric lengths, stamped
 with their sampling time). A target starts a move from the current setpoint and velocity along a
-limited trajectory whose whole path is checked first (:mod:`fsp_ros.core.motion`); a refused path
-moves nothing and is counted with its reason. Every tick at ``control_rate`` runs
-:class:`fsp_ros.core.controller.Controller` and publishes ``leg_lengths`` (JointState, ``position``
-= commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
+limited trajectory whose whole path is checked first (:mod:`fsp_ros.core.motion`), on a planning
+thread of its own (:mod:`fsp_ros.nodes.planner`), so that a stream of targets never starves the
+tick: targets that arrive faster than they can be planned are coalesced to the newest and counted.
+A refused path moves nothing and is counted with its reason. Every tick at ``control_rate`` runs
+:class:`fsp_ros.core.controller.Controller` (the setpoint follows the clock, a late tick catching up
+by at most ``max_catch_up`` periods) and publishes ``leg_lengths`` (JointState, ``position`` =
+commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
 ``setpoint_pose`` (PoseStamped) when the controller sends a command: when it changed by more than
-``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped, stamped with each feedback's
-sampling time) is the load the feedback implies.
+``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped,
+stamped with each feedback's sampling time) is the load the feedback implies.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -31,21 +35,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
-from fsp_ros.core.controller import (
-    COMMAND_DEADBAND,
-    CORRECTIONS,
-    HOLD_RATE,
-    LOAD_SOURCES,
-    Controller,
-    ControllerSettings,
-    MotionState,
-)
-from fsp_ros.core.kinematics import MAX_CONDITION_NUMBER
+from fsp_ros.core.controller import Controller, Feedback, MotionState
+from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
 from fsp_ros.core.monitor import Level
-from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion
-from fsp_ros.nodes.base import FspNode, Reception, run
+from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
@@ -60,40 +55,43 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
+from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
+from fsp_ros.nodes.planner import BackgroundPlanner
+from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
 OUTPUT_DEPTH = 1000
-_DEFAULT_LIMITS = MotionLimits()
+#: The controller's defaults: the specs below take theirs from here.
+_DEFAULT = ControllerSettings()
+_DEFAULT_LIMITS = _DEFAULT.limits
 #: Ticks over which the loop's timing is reported in the status.
 TIMING_WINDOW = 2000
-#: A move starts this many times the last planning time after its target arrived (within the
-#: bounds below, s), so that the setpoint switches to it seamlessly after the check.
-PLANNING_LEAD_FACTOR = 2.0
-MIN_PLANNING_LEAD = 0.005
-MAX_PLANNING_LEAD = 0.25
+#: The GIL switch interval of the process (s): a tick waiting for the interpreter gets it from the
+#: planner's thread within this time (Python's default, 5 ms, is five control periods).
+SWITCH_INTERVAL = 2e-4
 
 SPECS = (
     *platform_specs(),
     ParameterSpec("frame_id", "fsp_base", "frame target poses and load wrenches must be given in"),
     ParameterSpec(
-        "compensate", True,
+        "compensate", _DEFAULT.policy.compensate,
         "add the PZT compression δ (and the feedback correction) to the commanded lengths and drive "
         "the stacks; false commands the geometric lengths with the stacks undriven (0 V)",
     ),
     ParameterSpec(
-        "saturation_policy", "reject",
+        "saturation_policy", _DEFAULT.policy.saturation_policy,
         "what to do with a command whose voltage or force exceeds a limit: reject (a path is refused, "
         "a tick holds the last command) or clamp (voltage clamped to [V_min, V_max], status ERROR)",
         choices=SATURATION_POLICIES,
     ),
     ParameterSpec(
-        "wrench_timeout", 0.5,
+        "wrench_timeout", _DEFAULT.wrench_timeout,
         "age of the last load_wrench after which it is stale: nominal load is used, status WARN (s)",
         bounds=(1e-3, 3600.0),
     ),
     ParameterSpec(
-        "max_condition_number", MAX_CONDITION_NUMBER,
+        "max_condition_number", _DEFAULT.policy.max_condition,
         "poses whose statics Jacobian condition number exceeds this are too close to a singularity: "
         "a path through one is refused (dimensionless, m-based)",
         bounds=(1.0, math.inf),
@@ -108,22 +106,40 @@ SPECS = (
         "target is rejected",
         bounds=(0.0, 0.5),
     ),
-    ParameterSpec("control_rate", 1000.0, "rate of the control loop (Hz)", read_only=True, bounds=(1.0, 10000.0)),
+    ParameterSpec("control_rate", _DEFAULT.control_rate, "rate of the control loop (Hz)", read_only=True,
+                  bounds=(1.0, 10000.0)),
     ParameterSpec(
         "planning_share", 0.5,
-        "largest share of the node's time spent planning moves under a target stream faster than "
-        "planning: the newest target waits (for the tick) while the last planning ended less than "
-        "(1/share - 1) planning times ago; 1.0 plans every target at once",
+        "largest share of a core spent planning moves (on a thread of its own) under a target stream "
+        "faster than planning: after each plan the planner pauses (1/share - 1) planning times, and the "
+        "targets that arrive meanwhile are coalesced to the newest",
         bounds=(0.01, 1.0),
     ),
     ParameterSpec(
-        "hold_rate", HOLD_RATE,
+        "max_catch_up", _DEFAULT.max_catch_up,
+        "control periods a late tick advances the setpoint by at most (the time that really passed, up "
+        "to this): a move keeps its planned time under mild lateness, later ticks slow it",
+        read_only=True, bounds=(1, 100),
+    ),
+    ParameterSpec(
+        "ticks_missed_warn", 1.0,
+        "the status is WARN while more than this percentage of the last second's ticks was missed (%)",
+        bounds=(0.0, 100.0),
+    ),
+    ParameterSpec(
+        "feedback_stamp_tolerance", _DEFAULT.feedback_stamp_tolerance,
+        "largest time a leg_length_feedback stamp may lie ahead of the node clock (s); later stamps are "
+        "rejected (a sensor clock that runs ahead would freeze the correction)",
+        bounds=(0.0, 10.0),
+    ),
+    ParameterSpec(
+        "hold_rate", _DEFAULT.hold_rate,
         "rate at which an unchanged command is published again, for late joiners (Hz); "
         "the feedback correction sees it only when it is published",
         bounds=(0.1, 10000.0),
     ),
     ParameterSpec(
-        "command_deadband", COMMAND_DEADBAND,
+        "command_deadband", _DEFAULT.command_deadband,
         "a tick publishes when a commanded length changed by more than this since the last published command (m); "
         "feedback is compared with the published commands only",
         bounds=(0.0, 1e-3),
@@ -136,30 +152,40 @@ SPECS = (
                   "fastest turn of the platform (rad/s)", bounds=(1e-9, 100.0)),
     ParameterSpec("motion.max_angular_acceleration", _DEFAULT_LIMITS.max_angular_acceleration,
                   "largest angular acceleration of the platform (rad/s^2)", bounds=(1e-9, 10000.0)),
+    ParameterSpec("motion.max_duration", _DEFAULT_LIMITS.max_duration,
+                  "longest move (s): a target whose move would take longer is refused before its path is "
+                  "checked, which bounds the cost of planning whatever the limits", bounds=(0.01, 3600.0)),
     PIVOT_SPEC,
     ParameterSpec(
-        "feedback_correction", "integral",
+        "feedback_correction", _DEFAULT.correction_mode,
         "integral: an integrator per leg drives the measured length to the setpoint's; off: the model alone",
         choices=CORRECTIONS,
     ),
-    ParameterSpec("correction.gain", 50.0, "integral gain of the correction (1/s)", bounds=(1e-6, 1e6)),
+    ParameterSpec("correction.gain", _DEFAULT.gain, "integral gain of the correction (1/s)", bounds=(1e-6, 1e6)),
     ParameterSpec(
-        "correction.limit", 2e-7,
+        "correction.settle_time", _DEFAULT.settle_time,
+        "after a move ends, feedback sampled within this time does not feed the correction: the legs "
+        "still lag behind the setpoint (s)",
+        bounds=(0.0, 10.0),
+    ),
+    ParameterSpec(
+        "correction.limit", _DEFAULT.correction_limit,
         "largest correction of a leg (m): there it is held and the status is ERROR", bounds=(1e-12, 1e-3),
     ),
     ParameterSpec(
-        "feedback_timeout", 0.1,
+        "feedback_timeout", _DEFAULT.feedback_timeout,
         "age of the latest leg_length_feedback after which the correction is frozen, status WARN (s)",
         bounds=(1e-4, 3600.0),
     ),
     ParameterSpec(
-        "load_source", "topic",
+        "load_source", _DEFAULT.load_source,
         "load the statics use: topic (load_wrench, as from a force sensor), estimated (from the "
         "feedback) or nominal (gravity of load.mass only)",
         choices=LOAD_SOURCES,
     ),
     ParameterSpec(
-        "estimate_time_constant", 0.05, "low-pass time constant of the load estimate (s); 0 takes each sample",
+        "estimate_time_constant", _DEFAULT.estimate_time_constant,
+        "low-pass time constant of the load estimate (s); 0 takes each sample",
         bounds=(0.0, 3600.0),
     ),
 )
@@ -173,7 +199,8 @@ class IkConfig:
     frame_id: str
     controller: ControllerSettings
     quaternion_tolerance: float
-    planning_share: float  # largest share of the time spent planning
+    planning_share: float  # largest share of a core spent planning
+    ticks_missed_warn: float  # %, of the last second's ticks
 
 
 class IkNode(FspNode[IkConfig]):
@@ -189,9 +216,9 @@ class IkNode(FspNode[IkConfig]):
         self.ticks = 0
         self.feedbacks = 0
         self.held_refusal = ""  # why the last tick held the previous command
-        self.planning_time = 0.02  # s, how long the last target took to plan and check
-        self.planned_at = -math.inf  # time.monotonic() when the last planning ended
-        self.waiting_target: Pose | None = None  # the newest valid target not planned yet
+        self.last_feedback_problem = ""  # why the last refused leg_length_feedback was refused
+        sys.setswitchinterval(SWITCH_INTERVAL)
+        self.planner = BackgroundPlanner(self.controller, self.seconds_now, self.config.planning_share)
         self.last_tick_time: float | None = None  # node clock, s
         self.tick_intervals: deque[float] = deque(maxlen=TIMING_WINDOW)  # s between ticks
         self.tick_computes: deque[float] = deque(maxlen=TIMING_WINDOW)  # s of work per tick
@@ -223,12 +250,21 @@ class IkNode(FspNode[IkConfig]):
             controller=ControllerSettings.from_parameters(values),
             quaternion_tolerance=values["quaternion_tolerance"],
             planning_share=values["planning_share"],
+            ticks_missed_warn=values["ticks_missed_warn"],
         )
 
     def apply_config(self, config: IkConfig) -> None:
         super().apply_config(config)
         if hasattr(self, "controller"):
             self.controller.configure(config.platform, config.controller)
+            self.planner.share = config.planning_share
+
+    def destroy_node(self) -> None:
+        """Stop the planner's thread before the node goes."""
+        planner = getattr(self, "planner", None)
+        if planner is not None:
+            planner.stop()
+        super().destroy_node()
 
     # -- inputs -----------------------------------------------------------------------------------
     def on_wrench(self, message: WrenchStamped) -> None:
@@ -247,7 +283,16 @@ class IkNode(FspNode[IkConfig]):
             return
         self.follow_clock()
         now = self.seconds_now()
-        if self.controller.on_feedback(arrays["position"], stamp_seconds(message.header.stamp), now):
+        stamp = stamp_seconds(message.header.stamp)
+        outcome = self.controller.on_feedback(arrays["position"], stamp, now)
+        if outcome is Feedback.AHEAD:
+            self.last_feedback_problem = (
+                f"stamped {stamp - now:.3g} s ahead of the node clock, more than feedback_stamp_tolerance "
+                f"{self.config.controller.feedback_stamp_tolerance:g} s")
+            self.reject("leg_length_feedback", Rejected("stamp_ahead", self.last_feedback_problem))
+            return
+        if outcome is Feedback.USED:
+            self.last_feedback_problem = ""
             self.feedbacks += 1
             estimate = self.controller.estimate
             if estimate is not None:  # the load this feedback implies, stamped with its sampling time
@@ -258,33 +303,35 @@ class IkNode(FspNode[IkConfig]):
                 self.feedback_arrived = now
 
     def on_target(self, message: PoseStamped) -> None:
-        """Start a move to the newest valid target of this one and those queued behind it."""
+        """Hand the newest valid target of this one and those queued behind it to the planner (older
+        valid ones are coalesced); nothing is planned on the executor's thread."""
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
         config = self.config
+        newest: Pose | None = None
         for item in batch:
             pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
-            else:
-                self.valid_targets += 1
-                self.waiting_target = pose  # a newer target supersedes one not yet planned
-        self.plan_waiting()
+                continue
+            self.valid_targets += 1
+            if newest is not None:
+                self.planner.coalesced += 1
+            newest = pose
+        if newest is not None:
+            self.planner.submit(newest)
 
-    def plan_waiting(self) -> None:
-        """Plan and check the move to the newest target not yet planned, unless the last planning
-        ended too recently: planning then takes at most ``planning_share`` of the node's time and
-        the ticks go on under a target stream faster than planning (the tick plans it later)."""
-        newest = self.waiting_target
-        pause = self.planning_time * (1.0 / self.config.planning_share - 1.0)
-        if newest is None or time.monotonic() - self.planned_at < pause:
+    def accept_planned(self) -> None:
+        """Commit the planner's newest outcome: a move starts at its start, a refusal is counted; a plan
+        that started from a move no longer in progress is planned again."""
+        outcome = self.planner.take()
+        if outcome is None:
             return
-        self.waiting_target = None
-        began = time.monotonic()
-        lead = min(max(PLANNING_LEAD_FACTOR * self.planning_time, MIN_PLANNING_LEAD), MAX_PLANNING_LEAD)
-        refusal = self.controller.request(newest.position, newest.rotation, self.seconds_now(), lead)
-        self.planned_at = time.monotonic()
-        self.planning_time = self.planned_at - began
+        pose, planned = outcome
+        if not self.controller.current(planned):
+            self.planner.retry(pose)
+            return
+        refusal = self.controller.accept(planned)
         if refusal is not None:
             self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
 
@@ -313,7 +360,7 @@ class IkNode(FspNode[IkConfig]):
             self.ticks_missed += max(0, round(interval * self.config.controller.control_rate) - 1)
         self.last_tick_time = now
         self.follow_clock()
-        self.plan_waiting()
+        self.accept_planned()
         try:
             self.tick(now, stamp)
         finally:
@@ -354,67 +401,84 @@ class IkNode(FspNode[IkConfig]):
         self.follow_clock()
         controller, now = self.controller, self.seconds_now()
         config = self.config.controller
+        missed_percent = _missed_percent(self.tick_intervals, config.control_rate)
         values: dict[str, Any] = {
-            "motion state": controller.state.value,
-            "targets received": self.targets,
-            "valid targets (planned, or superseded by a newer one first)": self.valid_targets,
-            "moves started": controller.moves,
-            "moves refused": controller.refused,
-            "last planning time (s)": self.planning_time,
-            "ticks": self.ticks,
-            "ticks missed (total)": self.ticks_missed,
-            **_timing("tick interval", self.tick_intervals, 1e3, "ms"),
-            **_timing("tick compute", self.tick_computes, 1e6, "us"),
-            **_timing("feedback -> next command", self.feedback_to_command, 1e3, "ms"),
-            "commands published": self.published,
-            "commands clamped (total)": self.clamped,
-            "ticks that held the last command (refused)": controller.tick_refusals,
-            "compensation": "on" if config.policy.compensate else "off",
-            "saturation_policy": config.policy.saturation_policy,
-            "feedback_correction": config.correction,
-            "load_source": config.load_source,
-            "feedback received": self.feedbacks,
-            "feedback without a matching command": controller.feedback_unmatched,
+            status_keys.MOTION_STATE: controller.state.value,
+            status_keys.TARGETS_RECEIVED: self.targets,
+            status_keys.TARGETS_VALID: self.valid_targets,
+            status_keys.MOVES_STARTED: controller.moves,
+            status_keys.MOVES_REFUSED: controller.refused,
+            status_keys.TARGETS_COALESCED: self.planner.coalesced,
+            status_keys.LAST_PLANNING_TIME: self.planner.planning_time,
+            status_keys.TICKS: self.ticks,
+            status_keys.TICKS_MISSED_TOTAL: self.ticks_missed,
+            status_keys.TICKS_MISSED_PERCENT: missed_percent,
+            status_keys.COMMANDS_RATE_LIMITED: controller.rate_limited,
+            **_timing(status_keys.TICK_INTERVAL_P50, status_keys.TICK_INTERVAL_P99, self.tick_intervals, 1e3),
+            **_timing(status_keys.TICK_COMPUTE_P50, status_keys.TICK_COMPUTE_P99, self.tick_computes, 1e6),
+            **_timing(status_keys.FEEDBACK_TO_COMMAND_P50, status_keys.FEEDBACK_TO_COMMAND_P99,
+                      self.feedback_to_command, 1e3),
+            status_keys.COMMANDS_PUBLISHED: self.published,
+            status_keys.COMMANDS_CLAMPED_TOTAL: self.clamped,
+            status_keys.TICKS_HELD: controller.tick_refusals,
+            status_keys.COMPENSATION: "on" if config.policy.compensate else "off",
+            status_keys.SATURATION_POLICY: config.policy.saturation_policy,
+            status_keys.FEEDBACK_CORRECTION: config.correction_mode,
+            status_keys.LOAD_SOURCE: config.load_source,
+            status_keys.FEEDBACK_RECEIVED: self.feedbacks,
+            status_keys.FEEDBACK_UNMATCHED: controller.feedback_unmatched,
         }
         if controller.last_refusal:
-            values["last refused move"] = controller.last_refusal
-        values["correction per leg (nm)"] = _legs(controller.correction * 1e9)
-        values["correction headroom per leg (nm)"] = _legs((config.correction_limit - np.abs(controller.correction)) * 1e9)
-        values["last feedback error per leg (nm)"] = _legs(controller.last_error * 1e9)
+            values[status_keys.LAST_REFUSED_MOVE] = controller.last_refusal
+        values[status_keys.CORRECTION] = _legs(controller.correction * 1e9)
+        values[status_keys.CORRECTION_HEADROOM] = _legs((config.correction_limit - np.abs(controller.correction)) * 1e9)
+        values[status_keys.LAST_FEEDBACK_ERROR] = _legs(controller.last_error * 1e9)
         feedback_age = controller.feedback_age(now)
-        values["leg_length_feedback age (s)"] = "none received" if feedback_age is None else feedback_age
+        values[status_keys.FEEDBACK_AGE] = "none received" if feedback_age is None else feedback_age
         if controller.estimate is not None:
-            values["estimated wrench [Fx Fy Fz Mx My Mz]"] = _legs(controller.estimate.wrench)
-            values["estimated payload mass (kg)"] = controller.estimate.mass
-            values["estimated CoM offset x y (m, fsp_base)"] = _legs(controller.estimate.com_offset)
+            values[status_keys.ESTIMATED_WRENCH] = _legs(controller.estimate.wrench)
+            values[status_keys.ESTIMATED_MASS] = controller.estimate.mass
+            values[status_keys.ESTIMATED_COM_OFFSET] = _legs(controller.estimate.com_offset)
         age = controller.wrench_age(now)
         if age is None:
-            values["load_wrench"] = "none received: nominal load"
+            values[status_keys.LOAD_WRENCH] = "none received: nominal load"
         else:
-            values["load_wrench age (s)"] = age
-            values["load_wrench [Fx Fy Fz Mx My Mz]"] = _legs(controller.disturbance)
+            values[status_keys.LOAD_WRENCH_AGE] = age
+            values[status_keys.LOAD_WRENCH] = _legs(controller.disturbance)
         command = controller.command
         if self.held_refusal:
             return Level.ERROR, f"holding the last command: {self.held_refusal}", values
         if command is not None and command.clamped:
             return Level.ERROR, f"clamped command held: {command.clamped}", values
-        if config.correction == "integral" and np.any(controller.at_limit()):
+        if config.correction_mode == "integral" and np.any(controller.at_limit()):
             legs = " ".join(str(i + 1) for i in np.flatnonzero(controller.at_limit()))
             return Level.ERROR, f"correction held at its limit on leg(s) {legs}", values
         if controller.state is not MotionState.IDLE and controller.correction_frozen(now):
-            return Level.WARN, "no recent leg_length_feedback: correction frozen", values
+            cause = f" (the last one was refused: {self.last_feedback_problem})" if self.last_feedback_problem else ""
+            return Level.WARN, f"no recent usable leg_length_feedback: correction frozen{cause}", values
         if config.load_source == "topic" and age is not None and age > config.wrench_timeout:
             return Level.WARN, "load_wrench stale: commanding for the nominal load", values
+        if missed_percent > self.config.ticks_missed_warn:
+            late = (f"the control loop is late: {missed_percent:.2g} % of the last second's ticks missed "
+                    f"(above ticks_missed_warn {self.config.ticks_missed_warn:g} %)")
+            return Level.WARN, late, values
         return Level.OK, controller.state.value, values
 
 
-def _timing(name: str, samples: deque[float], scale: float, unit: str) -> dict[str, float]:
-    """p50 and p99 of the recent ``samples`` (s) in ``unit``; empty without samples."""
+def _missed_percent(intervals: deque[float], rate: float) -> float:
+    """Percentage of the ticks due over the last second of ``intervals`` (s between ticks) that were missed."""
+    recent = list(intervals)[-max(1, round(rate)):]
+    due = [max(1, round(interval * rate)) for interval in recent]
+    return 100.0 * sum(count - 1 for count in due) / sum(due) if due else 0.0
+
+
+def _timing(p50: str, p99: str, samples: deque[float], scale: float) -> dict[str, float]:
+    """p50 and p99 of the recent ``samples`` (s) times ``scale`` under the keys ``p50`` and ``p99``;
+    empty without samples."""
     if not samples:
         return {}
     values = np.asarray(samples) * scale
-    return {f"{name} p50 ({unit})": float(np.percentile(values, 50)),
-            f"{name} p99 ({unit})": float(np.percentile(values, 99))}
+    return {p50: float(np.percentile(values, 50)), p99: float(np.percentile(values, 99))}
 
 
 def _legs(values: np.ndarray) -> str:

@@ -12,16 +12,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from fsp_ros.core.command import Command, CommandPolicy, Refusal
-from fsp_ros.core.controller import (
-    CONTROLLER_PARAMETERS,
-    CommandHistory,
-    Controller,
-    ControllerSettings,
-    MotionState,
-    estimate_load,
-)
+from fsp_ros.core.command_history import CommandHistory
+from fsp_ros.core.controller import Controller, MotionState
+from fsp_ros.core.controller_settings import CONTROLLER_PARAMETERS, ControllerSettings
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.kinematics import solve_inverse
+from fsp_ros.core.load_estimate import estimate_load
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.plant import reach
 from fsp_ros.core.platform import default_config_path, node_parameters
@@ -32,11 +28,8 @@ NOISE = 1e-9  # m
 
 
 def _settings(**changes) -> ControllerSettings:
-    values = dict(policy=CommandPolicy(), limits=MotionLimits(), pivot=np.zeros(3), control_rate=1000.0,
-                  correction="integral", gain=50.0, correction_limit=2e-7, feedback_timeout=0.1, load_source="topic",
-                  wrench_timeout=0.5, estimate_time_constant=0.05)
-    values.update(changes)
-    return ControllerSettings(**values)
+    """ik_node's defaults with ``changes``."""
+    return ControllerSettings(**changes)
 
 
 def _run(controller, plant, seconds, feedback_period=0.01, latency=0.003, noise=NOISE, start=0.0, seed=0):
@@ -79,7 +72,7 @@ def test_the_correction_holds_a_mismatched_plant_to_the_noise_and_off_misses(pla
     plant = _mismatched(platform)
     misses = {}
     for mode in ("integral", "off"):
-        controller = Controller(platform, _settings(correction=mode))
+        controller = Controller(platform, _settings(correction_mode=mode))
         assert controller.request(TARGET, TARGET_ROTATION, 0.0) is None
         errors = _run(controller, plant, 1.5)
         misses[mode] = np.max(np.abs(errors[-30:]))
@@ -128,7 +121,7 @@ def test_without_feedback_the_correction_is_frozen(platform) -> None:
 
 def test_the_load_estimate_is_the_statics_of_the_measured_compression(platform) -> None:
     payload = platform.replace(mass=platform.mass + 5.0, com=np.array([0.006, -0.003, 0.02]))
-    controller = Controller(platform, _settings(correction="off", estimate_time_constant=0.0))
+    controller = Controller(platform, _settings(correction_mode="off", estimate_time_constant=0.0))
     controller.request(TARGET, TARGET_ROTATION, 0.0)
     _run(controller, payload, 1.5, noise=0.0)
     estimate = controller.estimate
@@ -159,27 +152,49 @@ def test_a_refused_target_leaves_the_move_going(platform) -> None:
     np.testing.assert_allclose(controller.trajectory.target_position, TARGET)
 
 
-def test_late_ticks_slow_the_move_and_a_new_target_mid_move_needs_no_jump(platform) -> None:
-    controller = Controller(platform, _settings(correction="off"))
+def test_late_ticks_catch_up_within_their_bound_and_a_new_target_mid_move_needs_no_jump(platform) -> None:
+    settings = _settings(correction_mode="off")
+    controller = Controller(platform, settings)
     assert controller.request(platform.home_position + [0.008, 0.0, 0.0], np.eye(3), 0.0, lead=0.005) is None
     rng = np.random.default_rng(3)
-    now, commands, requested = 0.0, [], False
+    now, times, commands, requested = 0.0, [], [], False
     while controller.state is not MotionState.HOLDING or not requested:
         now += 1e-3 if rng.random() < 0.9 else 0.025  # one tick in ten comes 25 ms late
         result = controller.tick(now)
-        if result is not None:
-            commands.append(result.verdict.lengths)
+        if result is not None and result.sent is not None:
+            times.append(now)
+            commands.append(result.sent.lengths)
         if not requested and now > 0.8:
             assert controller.request(platform.home_position + [0.0, 0.006, 0.003], TARGET_ROTATION, now, lead=0.01) is None
             requested = True
     steps = np.max(np.abs(np.diff(np.array(commands), axis=0)), axis=1)
-    assert np.max(steps) <= platform.max_leg_velocity * 1e-3 * 1.01
+    allowed = platform.max_leg_velocity * np.minimum(np.diff(times), settings.max_catch_up * 1e-3)
+    assert np.all(steps <= allowed * 1.01), np.max(steps / allowed)
+    assert np.max(steps) > platform.max_leg_velocity * 1e-3 * 1.5  # a late tick did catch up
     np.testing.assert_allclose(commands[-1], solve_inverse(platform, platform.home_position + [0.0, 0.006, 0.003],
                                                            TARGET_ROTATION).commanded_lengths, atol=1e-15)
 
 
+@pytest.mark.parametrize(("late_by", "slower_by"), [(3e-3, 0.0), (12e-3, 8e-3)])
+def test_a_move_keeps_its_planned_time_under_lateness_the_catch_up_covers(platform, late_by, slower_by) -> None:
+    """Every tenth tick late by ``late_by`` s: within max_catch_up (5 ms) the move ends on time; beyond
+    it the move is longer by what each late interval exceeds 5 periods by (``slower_by`` each)."""
+    controller = Controller(platform, _settings(correction_mode="off"))
+    assert controller.request(platform.home_position + [0.002, 0.0, 0.0], np.eye(3), 0.0, lead=0.005) is None
+    planned = 0.005 + controller.pending.trajectory.duration
+    now, tick, lost = 0.0, 0, 0.0
+    while controller.state is not MotionState.HOLDING:
+        tick += 1
+        late = tick % 10 == 0
+        now += 1e-3 + (late_by if late else 0.0)
+        if late and controller.state is MotionState.MOVING:
+            lost += slower_by
+        controller.tick(now)
+    assert planned + lost - 1e-3 <= now <= planned + lost + late_by + 1e-3
+
+
 def test_a_stream_of_targets_faster_than_the_lead_still_moves(platform) -> None:
-    controller = Controller(platform, _settings(correction="off"))
+    controller = Controller(platform, _settings(correction_mode="off"))
     lead, started = 0.005, None
     for k in range(200):  # a new target every 1 ms tick, each 10 nm further along x
         now = k * 1e-3
@@ -193,7 +208,7 @@ def test_a_stream_of_targets_faster_than_the_lead_still_moves(platform) -> None:
     assert np.linalg.norm(position - TARGET) > 1e-7  # the setpoint went towards the stream's targets
 
 
-def test_the_correction_is_held_while_the_setpoint_moves(platform) -> None:
+def test_the_correction_is_held_while_the_setpoint_moves_and_the_legs_settle(platform) -> None:
     controller = Controller(platform, _settings())
     assert controller.request(TARGET + np.array([0.002, 0.0, 0.0]), TARGET_ROTATION, 0.0) is None
     now, lagging = 0.0, None
@@ -208,6 +223,10 @@ def test_the_correction_is_held_while_the_setpoint_moves(platform) -> None:
         now += 1e-3
         result = controller.tick(now)
     controller.on_feedback(result.verdict.geometric_lengths - 1e-9, now, now)  # holding: 1 nm short
+    assert np.all(controller.correction == 0.0)  # within correction.settle_time of the move's end: the legs lag
+    now += controller.settings.settle_time
+    result = controller.tick(now)
+    controller.on_feedback(result.verdict.geometric_lengths - 1e-9, now, now)  # settled: 1 nm short
     assert np.all(controller.correction > 0.0) and np.all(controller.correction <= 1.001e-9)
 
 
@@ -318,12 +337,12 @@ def test_from_parameters_reads_ik_nodes_parameters_and_names_a_missing_one() -> 
     assert all(name in parameters for name in CONTROLLER_PARAMETERS)
     settings = ControllerSettings.from_parameters(parameters)
     assert settings.command_deadband == parameters["command_deadband"] and settings.hold_rate == parameters["hold_rate"]
-    assert settings.gain == parameters["correction.gain"] and settings.correction == parameters["feedback_correction"]
+    assert settings.gain == parameters["correction.gain"] and settings.correction_mode == parameters["feedback_correction"]
     assert settings.limits.max_linear_velocity == parameters["motion.max_linear_velocity"]
     np.testing.assert_array_equal(settings.pivot, parameters["motion.pivot"])
     fast = MotionLimits(max_linear_velocity=0.05)
-    replaced = ControllerSettings.from_parameters(parameters, correction="off", limits=fast)
-    assert replaced.correction == "off" and replaced.limits is fast
+    replaced = ControllerSettings.from_parameters(parameters, correction_mode="off", limits=fast)
+    assert replaced.correction_mode == "off" and replaced.limits is fast
     with pytest.raises(ConfigError, match=r"motion\.pivot must be \[x, y, z\]"):
         ControllerSettings.from_parameters({**parameters, "motion.pivot": [0.0, 0.0]})
     with pytest.raises(ConfigError, match="command_deadband"):
@@ -334,7 +353,7 @@ def test_from_parameters_reads_ik_nodes_parameters_and_names_a_missing_one() -> 
 
 
 def test_a_refused_tick_sends_the_held_command_again_at_the_hold_rate_and_records_nothing_new(platform) -> None:
-    controller = Controller(platform, _settings(correction="off"))
+    controller = Controller(platform, _settings(correction_mode="off"))
     controller.request(TARGET, TARGET_ROTATION, 0.0)
     now = 0.0
     while controller.state is not MotionState.HOLDING:
