@@ -1,6 +1,6 @@
 """The parameter reference (``doc/parameters.md``), generated from the parameter specs the nodes declare.
 
-Each node module's ``SPECS`` and the base class's ``COMMON_SPECS`` are the one source of every
+Each node module's ``SPECS`` and the node base class's ``COMMON_SPECS`` are the one source of every
 parameter's name, type, default, meaning, bounds and read-only flag; this module only renders them.
 A spec that several nodes declare identically (the shared platform model, ``motion.pivot``,
 ``platform_source``) is listed once, with the nodes that declare it. ``make docs`` (``python -m
@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from fsp_ros.nodes import NODE_EXECUTABLES
-from fsp_ros.nodes.base import COMMON_SPECS
+from fsp_ros.nodes.node import COMMON_SPECS
 from fsp_ros.nodes.parameters import ParameterSpec, ParameterValue
 
 #: Where the reference lives in the repository.
@@ -24,8 +24,8 @@ REFERENCE_PATH = Path("doc") / "parameters.md"
 COLUMNS = ("name", "type", "default", "meaning (unit)", "bounds or choices", "read-only")
 
 
-def node_specs() -> dict[str, tuple[ParameterSpec, ...]]:
-    """Each node executable's declared specs (its module's ``SPECS``), in start-up order."""
+def declared_specs() -> dict[str, tuple[ParameterSpec, ...]]:
+    """Each node executable's own specs (its module's ``SPECS``), in start-up order."""
     return {name: tuple(importlib.import_module(f"fsp_ros.nodes.{name}").SPECS) for name in NODE_EXECUTABLES}
 
 
@@ -116,6 +116,8 @@ def render(common: Sequence[ParameterSpec], nodes: Mapping[str, Sequence[Paramet
         "",
         "## Every node",
         "",
+        "A node that declares one of these itself lists it in its own table, with its own default.",
+        "",
         *_table(common),
         "",
         "## Declared by several nodes",
@@ -135,7 +137,7 @@ def render(common: Sequence[ParameterSpec], nodes: Mapping[str, Sequence[Paramet
 
 def reference() -> str:
     """The reference of the package's nodes as they are declared now."""
-    return render(COMMON_SPECS, node_specs())
+    return render(COMMON_SPECS, declared_specs())
 
 
 def write(path: Path) -> bool:

@@ -9,7 +9,8 @@ import re
 from pathlib import Path
 
 from fsp_ros.nodes import NODE_EXECUTABLES
-from fsp_ros.tools.parameter_reference import COLUMNS, REFERENCE_PATH, node_specs, reference
+from fsp_ros.nodes.node import COMMON_SPECS, node_specs
+from fsp_ros.tools.parameter_reference import COLUMNS, REFERENCE_PATH, declared_specs, reference
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 COMMON_SECTION = "Every node"
@@ -35,24 +36,23 @@ def test_the_committed_reference_is_what_the_specs_generate() -> None:
     assert committed == reference(), f"{REFERENCE_PATH} is stale: run `make docs` and commit it"
 
 
-def test_every_declared_parameter_of_every_node_is_listed_once_for_it() -> None:
-    from fsp_ros.nodes.base import COMMON_SPECS
-
+def test_every_parameter_of_every_node_is_listed_once_for_it() -> None:
     tables = sections(reference())
-    common = {row[0].strip("`") for row in tables[COMMON_SECTION]}
-    assert common == {spec.name for spec in COMMON_SPECS}
-    for node, specs in node_specs().items():
+    common = [row[0].strip("`") for row in tables[COMMON_SECTION]]
+    assert common == [spec.name for spec in COMMON_SPECS]
+    for node, specs in declared_specs().items():
         own = [row[0].strip("`") for row in tables[node]]
         shared = [row[0].strip("`") for row in tables[SHARED_SECTION] if node in row[-1].split(", ")]
-        listed = own + shared
-        assert sorted(listed) == sorted(spec.name for spec in specs), node
+        inherited = [name for name in common if name not in {spec.name for spec in specs}]
+        listed = own + shared + inherited
+        assert sorted(listed) == sorted(spec.name for spec in node_specs(specs)), node
         assert len(set(listed)) == len(listed), f"{node}: a parameter listed twice"
 
 
 def test_each_row_gives_the_spec_s_default_bounds_and_read_only_flag() -> None:
     tables = sections(reference())
     rows = {(node, row[0].strip("`")): row for node in NODE_EXECUTABLES for row in tables[node]}
-    ik = {spec.name: spec for spec in node_specs()["ik_node"]}
+    ik = {spec.name: spec for spec in declared_specs()["ik_node"]}
     gain = rows["ik_node", "correction.gain"]
     assert len(gain) == len(COLUMNS)
     assert gain[1] == "double" and float(gain[2].strip("`")) == ik["correction.gain"].default
