@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from ros_harness import REPO, colcon_install
+from ros_harness import REPOSITORY
 from rosbags.rosbag2 import Reader
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
@@ -24,8 +24,8 @@ def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[s
     return subprocess.run(
         [sys.executable, "-m", "fsp_ros", "demo", "--install", str(install), "--fk-model", str(model),
          "--out", str(out), *extra],
-        cwd=REPO, capture_output=True, text=True, timeout=420,
-        env={**os.environ, "PYTHONPATH": str(REPO)},
+        cwd=REPOSITORY, capture_output=True, text=True, timeout=420,
+        env={**os.environ, "PYTHONPATH": str(REPOSITORY)},
     )
 
 
@@ -33,7 +33,7 @@ def _assert_all_stopped(output: str, runs: int) -> None:
     pids = [int(pid) for pid in re.findall(r"\(pid (\d+)\)", output)]
     assert len(pids) == 5 * runs
     for pid in pids:
-        with pytest.raises(ProcessLookupError):
+        with pytest.raises(ProcessLookupError, match="No such process"):
             os.kill(pid, 0)
     stopped = "stopped " + ", ".join(f"{name} (exit 0)" for name in EXECUTABLES)
     assert output.count(stopped) == runs
