@@ -15,19 +15,11 @@ Each sent command is kept in a :class:`CommandHistory`, so that feedback stamped
 with what was in force at the plant then (a command computed but not sent never reached it). For
 measured lengths ``ℓ_m`` at ``t_f``:
 
-- correction (``integral``): ``c ← c(t_f) + Σ α_i e_i / max(1, Σ α_i)`` over the samples ``i`` taken
-  under the command in force at ``t_f`` (this one and the earlier ones), ``e_i = ℓ_s(t_f) - ℓ_m,i``
-  (``ℓ_s`` of that command), ``α_i = min(gain · Δt_i, 1)``, ``Δt_i`` the interval between feedback
-  samples (the discrete integrator ``c += g Δt e`` rings beyond ``g Δt = 1`` and diverges beyond 2:
-  the step is tied to the interval it really sees). One sample per command is ``c(t_f) + α e``;
-  while a command stays in force (the next one is within the deadband, so not sent) the error it
-  leaves is integrated up to once in full, not beyond, so the loop neither stops short by
-  ``deadband / α`` nor overshoots into a cycle. Starting from the correction in force at ``t_f``
-  (not the latest) keeps the feedback's latency out of the loop, and starting from the correction
-  a clamped command really applied keeps it from winding up; while the setpoint moves ``c`` is
-  held (the error then is mostly the legs' lag).
-  ``c`` is bounded by ``correction_limit`` (the status turns ERROR while a leg sits
-  there: the correction is held), and without feedback for ``feedback_timeout`` it is frozen;
+- correction (``integral``): per leg, ``c ← c(t_f) + (the mean of the errors ℓ_s(t_f) - ℓ_m taken under
+  that command, weighted by min(gain · Δt, 1) and at most one full step)``, from the correction
+  that command applied, bounded by ``correction_limit``, held while the setpoint moves and for
+  ``settle_time`` after, frozen without feedback for ``feedback_timeout``; the law and its reasons
+  are written once in doc/design.md ("The feedback correction");
 - load estimate: ``f̂ = k (L(t_f) - ℓ_m)``, external wrench ``ŵ = -Jᵀ f̂`` (gravity included,
   fsp_base axes, about the platform origin), low-passed with ``estimate_time_constant``; its mass
   ``-ŵ_z / g`` and the horizontal centre-of-mass offset from the moments.
