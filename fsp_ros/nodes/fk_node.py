@@ -142,6 +142,15 @@ class FkNode(FspNode[FkConfig]):
             self.preparation = threading.Thread(
                 target=self.prepare_network, args=(self.parameter_values(),), name="fk_network", daemon=True
             )
+            # Started by the first spin, not here: a preparation that fails at once shuts the context
+            # down, and it must not do so while this process still builds its other nodes or its
+            # executor on that context (they would fail with rcl's "context is not valid" instead).
+            self.preparation_start = self.create_timer(0.0, self.start_preparation)
+
+    def start_preparation(self) -> None:
+        """Start preparing the network in the background (once, from the first spin of the node)."""
+        self.preparation_start.cancel()
+        if self.preparation.ident is None:  # an expiry the executor had queued before the cancel
             self.preparation.start()
 
     def destroy_node(self) -> None:

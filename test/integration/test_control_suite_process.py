@@ -56,6 +56,20 @@ def test_a_node_that_cannot_start_stops_the_suite_with_its_reason(colcon_install
     assert "Traceback" not in result.stdout + result.stderr
 
 
+def test_a_node_that_fails_as_it_starts_stops_the_suite_with_its_own_reason(colcon_install, tmp_path) -> None:
+    # fk_node's model is loaded in the background in milliseconds and fails; saturation_monitor and
+    # platform_visualizer are built after fk_node on the same context: their start-up must not
+    # turn the failure into rcl's "context is invalid"
+    model = tmp_path / "model.npz"
+    model.write_bytes(b"not a model")
+    arguments = ["--ros-args", "--params-file", str(default_config_path(colcon_install)), "-p", f"model_path:={model}"]
+    result = _run(colcon_install, ["ik_node", "fk_node", "saturation_monitor", "platform_visualizer", *arguments], tmp_path)
+    assert result.returncode == 2, result.stdout + result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "corrupt" in errors[0] and str(model) in errors[0], result.stderr
+    assert "Traceback" not in result.stdout + result.stderr
+
+
 def test_the_named_nodes_run_in_one_process_and_answer_by_name(colcon_install, tmp_path) -> None:
     with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
         pid = nodes.start("control_suite", options=["saturation_monitor", "ik_node"])

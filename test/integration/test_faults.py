@@ -377,7 +377,7 @@ def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
     reason and stops the node, which run() turns into exit code 2."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from ros_helpers import spin_until
 
@@ -397,8 +397,10 @@ def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
         ])
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(listener)
+        executor.add_node(node)  # the preparation starts with the node's first spin
         try:
-            assert spin_until(executor, lambda: node.fatal_error is not None or not context.ok(), 30.0)
+            with contextlib.suppress(ExternalShutdownException):  # the node shuts the context down
+                spin_until(executor, lambda: not context.ok(), 30.0)
             node.preparation.join(timeout=10.0)
             assert not context.ok(), "the node was not stopped"
             assert "MemoryError" in (node.fatal_error or "") and not node.started

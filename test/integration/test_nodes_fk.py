@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from ros_harness import harness, overrides, ros_context, stamp, status_values
 from scipy.spatial.transform import Rotation
@@ -165,9 +167,13 @@ def test_unusable_model_path_stops_the_node(tmp_path) -> None:
     missing = tmp_path / "absent.npz"
     with ros_context() as (context, _):
         node = FkNode(context=context, parameter_overrides=overrides(model_path=str(missing)))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)  # the model is loaded from the node's first spin on
         deadline = time.monotonic() + 60.0
-        while (node.fatal_error is None or context.ok()) and time.monotonic() < deadline:
-            time.sleep(0.01)
+        with contextlib.suppress(ExternalShutdownException):  # the node shuts the context down
+            while context.ok() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+        node.preparation.join(timeout=10.0)
         assert node.fatal_error is not None and "does not exist" in node.fatal_error
         assert not context.ok()  # the node shut its context down: its process exits with code 2
         node.destroy_node()
