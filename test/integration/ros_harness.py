@@ -90,6 +90,7 @@ class Harness:
         self.nodes: list[Node] = []
         self.subscriptions: dict[str, Any] = {}
         self.diagnostics: dict[str, DiagnosticStatus] = {}
+        self.diagnostic_stamps: dict[str, float] = {}  # s, the stamp of the array of each status in diagnostics
         self.diagnostic_updates = 0
         self.collect(DiagnosticArray, "/diagnostics", callback=self._on_diagnostics)
 
@@ -148,14 +149,19 @@ class Harness:
 
     def _on_diagnostics(self, array: DiagnosticArray) -> None:
         self.diagnostic_updates += 1
+        stamp = array.header.stamp.sec + array.header.stamp.nanosec * 1e-9
         for status in array.status:
             self.diagnostics[status.name] = status
+            self.diagnostic_stamps[status.name] = stamp
 
     def fresh_status(self, name: str, condition: Callable[[DiagnosticStatus], bool] = lambda _: True,
                      timeout: float = WAIT) -> DiagnosticStatus:
-        """The first status ``name`` published from now on that satisfies ``condition``."""
+        """The first status ``name`` published from now on that satisfies ``condition``: judged by its
+        stamp, as one published earlier may still be queued (on a loaded machine it often is)."""
+        since = self.now()
         self.diagnostics.pop(name, None)
-        found = self.spin_until(lambda: name in self.diagnostics and condition(self.diagnostics[name]), timeout)
+        found = self.spin_until(lambda: name in self.diagnostics and self.diagnostic_stamps[name] >= since
+                                and condition(self.diagnostics[name]), timeout)
         assert found, f"no status {name!r} satisfying the condition; last: {self.diagnostics.get(name)}"
         return self.diagnostics[name]
 
