@@ -81,8 +81,11 @@ def test_demo_three_plants_recorded(colcon_install, fk_model_file, tmp_path) -> 
     realistic = default_config_path(colcon_install).with_name("realistic_plant.yaml")
     noise = float(load_parameters_file(realistic, "/**/load_simulator")["noise_std"])
     integral, off = runs["integral"], runs["off"]
-    for segment in integral["segments"]:  # the correction holds each steady state to the sensor's noise
-        assert segment["steady_estimates"] > 100 and segment["rms_position_m"] < 3 * noise, segment
+    # the correction holds each steady state to the sensor's noise; the 1 kHz stream gives 800
+    # estimates a window on a quiet machine, and a loaded one far fewer (about 17 seen: the nodes get
+    # a fraction of a core), while 10 already judge an RMS against 3 sigma with a wide margin
+    for segment in integral["segments"]:
+        assert segment["steady_estimates"] >= 10 and segment["rms_position_m"] < 3 * noise, segment
     for segment in off["segments"]:  # the model alone misses by several times that
         assert segment["rms_position_m"] > 5e-9 and segment["settling_time_s"] is None, segment
     assert off["rms_position_m"] > 4 * integral["rms_position_m"]

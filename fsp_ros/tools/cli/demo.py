@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,7 +89,9 @@ MOVES: tuple[tuple[str, FloatArray], ...] = (
     ("target B", _pose(-1, 0.75, 269.5, -0.15, 0.12, -0.1)),
 )
 #: Seconds a target is held after the setpoint reached it (the segment's end), and the longest
-#: wait for the setpoint to reach it (ik_node slows a move when its ticks are late).
+#: wait for the setpoint to come any closer to it: ik_node slows a move when its ticks are late
+#: (a move's clock advances one control period per tick at most), and on a loaded two-core machine
+#: its ticks came 26 ms apart (p50), and the 0.35 s move to target A took longer than 20 s.
 HOLD = 1.3
 ARRIVAL_TIMEOUT = 20.0
 #: Profile time of the load step after the switch to the step profile (set with the switch), and
@@ -304,20 +307,24 @@ class Driver:
                                             rpy_to_quaternion(target[3:])))
 
     def wait_arrival(self, target: FloatArray) -> None:
-        """Until ik_node's setpoint_pose is the target (its move ended)."""
+        """Until ik_node's setpoint_pose is the target (its move ended); an error if the setpoint came
+        no closer to it for ``ARRIVAL_TIMEOUT`` s."""
         goal = rpy_to_matrix(target[3:])
         deadline = time.monotonic() + ARRIVAL_TIMEOUT
+        closest = (math.inf, math.inf)  # m, rad: the setpoint's distance to the target so far
 
-        def arrived() -> bool:
-            if not self.recording.setpoints:
-                return False
-            _, position, quaternion = self.recording.setpoints[-1]
-            return bool(np.linalg.norm(position - target[:3]) < ARRIVAL_TOLERANCE
-                        and rotation_angle(quaternion_to_matrix(quaternion), goal) < ARRIVAL_TOLERANCE)
-
-        while not arrived():
+        while True:
+            if self.recording.setpoints:
+                _, position, quaternion = self.recording.setpoints[-1]
+                distance = (float(np.linalg.norm(position - target[:3])),
+                            rotation_angle(quaternion_to_matrix(quaternion), goal))
+                if max(distance) < ARRIVAL_TOLERANCE:
+                    return
+                if distance[0] < closest[0] or distance[1] < closest[1]:
+                    closest = (min(distance[0], closest[0]), min(distance[1], closest[1]))
+                    deadline = time.monotonic() + ARRIVAL_TIMEOUT
             if time.monotonic() > deadline:
-                raise FspError(f"the setpoint did not reach the target within {ARRIVAL_TIMEOUT:g} s")
+                raise FspError(f"the setpoint came no closer to the target for {ARRIVAL_TIMEOUT:g} s")
             self.spin_for(0.01)
 
     def run_script(self, name: str, title: str) -> Recording:
