@@ -53,8 +53,13 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
             # a 10 mm, 3 degree move: at least the time the limits imply, no leg faster than its limit
             sent = rig.probe.get_clock().now().nanoseconds * 1e-9
             targets.publish(target_message(MOVE, 1.0))
-            assert rig.spin_until(lambda: bool(estimates) and _errors(estimates[-1:], MOVE, 0.0, math.inf)[0] < 1e-9,
-                                  timeout=60.0), nodes.log_tails()
+            # late ticks slow the move (one control period per tick at most): wait as long as the
+            # estimate comes closer to the target, not a fixed time
+            closest = math.inf
+            while not rig.spin_until(lambda: bool(estimates) and _errors(estimates[-1:], MOVE, 0.0, math.inf)[0] < 1e-9):
+                distance = _errors(estimates[-1:], MOVE, 0.0, math.inf).min(initial=math.inf)
+                assert distance < closest, nodes.log_tails()
+                closest = distance
             moved = [m for m in commands if stamp_seconds(m.header.stamp) > sent]
             lengths = np.array([m.position for m in moved])
             times = np.array([stamp_seconds(m.header.stamp) for m in moved])

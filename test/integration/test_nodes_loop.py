@@ -37,9 +37,15 @@ class Loop:
         rig.wait_connected(self.targets, "estimated_pose")
 
     def hold(self, target: np.ndarray) -> None:
-        """Publish the target once; spin until the move is over."""
+        """Publish the target once; spin until the move is over, as long as the estimate comes closer
+        to the target: late ticks slow a move (one control period per tick at most), and beside busy
+        processes this 1.2 s move took longer than the harness's wait."""
         self.targets.publish(target_message(target, 1.0))
-        assert self.rig.spin_until(lambda: self.ik.controller.state.value == "holding")
+        closest = np.inf
+        while not self.rig.spin_until(lambda: self.ik.controller.state.value == "holding"):
+            distance = self.errors_between(-np.inf, np.inf)[-1:].min(initial=np.inf)
+            assert distance < closest, f"the move came no closer to the target (state {self.ik.controller.state.value})"
+            closest = distance
 
     def set_profile(self, kind: str) -> float:
         """Switch the simulator's profile (its clock restarts); the time it did (node clock, s)."""
