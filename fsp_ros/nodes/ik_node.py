@@ -44,7 +44,6 @@ from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
-    Pose,
     Rejected,
     joint_state_message,
     leg_array_message,
@@ -308,18 +307,13 @@ class IkNode(FspNode[IkConfig]):
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
         config = self.config
-        newest: Pose | None = None
         for item in batch:
             pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
                 continue
             self.valid_targets += 1
-            if newest is not None:
-                self.planner.coalesced += 1
-            newest = pose
-        if newest is not None:
-            self.planner.submit(newest)
+            self.planner.submit(pose)  # replaces (and counts) an older one still waiting
 
     def accept_planned(self) -> None:
         """Commit the planner's newest outcome: a move starts at its start, a refusal is counted; a plan
