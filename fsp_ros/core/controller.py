@@ -424,7 +424,7 @@ class Controller:
             return np.asarray(old + share * (new - old), dtype=np.float64)
 
         blended = dataclasses.replace(
-            command, lengths=blend(held.lengths, command.lengths),
+            command, clamped=command.clamped or held.clamped, lengths=blend(held.lengths, command.lengths),
             geometric_lengths=blend(held.geometric_lengths, command.geometric_lengths),
             forces=blend(held.forces, command.forces), compression=blend(held.compression, command.compression),
             voltages=blend(held.voltages, command.voltages),

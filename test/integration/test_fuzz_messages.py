@@ -369,8 +369,8 @@ def check_diagnostics_finite(rig: Rig) -> None:
         for status in array.status:
             assert 0 <= status.level[0] <= 3
             for item in status.values:
-                if item.key.startswith("last "):
-                    continue  # describes the last rejected input, e.g. its infinite residual
+                if item.key.startswith("last_"):
+                    continue  # describes the last rejected input or solve, e.g. its infinite residual
                 for word in item.value.split():
                     assert word.lower().strip("[],") not in ("nan", "inf", "-inf"), (status.name, item)
 

@@ -232,7 +232,7 @@ def test_sustained_1khz_then_10khz_burst(
     }
     print(json.dumps(facts, indent=1, default=float))
     (tmp_path / "sustained.json").write_text(json.dumps(facts, indent=1, default=float))
-    for key in ("ik_node: ticks missed", "ik_node after the run: tick interval p99 (ms)",
+    for key in ("ik_node: ticks missed", f"ik_node after the run: {status_keys.TICK_INTERVAL_P99}",
                 "leg_lengths received by the probe (Hz)"):
         record_property(key, json.dumps(facts[key], default=float))
 
