@@ -42,6 +42,7 @@ from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
+from fsp_ros.core.realtime import MAX_FIFO_PRIORITY, RealtimeRequest
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
 from fsp_ros.nodes.parameters import (
@@ -71,6 +72,18 @@ COMMON_SPECS = (
         read_only=True, choices=EXECUTORS,
     ),
     ParameterSpec(
+        "realtime.priority", 0,
+        "SCHED_FIFO priority (1-99) of the thread that spins this process's executor, set before it spins, "
+        "with the process's memory locked where allowed; 0: normal scheduling. In a process of several "
+        "nodes the first node's value counts",
+        read_only=True, bounds=(0, MAX_FIFO_PRIORITY),
+    ),
+    ParameterSpec(
+        "realtime.cpu", -1,
+        "CPU the spinning thread is pinned to; -1: any. In a process of several nodes the first node's value counts",
+        read_only=True, bounds=(-1, 4095),
+    ),
+    ParameterSpec(
         "warn_throttle", 1.0,
         "shortest interval between two warnings of the same kind in the log (s); 0 logs all",
         bounds=(0.0, 3600.0),
@@ -85,6 +98,9 @@ def node_specs(specs: Sequence[ParameterSpec]) -> list[ParameterSpec]:
     return [*specs, *(spec for spec in COMMON_SPECS if spec.name not in own)]
 
 
+#: Status key: the real-time scheduling in force for the thread that spins the node (see
+#: :mod:`fsp_ros.core.realtime`); present once the process runner applied it.
+REALTIME_STATUS_KEY = "real-time scheduling"
 #: ``hardware_id`` of every status the nodes publish.
 HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those
@@ -167,6 +183,8 @@ class FspNode(Node, Generic[Config]):
         self._suppressed: Counter[str] = Counter()
         self.withheld = 0  # outputs not published because a value was not finite
         self.last_withheld = ""
+        #: What :func:`~fsp_ros.nodes.runner.run` set for the thread spinning this node (one line), or None.
+        self.realtime_summary: str | None = None
         self.clock_epoch = 0  # backward jumps and time-source changes of the node clock so far
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
@@ -176,6 +194,11 @@ class FspNode(Node, Generic[Config]):
         self.create_timer(float(values["diagnostics_period"]), self.publish_diagnostics)
 
     # -- parameters -------------------------------------------------------------------------------
+    def realtime_request(self) -> RealtimeRequest:
+        """The real-time scheduling this node's ``realtime.*`` parameters ask for."""
+        return RealtimeRequest(int(self.get_parameter("realtime.priority").value),
+                               int(self.get_parameter("realtime.cpu").value))
+
     def parameter_values(self) -> dict[str, Any]:
         """Current value of every declared parameter (flat dotted names)."""
         return {name: _plain(self.get_parameter(name).value) for name in self._specs}
@@ -364,6 +387,8 @@ class FspNode(Node, Generic[Config]):
             message = f"{self.withheld} output(s) withheld: a value was not finite (last {self.last_withheld})"
         if self.fatal_error:
             level, message = Level.ERROR, f"stopping: {self.fatal_error}"
+        if self.realtime_summary is not None:
+            values = {**values, REALTIME_STATUS_KEY: self.realtime_summary}
         values = {**values, status_keys.REJECTED_TOTAL: total, status_keys.OUTPUTS_WITHHELD_TOTAL: self.withheld}
         values.update({status_keys.rejected(category): count for category, count in sorted(self.rejections.items())})
         if self.last_rejection:

@@ -2,7 +2,8 @@ r"""The process around the fsp_ros nodes: the body of every executable's ``main(
 
 :func:`run` handles ``--help``, checks the parameters files before rcl reads them, turns start-up
 failures into one line and exit code 2, logs one ready line per node, and :func:`spin`\ s the nodes
-with the executor their ``executor`` parameter names; a background thread that fails stops them.
+with the executor their ``executor`` parameter names, on a thread given the real-time scheduling their
+``realtime.*`` parameters ask for (:func:`schedule_realtime`); a background thread that fails stops them.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from fsp_ros.core.errors import ConfigError, FspError
 from fsp_ros.core.platform import check_parameters_file
+from fsp_ros.core.realtime import RealtimeOutcome, apply_realtime
 from fsp_ros.nodes.messages import bounded
 from fsp_ros.nodes.node import EXECUTORS, MAX_TEXT, FspNode, node_specs
 
@@ -111,6 +113,7 @@ def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | No
                 node.announce_ready()
         first = nodes[0]
         executor = first.get_parameter("executor").value if first.has_parameter("executor") else EXECUTORS[0]
+        schedule_realtime(nodes)
         spin(nodes, executor, stop)
     except RuntimeError:
         # fail() shuts the context down from the network thread; a wait or a publish in flight
@@ -126,6 +129,25 @@ def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | No
     for failure in failures:
         print(f"error: {failure}", file=sys.stderr)
     return START_FAILURE if failures else 0
+
+
+def schedule_realtime(nodes: Sequence[Node]) -> RealtimeOutcome | None:
+    """Apply the first node's ``realtime.*`` request to the calling thread (the one that will spin);
+    one log line says what is in force (a warning if any part was refused), and each node's status
+    carries it. None when the first node has no such parameters."""
+    first = nodes[0]
+    if not isinstance(first, FspNode):
+        return None
+    outcome = apply_realtime(first.realtime_request())
+    summary = bounded(outcome.summary(), MAX_TEXT)
+    for node in nodes:
+        if isinstance(node, FspNode):
+            node.realtime_summary = summary
+    if outcome.refusals:
+        first.get_logger().warning(f"real-time scheduling not granted, the loop runs with what it has: {summary}")
+    elif outcome.request.wanted:
+        first.get_logger().info(f"real-time scheduling: {summary}")
+    return outcome
 
 
 def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[str]) -> str | None:
