@@ -2,16 +2,19 @@
 
 Subscribes ``leg_length_feedback`` (sensor_msgs/JointState, matched by name in any order, best
 effort) and publishes ``estimated_pose`` (geometry_msgs/PoseStamped in ``frame_id``, stamp copied
-from the feedback). ``method``: ``hybrid`` (default; LM network guess refined by Newton steps, a
-damped fallback where Newton stalls), ``newton`` (from the last estimate), ``lm`` or ``bp`` (the
-network alone). With ``model_path`` empty the network is trained at start-up from the configured
-nominal workspace with a fixed seed and cached (see :mod:`fsp_ros.learning.model_cache`). The network is
-loaded or trained in the background, so the node answers from its first second: until the network
-is ready, ``hybrid`` starts Newton from the last estimate (or home), ``lm`` and ``bp`` answer
-nothing. A solve that does not converge gives no output; its reason is logged (throttled) and
-counted in the diagnostics. The status is STALE while no feedback arrived within ``stale_timeout``
-(or the node clock jumped back since). A model file that cannot be used, or any failure while the
-network is prepared, stops the node: status ERROR, one line on stderr, exit code 2.
+from the feedback) at most ``publish_rate`` times a second: each solve takes the newest feedback
+waiting (a queue of one that no callback serves, so feedback in between costs no Python at all),
+never a backlog; ``publish_rate`` 0 solves every feedback. ``method``: ``hybrid`` (default; LM
+network guess refined by Newton steps, a damped fallback where Newton stalls), ``newton`` (from
+the last estimate), ``lm`` or ``bp`` (the network alone). With ``model_path`` empty the network
+is trained at start-up from the configured nominal workspace with a fixed seed and cached (see
+:mod:`fsp_ros.learning.model_cache`). The network is loaded or trained in the background, so the
+node answers from its first second: until the network is ready, ``hybrid`` starts Newton from the
+last estimate (or home), ``lm`` and ``bp`` answer nothing. A solve that does not converge gives no
+output; its reason is logged (throttled) and counted in the diagnostics. The status is STALE while
+no feedback arrived within ``stale_timeout`` (or the node clock jumped back since). A model file
+that cannot be used, or any failure while the network is prepared, stops the node: status ERROR,
+one line on stderr, exit code 2.
 The platform model follows ``platform_description`` (``platform_source``, see
 :mod:`fsp_ros.nodes.description`).
 """
@@ -25,8 +28,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.errors import ConfigError, FspError
@@ -58,7 +62,10 @@ if TYPE_CHECKING:  # imported in the background thread, off the executor's start
 
 #: Seconds between two training progress lines in the log.
 PROGRESS_PERIOD = 2.0
-#: Training method of the network each forward-kinematics method uses (None: no network).
+#: Default ``publish_rate`` (Hz): a quarter of the 1 kHz feedback, a solve's ~0.5 ms a quarter as often.
+DEFAULT_PUBLISH_RATE = 250.0
+#: Queue of leg_length_feedback while sampled at publish_rate: the newest only.
+SAMPLED_DEPTH = 1
 
 SPECS = (
     *platform_specs(),
@@ -99,6 +106,12 @@ SPECS = (
         "stale_timeout", 1.0, "status STALE when no leg_length_feedback arrived for this long (s)",
         bounds=(1e-3, 3600.0),
     ),
+    ParameterSpec(
+        "publish_rate", DEFAULT_PUBLISH_RATE,
+        "highest rate of estimated_pose (Hz, steady clock): each solve takes the newest leg_length_feedback "
+        "waiting, older ones are dropped unconverted; 0: every feedback is solved",
+        read_only=True, bounds=(0.0, 10000.0),
+    ),
 )
 
 
@@ -131,9 +144,15 @@ class FkNode(FspNode[FkConfig]):
         self.published = 0
         self.last_iterations = 0
         self.last_residual = float("nan")
-        self.feedback_subscription = self.create_subscription(
-            JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data
-        )
+        rate = float(self.get_parameter("publish_rate").value)
+        if rate > 0.0:
+            newest = QoSProfile(depth=SAMPLED_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self.feedback_subscription = self.create_sampled_subscription(JointState, "leg_length_feedback", newest)
+            self.create_timer(1.0 / rate, self.take_feedback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.feedback_subscription = self.create_subscription(
+                JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data
+            )
         self.publisher = self.create_publisher(PoseStamped, "estimated_pose", 100)
         self.description = DescriptionFollower(self)
         if NETWORK_OF_METHOD[self.config.method] is None:
@@ -234,9 +253,19 @@ class FkNode(FspNode[FkConfig]):
         )
 
     def on_feedback(self, message: JointState) -> None:
-        """Estimate the pose of this feedback and of all queued behind it, solved as one batch."""
+        """Estimate the pose of this feedback and of all queued behind it (publish_rate 0)."""
+        self.estimate([message, *self.take_waiting(self.feedback_subscription)])
+
+    def take_feedback(self) -> None:
+        """Estimate the pose of the newest feedback waiting, if one came since the last (publish_rate > 0)."""
+        waiting = self.take_waiting(self.feedback_subscription)
+        if waiting:
+            self.estimate(waiting)
+
+    def estimate(self, messages: list[JointState]) -> None:
+        """Estimate the pose of each feedback message, solved as one batch; bad ones counted."""
         accepted: list[tuple[JointState, np.ndarray]] = []
-        for item in [message, *self.take_waiting(self.feedback_subscription)]:
+        for item in messages:
             arrays = parse_joint_state(item, ("position",))
             if isinstance(arrays, Rejected):
                 self.reject("leg_length_feedback", arrays)

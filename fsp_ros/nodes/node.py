@@ -38,6 +38,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError
@@ -190,6 +191,7 @@ class FspNode(Node, Generic[Config]):
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=self._on_clock_jump,
         )
+        self._sampler: Node | None = None  # the helper node of create_sampled_subscription(), made on first use
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(values["diagnostics_period"]), self.publish_diagnostics)
 
@@ -277,8 +279,9 @@ class FspNode(Node, Generic[Config]):
 
         files = ", ".join(self.parameter_files) or "none (declared defaults and overrides)"
         prefix = f"ready: {detail}; " if detail else "ready: "
+        subscribed = [*self.subscriptions, *(self._sampler.subscriptions if self._sampler is not None else ())]
         self.get_logger().info(
-            f"{prefix}subscribes {topics(self.subscriptions)}; publishes {topics(self.publishers)}; "
+            f"{prefix}subscribes {topics(subscribed)}; publishes {topics(self.publishers)}; "
             f"parameters files: {files}"
         )
 
@@ -322,6 +325,30 @@ class FspNode(Node, Generic[Config]):
         return True
 
     # -- input ------------------------------------------------------------------------------------
+    def create_sampled_subscription(self, message_type: type, topic: str, qos: QoSProfile) -> Subscription:
+        """A subscription that no callback serves: the newest ``qos.depth`` messages wait in its queue
+        (older ones are dropped there, never converted) until :meth:`take_waiting` takes them, on a
+        timer of this node at the rate it needs.
+
+        It belongs to a hidden helper node that no executor spins, so a message costs its delivery
+        and nothing more. The topic is resolved (namespace, remapping) by this node.
+        """
+        if self._sampler is None:
+            self._sampler = Node(
+                f"_{self.get_name()}_sampled", namespace=self.get_namespace(), context=self.context,
+                use_global_arguments=False, enable_rosout=False, start_parameter_services=False,
+            )
+        return self._sampler.create_subscription(
+            message_type, self.resolve_topic_name(topic), lambda _: None, qos
+        )
+
+    def destroy_node(self) -> None:
+        """Destroy the helper node of the sampled subscriptions with this one."""
+        if self._sampler is not None:
+            self._sampler.destroy_node()
+            self._sampler = None
+        super().destroy_node()
+
     def take_waiting(self, subscription: Subscription, limit: int = MAX_BATCH - 1) -> list[Any]:
         """Up to ``limit`` messages already queued on ``subscription``, oldest first.
 

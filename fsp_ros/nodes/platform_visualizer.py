@@ -6,14 +6,16 @@ and hinges, the six legs coloured by the saturation monitor's level of each leg 
 ``<monitor>: leg_i`` statuses on ``/diagnostics``; grey when STALE or older than
 ``stale_timeout``, blue before any), the platform at the estimated pose (``estimated_pose``; home
 until one arrives), the ``target_pose`` and ``setpoint_pose`` frames, and an arrow per leg of its
-axial force (``leg_lengths`` effort, ``force_scale`` m per N). Pose inputs are subscribed best
-effort, so reliable and best-effort publishers both match. The platform model follows
+axial force (``leg_lengths`` effort, ``force_scale`` m per N). These inputs are subscribed best
+effort (reliable and best-effort publishers both match) with a queue of one that no callback
+serves: each drawing takes the newest of each, so a 1 kHz input costs nothing in between. The platform model follows
 ``platform_description`` (see :mod:`fsp_ros.nodes.description`); the geometry is
 :mod:`fsp_ros.core.markers`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +23,8 @@ import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PoseStamped, Vector3
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -121,11 +124,18 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         self.levels: dict[int, Level] = {}
         self.levels_received: Reception | None = None
         self.published = 0
-        inputs = qos_profile_sensor_data
-        self.create_subscription(PoseStamped, "estimated_pose", self.on_estimate, inputs)
-        self.create_subscription(PoseStamped, "target_pose", self.on_target, inputs)
-        self.create_subscription(PoseStamped, "setpoint_pose", self.on_setpoint, inputs)
-        self.create_subscription(JointState, "leg_lengths", self.on_leg_lengths, inputs)
+        # Each input's newest message waits in a queue of one, taken when the markers are drawn: the
+        # 1 kHz topics of a moving controller cost this node nothing between two drawings.
+        newest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.sampled_inputs: list[tuple[Subscription, Callable[[Any], None]]] = [
+            (self.create_sampled_subscription(message_type, topic, newest), handler)
+            for message_type, topic, handler in (
+                (PoseStamped, "estimated_pose", self.on_estimate),
+                (PoseStamped, "target_pose", self.on_target),
+                (PoseStamped, "setpoint_pose", self.on_setpoint),
+                (JointState, "leg_lengths", self.on_leg_lengths),
+            )
+        ]
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, QoSProfile(depth=50))
         self.publisher = self.create_publisher(MarkerArray, "platform_markers", 10)
         self.description = DescriptionFollower(self)
@@ -226,7 +236,14 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
                 axes.colors = [_colour(rgba) for rgba in AXIS_COLOURS for _ in range(2)]
         return MarkerArray(markers=markers)
 
+    def take_inputs(self) -> None:
+        """Take the newest message of each sampled input (bad ones are counted by their handler)."""
+        for subscription, handler in self.sampled_inputs:
+            for message in self.take_waiting(subscription):
+                handler(message)
+
     def publish_markers(self) -> None:
+        self.take_inputs()
         self.published += self.publish_checked((self.publisher, self.markers()))
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:

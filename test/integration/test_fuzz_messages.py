@@ -504,7 +504,8 @@ def test_fk_node_survives_fuzzed_feedback(shipped: Platform, fk_model_file) -> N
 
     outputs = {"estimated_pose": PoseStamped}
     with make_rig(
-        FkNode, outputs, model_path=str(fk_model_file), diagnostics_period=0.2, warn_throttle=3600.0
+        FkNode, outputs, model_path=str(fk_model_file), diagnostics_period=0.2, warn_throttle=3600.0,
+        publish_rate=0.0,  # every feedback through the callback the rig judges
     ) as rig:
         node = rig.node
         sent: dict[int, JointState] = {}
@@ -671,7 +672,7 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
     }[node_name]
     overrides = {"diagnostics_period": 0.05, "warn_throttle": 0.0}
     if node_name == "fk_node":
-        overrides["model_path"] = str(fk_model_file)
+        overrides.update(model_path=str(fk_model_file), publish_rate=0.0)  # the callback's subscription
     inputs = huge_inputs(shipped)
     with make_rig(factory, {}, **overrides) as rig:
         node = rig.node

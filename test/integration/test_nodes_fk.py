@@ -217,7 +217,7 @@ def _count_taken(node) -> list[int]:
 @pytest.mark.parametrize("method", ["hybrid", "newton"])
 def test_queued_feedback_is_solved_together_and_each_correctly(platform, fk_model_file, method: str) -> None:
     with harness() as rig:
-        fk = FkRig(rig, method=method, model_path=str(fk_model_file))
+        fk = FkRig(rig, method=method, model_path=str(fk_model_file), publish_rate=0.0)
         taken = _count_taken(fk.node)
         bad = _bad_feedback(platform, "nan")
         bad.header.stamp = stamp(21.0)
@@ -232,6 +232,36 @@ def test_queued_feedback_is_solved_together_and_each_correctly(platform, fk_mode
         for message, pose in zip(fk.poses, POSES, strict=False):
             _check_pose(message, pose, 1e-9)
         assert fk.node.rejections == {"non_finite": 1}
+
+
+def test_at_a_publish_rate_each_solve_takes_the_newest_feedback_never_a_backlog(platform, fk_model_file) -> None:
+    with harness() as rig:
+        fk = FkRig(rig, method="newton", model_path=str(fk_model_file), publish_rate=20.0)
+        assert all(s.topic_name != "/leg_length_feedback" for s in fk.node.subscriptions)  # no callback of its own
+        for index in range(100):  # a burst, published without spinning
+            pose = POSES[index % len(POSES)]
+            fk.feedback.publish(_feedback(_lengths(platform, pose), 100.0 + index))
+        time.sleep(0.3)
+        assert rig.spin_until(lambda: len(fk.poses) >= 1)
+        rig.spin_until(lambda: False, timeout=0.5)  # ten periods more: nothing else waits
+        assert [stamp_seconds(p.header.stamp) for p in fk.poses] == [199.0]
+        _check_pose(fk.poses[0], POSES[99 % len(POSES)], 1e-9)
+        assert fk.node.solves == 1
+
+        # a stream: at most one solve per period, each of a feedback newer than the last solved
+        fk.poses.clear()
+        began = time.monotonic()
+        for index in range(300):
+            fk.feedback.publish(_feedback(_lengths(platform, POSES[index % len(POSES)]), 300.0 + index))
+            rig.spin_until(lambda: False, timeout=0.002)
+        elapsed = time.monotonic() - began
+        rig.spin_until(lambda: False, timeout=0.2)
+        stamps = [stamp_seconds(p.header.stamp) for p in fk.poses]
+        assert 1 <= len(stamps) <= elapsed * 20.0 + 2, (len(stamps), elapsed)
+        assert stamps == sorted(set(stamps))
+        for message in fk.poses:
+            _check_pose(message, POSES[int(stamp_seconds(message.header.stamp) - 300.0) % len(POSES)], 1e-9)
+        assert fk.node.rejections == {}
 
 
 def test_the_estimate_is_the_pose_of_the_pivot_frame(platform, fk_model_file) -> None:
