@@ -44,6 +44,12 @@
     diagnostics_period: 1.0     # s
     warn_throttle: 1.0          # s
     executor: events
+    # The thread that runs the 1 kHz tick: SCHED_FIFO at this priority, memory locked, where the
+    # process may (root, or a user with an rtprio limit: doc/realtime.md); else a warning and normal
+    # scheduling. 0: normal scheduling. cpu: pin that thread to one CPU, -1: any.
+    realtime:
+      priority: 50
+      cpu: -1
 
 /**/fk_node:
   ros__parameters:
@@ -59,6 +65,7 @@
     network_tolerance: 1.0e-4   # m, accepted residual of the network alone (lm, bp)
     max_iterations: 30
     stale_timeout: 1.0          # s without leg_length_feedback -> status STALE
+    publish_rate: 250.0         # Hz, estimated_pose from the newest feedback at most this often; 0: every feedback
     platform_source: topic      # topic (follow platform_description from ik_node) | parameters
     diagnostics_period: 1.0
     warn_throttle: 1.0

@@ -27,8 +27,14 @@ from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes import CONTROL_LOOP, EXECUTABLES
 
 PACKAGE = "fsp_ros"
-#: How the control loop's nodes can run: each in its own process, or all in one ``control_suite``.
-LAYOUTS = ("processes", "suite")
+#: How the control loop's nodes can run: each in its own process; all in one ``control_suite``; or
+#: ``split``, the shipped layout for two cores: ik_node (the controller, with its real-time
+#: priority) in a process of its own and the other nodes together in one ``control_suite``.
+LAYOUTS = ("processes", "suite", "split")
+#: The layout the demo uses and ``python -m fsp_ros loop`` starts by default.
+SHIPPED_LAYOUT = "split"
+#: The node of its own process in the ``split`` layout.
+CONTROLLER = "ik_node"
 #: Seconds a node gets to exit after each of SIGINT and SIGTERM.
 STOP_GRACE = 10.0
 
@@ -179,6 +185,15 @@ class NodeProcess:
             process.wait(timeout=STOP_GRACE)
 
 
+def node_scoped(node: str, ros_arguments: Sequence[str]) -> list[str]:
+    """``ros_arguments`` with each ``-p name:=value`` made ``-p node:name:=value`` (for ``node`` alone)."""
+    scoped = list(ros_arguments)
+    for index, argument in enumerate(scoped[:-1]):
+        if argument in ("-p", "--param") and ":" not in scoped[index + 1].split(":=", 1)[0]:
+            scoped[index + 1] = f"{node}:{scoped[index + 1]}"
+    return scoped
+
+
 class NodeProcesses:
     """The node processes one run started (a context manager that stops them on exit)."""
 
@@ -198,12 +213,33 @@ class NodeProcesses:
         self.nodes[name] = node.start()
         return node.pid
 
-    def start_control_loop(self, layout: str, ros_arguments: Sequence[str] = ()) -> None:
-        """Start the nodes of :data:`CONTROL_LOOP` in one of :data:`LAYOUTS`, each with ``ros_arguments``."""
+    def start_control_loop(self, layout: str, ros_arguments: Sequence[str] = (),
+                           node_arguments: Mapping[str, Sequence[str]] | None = None,
+                           visualizer: bool = False) -> dict[str, int]:
+        """Start the nodes of :data:`CONTROL_LOOP` (and platform_visualizer, last) in one of
+        :data:`LAYOUTS`; the PID of each process started, by executable.
+
+        Every process gets ``ros_arguments``; ``node_arguments`` adds ROS arguments for one node: as
+        given where the node has a process of its own, in a ``control_suite`` with each ``-p`` given
+        for that node alone (``-p node:name:=value``), so a name two nodes declare reaches only one.
+        """
         if layout not in LAYOUTS:
             raise FspError(f"layout must be one of {LAYOUTS}, got {layout!r}")
-        for name in CONTROL_LOOP if layout == "processes" else ("control_suite",):
-            self.start(name, ros_arguments)
+        names = [*CONTROL_LOOP, *(["platform_visualizer"] if visualizer else [])]
+        groups = {
+            "processes": [[name] for name in names],
+            "suite": [names],
+            "split": [[CONTROLLER], [name for name in names if name != CONTROLLER]],
+        }[layout]
+        extra = node_arguments or {}
+        pids = {}
+        for group in groups:
+            if len(group) == 1:
+                pids[group[0]] = self.start(group[0], [*ros_arguments, *extra.get(group[0], ())])
+            else:
+                scoped = [argument for name in group for argument in node_scoped(name, extra.get(name, ()))]
+                pids["control_suite"] = self.start("control_suite", [*ros_arguments, *scoped], options=group)
+        return pids
 
     def log_tails(self, lines: int = 15) -> dict[str, str]:
         """The last lines each started process wrote."""

@@ -1,18 +1,23 @@
-"""The controller's loop: one tick against a bare rclpy timer; 1 kHz with the four nodes as four
-processes and as one control_suite process; CPU at rest.
+"""The controller's loop: one tick against a bare rclpy timer; the 1 kHz loop with the five nodes
+in each layout, quiet and beside two busy CPU processes; CPU per process at rest and while moving.
 
 In one process (rclpy's events executor, as the nodes run): a bare node whose 1 kHz timer does
-nothing (the peer: rclpy's own timer cost and jitter) and ik_node holding and moving (its tick's
-compute time from its own counters). Then the four installed nodes with the shipped parameters,
-in each layout of :data:`~fsp_ros.tools.processes.LAYOUTS`, one after the other: a target starts a
-move; ik_node's status, read while it moves, gives the ticks missed, the tick interval p50 / p99,
-the tick's compute time and feedback -> next command; the probe gives target -> first command. At
-rest (holding, nominal load) each process's CPU time over a window, in % of one core.
+nothing (the peer: rclpy's own timer cost and jitter, quiet and loaded) and ik_node holding and
+moving (its tick's compute time from its own counters). Then the installed nodes with the shipped
+parameters (ik_node's ``realtime.priority`` among them) in each layout of
+:data:`~fsp_ros.tools.processes.LAYOUTS`, without and with a background load of two busy processes
+that the benchmark starts and stops by PID: a 10 mm + 3 degree move from home. ik_node's status
+before and at the end of the move gives the ticks missed and the tick interval p50 / p99; the
+commands (taken from a queue past the executor, so the probe pays no callback per command) give the
+move's duration, over the duration the core planner gives for it. CPU time of each process over the
+move and over a window at rest (holding), in % of one core.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,20 +31,24 @@ from rclpy.context import Context
 from rclpy.executors import Executor
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from fsp_ros.core.controller_settings import ControllerSettings
+from fsp_ros.core.motion import MotionLimits, plan
 from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
-from fsp_ros.core.rotations import rpy_to_quaternion
+from fsp_ros.core.rotations import rpy_to_matrix, rpy_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.nodes import CONTROL_LOOP, status_keys
 from fsp_ros.nodes.ik_node import IkNode
-from fsp_ros.nodes.messages import pose_message
+from fsp_ros.nodes.messages import pose_message, stamp_seconds
+from fsp_ros.nodes.node import REALTIME_STATUS_KEY
 from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
 from fsp_ros.tools.ros_context import probe_context
 
-TITLE = "Controller: one tick vs a bare rclpy timer, the 1 kHz loop as four processes vs one suite process, CPU at rest"
+TITLE = ("Controller: one tick vs a bare rclpy timer; the 1 kHz loop and a 10 mm + 3 deg move in each layout, "
+         "quiet and beside two busy processes; CPU at rest and moving")
 
 RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
 HOME_Z = 0.270  # m
@@ -77,6 +86,7 @@ def _row(case: str, intervals: np.ndarray, computes: np.ndarray) -> dict[str, ob
         "case": case,
         "ticks": int(intervals.size + 1),
         "ticks missed": missed,
+        "ticks missed %": missed / (intervals.size + 1 + missed) * 100.0,
         "interval p50 (ms)": float(np.percentile(intervals, 50)) * 1e3,
         "interval p99 (ms)": float(np.percentile(intervals, 99)) * 1e3,
         status_keys.TICK_COMPUTE_P50: float(np.percentile(computes, 50)) * 1e6,
@@ -120,30 +130,59 @@ def in_process_rows(seconds: float) -> list[dict[str, object]]:
     return rows
 
 
+#: The benchmark's move: 10 mm along x and 3 degrees about z from home.
+MOVE_POSITION = np.array([0.010, 0.0, HOME_Z])
+MOVE_ANGLE = np.deg2rad(3.0)
+#: A commanded length within this of its final value has arrived (m).
+ARRIVED = 1e-9
+#: ik_node's status period in the benchmark (s): the ticks before and at the end of the move.
+STATUS_PERIOD = 0.2
+#: Commands kept waiting for the probe (a move of a few seconds at 1 kHz).
+COMMAND_QUEUE = 30000
+#: Background loads: label -> busy processes.
+LOADS = {"quiet": 0, "2 busy CPU processes": 2}
+#: Layout -> how its rows name it.
+LAYOUT_NAMES = {"processes": "4 processes", "suite": "1 control_suite process",
+                "split": "split: ik_node + control_suite"}
+
+
 class Probe:
-    """Sends targets; records commands and ik_node's latest status values while it moves."""
+    """Sends targets; keeps the commands in a queue no callback serves, and ik_node's statuses."""
 
     def __init__(self, context: Context) -> None:
         self.node = Node("controller_probe", context=context)
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.targets = self.node.create_publisher(PoseStamped, "target_pose", 10)
-        self.first_command: float | None = None
-        self.moving_status: dict[str, str] = {}
+        self.reader = Node("_controller_probe_commands", context=context, start_parameter_services=False)
+        queue = QoSProfile(depth=COMMAND_QUEUE, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.commands = self.reader.create_subscription(JointState, "leg_lengths", lambda _: None, queue)
+        self.ik_status: dict[str, str] = {}
+        self.last_moving: dict[str, str] = {}  # ik_node's last status while it moved
         self.statuses: set[str] = set()
-        self.node.create_subscription(JointState, "leg_lengths", self.on_command, 1000)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
-
-    def on_command(self, _: JointState) -> None:
-        if self.first_command is None:
-            self.first_command = time.perf_counter()
 
     def on_diagnostics(self, array: DiagnosticArray) -> None:
         for status in array.status:
             self.statuses.add(status.name)
-            values = {item.key: item.value for item in status.values}
-            if status.name == "/ik_node" and values.get(status_keys.MOTION_STATE) == "moving":
-                self.moving_status = values
+            if status.name == "/ik_node":
+                self.ik_status = {item.key: item.value for item in status.values}
+                if self.ik_status.get(status_keys.MOTION_STATE) == "moving":
+                    self.last_moving = self.ik_status
+
+    def send(self, position: np.ndarray, quaternion: np.ndarray) -> None:
+        self.targets.publish(pose_message(self.node.get_clock().now().to_msg(), "fsp_base", position, quaternion))
+
+    def take_commands(self) -> list[JointState]:
+        """Every command waiting, oldest first."""
+        taken: list[JointState] = []
+        handle = self.commands.handle
+        while True:
+            with handle:
+                message_and_info = handle.take_message(JointState, False)
+            if message_and_info is None:
+                return taken
+            taken.append(message_and_info[0])
 
     def spin_until(self, condition: Any, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -153,8 +192,15 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
         return True
 
+    def fresh_status(self, timeout: float) -> dict[str, str]:
+        """ik_node's next status."""
+        self.ik_status = {}
+        assert self.spin_until(lambda: bool(self.ik_status), timeout), "no status of ik_node"
+        return self.ik_status
+
     def close(self) -> None:
         self.executor.shutdown()
+        self.reader.destroy_node()
         self.node.destroy_node()
 
 
@@ -164,41 +210,103 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def process_rows(prefix: Path, layout: str, move_seconds: float, rest_seconds: float, model: Path,
-                 log_directory: Path) -> list[dict[str, object]]:
-    """The four nodes in ``layout``: the loop while moving, then the CPU at rest."""
-    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory / layout) as nodes:
-        nodes.start_control_loop(layout, ["-p", "method:=hybrid", "-p", f"model_path:={model}"])
+def _cpu_percent(pids: dict[str, int], before: dict[str, float], seconds: float) -> dict[str, float]:
+    return {name: (_cpu_seconds(pid) - before[name]) / seconds * 100.0 for name, pid in pids.items()}
+
+
+def planned_duration() -> float:
+    """The move's duration as the core planner plans it with the shipped platform and motion limits (s)."""
+    path = default_config_path()
+    platform = load_platform(path)
+    values = {**load_parameters_file(path), **load_parameters_file(path, "/**/ik_node")}
+    limits = MotionLimits(**{name: float(values[f"motion.{name}"]) for name in (
+        "max_linear_velocity", "max_linear_acceleration", "max_angular_velocity", "max_angular_acceleration")})
+    rotation = rpy_to_matrix(np.array([0.0, 0.0, MOVE_ANGLE]))
+    trajectory = plan(platform, limits, values["motion.pivot"], platform.home_position, np.eye(3),
+                      MOVE_POSITION, rotation)
+    return float(trajectory.duration)
+
+
+def move_duration(commands: list[JointState]) -> float:
+    """Seconds from the last command before the lengths changed to the first at their final values."""
+    times = np.array([stamp_seconds(command.header.stamp) for command in commands])
+    lengths = np.array([command.position for command in commands])
+    changed = np.flatnonzero(np.any(np.abs(lengths - lengths[0]) > ARRIVED, axis=1))
+    arrived = np.flatnonzero(np.all(np.abs(lengths - lengths[-1]) <= ARRIVED, axis=1))
+    if changed.size == 0:
+        return float("nan")
+    first = int(changed[0])
+    start = times[first - 1] if first > 0 and times[first] - times[first - 1] <= 2.0 / RATE else times[first] - 1.0 / RATE
+    return float(times[arrived[arrived >= first][0]] - start)
+
+
+def busy_processes(count: int) -> list[subprocess.Popen[bytes]]:
+    """``count`` processes that keep one CPU each busy (stopped by :func:`stop_processes`)."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+
+
+def stop_processes(processes: list[subprocess.Popen[bytes]]) -> None:
+    """Stop the busy processes by PID."""
+    for process in processes:
+        process.kill()
+    for process in processes:
+        process.wait(timeout=10.0)
+
+
+def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model: Path,
+               log_directory: Path) -> dict[str, object]:
+    """The nodes in ``layout``: a move from home, its ticks and duration, then the CPU at rest."""
+    planned = planned_duration()
+    arguments = ["-p", "method:=hybrid", "-p", f"model_path:={model}"]
+    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory / f"{layout}_{LOADS[load]}") as nodes:
+        pids = nodes.start_control_loop(layout, arguments, {"ik_node": ["-p", f"diagnostics_period:={STATUS_PERIOD}"]},
+                                        visualizer=True)
         with probe_context(domain) as context:
             probe = Probe(context)
-            names = {f"/{name}" for name in CONTROL_LOOP}
-            assert probe.spin_until(lambda: names <= probe.statuses, 120.0), "the nodes did not start"
+            names = {f"/{name}" for name in (*CONTROL_LOOP, "platform_visualizer")}
+            assert probe.spin_until(lambda: names <= probe.statuses, 180.0), f"the nodes did not start: {nodes.log_tails()}"
             assert probe.spin_until(lambda: probe.targets.get_subscription_count() > 0, 30.0)
-            position, quaternion = _target(0.005 * move_seconds)
-            sent = time.perf_counter()
-            probe.targets.publish(pose_message(probe.node.get_clock().now().to_msg(), "fsp_base", position, quaternion))
-            probe.spin_until(lambda: probe.first_command is not None, 30.0)
-            probe.spin_until(lambda: False, move_seconds * 3.0)  # the move, however slowed by missed ticks
-            moving = dict(probe.moving_status)
-            first = probe.first_command
+            home = np.array([0.0, 0.0, HOME_Z])
+            probe.send(home, np.array([0.0, 0.0, 0.0, 1.0]))
+            assert probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) == "holding", 30.0), probe.ik_status
+            background = busy_processes(LOADS[load])
+            try:
+                time.sleep(1.0)  # the load's processes running
+                before = probe.fresh_status(10.0)
+                probe.take_commands()  # only the move's (and the hold's after it) stay
+                cpu_before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
+                began = time.monotonic()
+                probe.send(MOVE_POSITION, rpy_to_quaternion(np.array([0.0, 0.0, MOVE_ANGLE])))
+                assert probe.spin_until(lambda: bool(probe.last_moving), 30.0), probe.ik_status
+                probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) != "moving", planned * 20.0)
+                moving_seconds = time.monotonic() - began
+                cpu_moving = _cpu_percent(pids, cpu_before, moving_seconds)
+                last_moving = probe.last_moving
+                time.sleep(0.5)
+                commands = probe.take_commands()
+                cpu_before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
+                time.sleep(rest_seconds)
+                cpu_rest = _cpu_percent(pids, cpu_before, rest_seconds)
+            finally:
+                stop_processes(background)
             probe.close()
-        pids = {name: node.pid for name, node in nodes.nodes.items()}
-        time.sleep(1.0)  # holding now
-        before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
-        time.sleep(rest_seconds)
-        cpu = {name: (_cpu_seconds(pid) - before[name]) / rest_seconds * 100.0 for name, pid in pids.items()}
-    what = "4 processes" if layout == "processes" else "1 control_suite process"
-    row: dict[str, object] = {"case": f"{what}, moving at 1 kHz (ik_node's status while it moves)"}
-    for key in (status_keys.TICKS, status_keys.TICKS_MISSED_TOTAL, status_keys.TICK_INTERVAL_P50,
-                status_keys.TICK_INTERVAL_P99, status_keys.TICK_COMPUTE_P50, status_keys.TICK_COMPUTE_P99,
-                status_keys.FEEDBACK_TO_COMMAND_P50, status_keys.FEEDBACK_TO_COMMAND_P99):
-        row[key] = float(moving[key]) if key in moving else float("nan")
-    row["target -> first command (ms)"] = float("nan") if first is None else (first - sent) * 1e3
-    rest: dict[str, object] = {"case": f"{what} at rest (holding, nominal load), CPU over {rest_seconds:g} s"}
-    if layout == "processes":
-        rest.update({f"{name} (% of a core)": value for name, value in cpu.items()})
-    rest["suite (% of a core)"] = sum(cpu.values())
-    return [row, rest]
+    ticks = float(last_moving[status_keys.TICKS]) - float(before[status_keys.TICKS])
+    missed = float(last_moving[status_keys.TICKS_MISSED_TOTAL]) - float(before[status_keys.TICKS_MISSED_TOTAL])
+    duration = move_duration(commands)
+    per_process = ", ".join(f"{name} {cpu_rest[name]:.0f} | {cpu_moving[name]:.0f}" for name in pids)
+    return {
+        "case": f"{LAYOUT_NAMES[layout]}, {load}",
+        "ticks missed % (moving)": missed / max(ticks + missed, 1.0) * 100.0,
+        "interval p50 (ms)": float(last_moving[status_keys.TICK_INTERVAL_P50]),
+        "interval p99 (ms)": float(last_moving[status_keys.TICK_INTERVAL_P99]),
+        "move / planned": duration / planned,
+        "move (s)": duration,
+        "planned (s)": planned,
+        "CPU % at rest": sum(cpu_rest.values()),
+        "CPU % moving": sum(cpu_moving.values()),
+        "CPU % per process, rest | moving": per_process,
+        "ik_node scheduling": before.get(REALTIME_STATUS_KEY, "not reported"),
+    }
 
 
 def _model(quick: bool, directory: Path) -> Path:
@@ -214,12 +322,34 @@ def _model(quick: bool, directory: Path) -> Path:
     return cached_model_path(platform, workspace, settings)
 
 
+def loaded_bare_row(seconds: float, load: str) -> dict[str, object]:
+    """The bare timer node beside the background load ``load``."""
+    background = busy_processes(LOADS[load])
+    try:
+        with domain_id() as domain, probe_context(domain) as context:
+            executor = EventsExecutor(context=context)
+            bare = BareTimer(context=context)
+            executor.add_node(bare)
+            _spin(executor, seconds)
+            executor.remove_node(bare)
+            bare.destroy_node()
+            executor.shutdown()
+    finally:
+        stop_processes(background)
+    return _row(f"bare rclpy node, 1 kHz timer doing nothing (peer), one process, {load}",
+                np.diff(bare.fired), np.array(bare.computes))
+
+
 def run(quick: bool) -> list[dict[str, object]]:
     seconds = 1.5 if quick else 4.0
+    loaded = next(name for name, count in LOADS.items() if count)
+    cases = [(layout, load) for load in LOADS for layout in LAYOUTS if not quick or load == "quiet" or layout == "split"]
     with tempfile.TemporaryDirectory(prefix="fsp_bench_") as scratch:
         directory = Path(scratch)
         model = _model(quick, directory)
         rows = in_process_rows(seconds)
-        for layout in LAYOUTS:
-            rows += process_rows(find_install_prefix(), layout, seconds, 3.0 if quick else 10.0, model, directory / "logs")
+        rows.append(loaded_bare_row(seconds, loaded))
+        for layout, load in cases:
+            rows.append(layout_row(find_install_prefix(), layout, load, 2.0 if quick else 10.0, model,
+                                   directory / "logs"))
     return rows

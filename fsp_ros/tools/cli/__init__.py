@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "bench": "benchmarks, each against a peer in the same run; prints tables, writes JSON",
     "report": "regenerate the paper's tables and figures (PNGs) with a report.md comparing numbers",
     "demo": "closed-loop demo: the nodes as processes against three plants, moves and a load step, table and figure",
+    "loop": "run the control loop's nodes in the shipped two-core layout (or another) until Ctrl-C",
     "markers": "draw the platform markers of a recorded run (MCAP bag) as a PNG",
     "docs": "write the parameter reference (doc/parameters.md) generated from the nodes' parameter specs",
 }

@@ -55,7 +55,7 @@ from fsp_ros.tools.demo_report import (
     rotation_angle,
     summarise,
 )
-from fsp_ros.tools.processes import NodeProcesses, find_install_prefix
+from fsp_ros.tools.processes import SHIPPED_LAYOUT, NodeProcesses, find_install_prefix
 
 
 @dataclass(frozen=True)
@@ -173,17 +173,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def start_nodes(nodes: NodeProcesses, config: RunConfig, realistic: Path, fk_model: str | None) -> None:
-    """The five node processes of one run, configured for it."""
+    """The five nodes of one run, configured for it, in the shipped layout (:data:`SHIPPED_LAYOUT`)."""
     plant = ["--params-file", str(realistic)] if config.realistic_plant else []
-    pids = {
-        "load_simulator": nodes.start("load_simulator", [*plant, "-p", "profile.kind:=nominal"]),
-        "ik_node": nodes.start("ik_node", ["-p", f"compensate:={'true' if config.compensate else 'false'}",
-                                           "-p", f"feedback_correction:='{config.feedback_correction}'"]),
-        "fk_node": nodes.start("fk_node", ["-p", f"model_path:={fk_model}"] if fk_model else []),
-        "saturation_monitor": nodes.start("saturation_monitor"),
-        "platform_visualizer": nodes.start("platform_visualizer"),
-    }
-    print("started " + ", ".join(f"{name} (pid {pid})" for name, pid in pids.items()))
+    pids = nodes.start_control_loop(SHIPPED_LAYOUT, node_arguments={
+        "load_simulator": [*plant, "-p", "profile.kind:=nominal"],
+        "ik_node": ["-p", f"compensate:={'true' if config.compensate else 'false'}",
+                    "-p", f"feedback_correction:='{config.feedback_correction}'"],
+        "fk_node": ["-p", f"model_path:={fk_model}"] if fk_model else [],
+    }, visualizer=True)
+    print(f"started ({SHIPPED_LAYOUT} layout) " + ", ".join(f"{name} (pid {pid})" for name, pid in pids.items()))
 
 
 def finish(recordings: list[Recording], out: Path, codes: dict[str, dict[str, int]], seconds: float) -> int:
