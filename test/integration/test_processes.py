@@ -13,6 +13,7 @@ from geometry_msgs.msg import PoseStamped
 from ros_harness import (
     Harness,
     ros_context,
+    status_values,
     target_message,
 )
 from scipy.spatial.transform import Rotation
@@ -21,9 +22,15 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import default_config_path
+from fsp_ros.core.realtime import CAP_SYS_NICE, process_limits
 from fsp_ros.nodes import NODE_EXECUTABLES
-from fsp_ros.tools.processes import NodeProcesses
+from fsp_ros.nodes.node import REALTIME_STATUS_KEY
+from fsp_ros.tools.processes import NodeProcesses, node_environment
 
+#: prctl(2) option that removes a capability from the bounding set (linux/prctl.h).
+PR_CAPBSET_DROP = 24
+#: ik_node's realtime.priority in the shipped parameters file.
+SHIPPED_PRIORITY = 50
 TARGET = np.array([0.012, -0.008, 0.281, 0.03, -0.05, 0.07])
 START = 120.0  # s; five Python processes starting on a loaded 2-core machine
 
@@ -112,3 +119,64 @@ def test_executables_run_without_a_sourced_environment(colcon_install, override:
     assert result.returncode == 2, result.stderr
     assert reason in result.stderr
     assert "Traceback" not in result.stderr
+
+
+#: Runs argv[1:] without CAP_SYS_NICE (dropped from the bounding set: gone after exec, even for root;
+#: refused without CAP_SETPCAP, when there is none to drop) and with RLIMIT_RTPRIO 0.
+WITHOUT_RTPRIO = f"""
+import ctypes, os, resource, sys
+ctypes.CDLL(None, use_errno=True).prctl({PR_CAPBSET_DROP}, {CAP_SYS_NICE}, 0, 0, 0)
+resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+os.execv(sys.argv[1], sys.argv[1:])
+"""
+
+
+@pytest.mark.parametrize("privileged", [True, False], ids=["as_allowed_here", "without_rtprio"])
+def test_the_shipped_real_time_priority_is_set_where_allowed_and_said_where_not(
+    platform, colcon_install, tmp_path, privileged: bool
+) -> None:
+    """ik_node's spinning thread gets SCHED_FIFO 50 and the CPU asked for where the process may; where it
+    may not (no CAP_SYS_NICE, RLIMIT_RTPRIO 0), one warning and the status say so, and the loop runs."""
+    limits = process_limits()
+    cpu = max(limits.cpus)
+    allowed = privileged and (limits.sys_nice or limits.rtprio >= SHIPPED_PRIORITY)
+    log = tmp_path / "ik_node.log"
+    with ros_context() as (context, domain):
+        command = [str(colcon_install / "lib" / "fsp_ros" / "ik_node"), "--ros-args",
+                   "--params-file", str(default_config_path(colcon_install)), "-p", f"realtime.cpu:={cpu}",
+                   "-p", "compensate:=false"]  # the command is then the geometric lengths
+        if not privileged:
+            command = [sys.executable, "-c", WITHOUT_RTPRIO, *command]
+        with log.open("wb") as output:
+            process = subprocess.Popen(command, env=node_environment(colcon_install, domain, tmp_path / "ros_home"),
+                                       stdout=output, stderr=subprocess.STDOUT)
+        rig = Harness(context)
+        try:
+            lengths = rig.collect(JointState, "leg_lengths")
+            targets = rig.publisher(PoseStamped, "target_pose")
+            rig.wait_connected(targets, "leg_lengths", timeout=START)
+            status = rig.fresh_status("/ik_node", lambda s: REALTIME_STATUS_KEY in status_values(s), timeout=START)
+            summary = status_values(status)[REALTIME_STATUS_KEY]
+            # the main thread spins the executor: its thread id is the process id
+            policy, priority = os.sched_getscheduler(process.pid), os.sched_getparam(process.pid).sched_priority
+            assert os.sched_getaffinity(process.pid) == {cpu}, summary
+            if allowed:
+                assert (policy, priority) == (os.SCHED_FIFO, SHIPPED_PRIORITY), summary
+                assert summary.startswith(f"SCHED_FIFO priority {SHIPPED_PRIORITY}, pinned to CPU {cpu}"), summary
+            else:
+                assert (policy, priority) == (os.SCHED_OTHER, 0), summary
+                assert summary.startswith(f"normal scheduling, pinned to CPU {cpu}"), summary
+                assert f"not granted: SCHED_FIFO priority {SHIPPED_PRIORITY}: RLIMIT_RTPRIO is 0" in summary, summary
+            targets.publish(target_message(TARGET, 1.0))  # the loop runs either way
+            geometric = solve_inverse(platform, TARGET[:3], Rotation.from_euler("xyz", TARGET[3:]).as_matrix()).lengths
+            assert rig.spin_until(lambda: bool(lengths) and np.allclose(lengths[-1].position, geometric, rtol=0,
+                                                                         atol=1e-15), timeout=60.0)
+        finally:
+            rig.close()
+            process.send_signal(signal.SIGINT)
+            code = process.wait(timeout=30)
+    text = log.read_text()
+    assert code == 0, text[-3000:]
+    granted = [line for line in text.splitlines() if "real-time scheduling:" in line]
+    refused = [line for line in text.splitlines() if "real-time scheduling not granted" in line]
+    assert (len(granted), len(refused)) == ((1, 0) if allowed else (0, 1)), text[-3000:]

@@ -3,7 +3,6 @@ processes, one with the limits it has and one without CAP_SYS_NICE and with RLIM
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import resource
@@ -96,19 +95,22 @@ def test_process_limits_read_this_process() -> None:
     assert limits.sys_nice == bool(effective & (1 << CAP_SYS_NICE))
 
 
-def _child(priority: int, cpu: int, unprivileged: bool, claim_privilege: bool = False) -> dict:
-    def drop_privilege() -> None:
-        # The bounding set without CAP_SYS_NICE: after exec even root has no CAP_SYS_NICE.
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(PR_CAPBSET_DROP, CAP_SYS_NICE, 0, 0, 0) != 0 and ctypes.get_errno() != 1:  # EPERM: not ours
-            raise OSError(ctypes.get_errno(), "prctl")
-        resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+#: Runs argv[1:] without CAP_SYS_NICE (dropped from the bounding set: gone after exec, even for root;
+#: refused without CAP_SETPCAP, when there is none to drop) and with RLIMIT_RTPRIO 0.
+WITHOUT_RTPRIO = f"""
+import ctypes, os, resource, sys
+ctypes.CDLL(None, use_errno=True).prctl({PR_CAPBSET_DROP}, {CAP_SYS_NICE}, 0, 0, 0)
+resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+os.execv(sys.argv[1], sys.argv[1:])
+"""
 
-    result = subprocess.run(
-        [sys.executable, "-c", CHILD, str(priority), str(cpu), "claim_privilege" if claim_privilege else "own"],
-        capture_output=True, text=True, timeout=60, cwd=REPOSITORY,
-        env={**os.environ, "PYTHONPATH": str(REPOSITORY)}, preexec_fn=drop_privilege if unprivileged else None,
-    )
+
+def _child(priority: int, cpu: int, unprivileged: bool, claim_privilege: bool = False) -> dict:
+    command = [sys.executable, "-c", CHILD, str(priority), str(cpu), "claim_privilege" if claim_privilege else "own"]
+    if unprivileged:
+        command = [sys.executable, "-c", WITHOUT_RTPRIO, *command]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=60, cwd=REPOSITORY,
+                            env={**os.environ, "PYTHONPATH": str(REPOSITORY)})
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout)
 
