@@ -70,6 +70,9 @@
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
+    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+      priority: 0
+      cpu: -1
 
 /**/load_simulator:
   ros__parameters:
@@ -115,6 +118,9 @@
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
+    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+      priority: 0
+      cpu: -1
 
 /**/saturation_monitor:
   ros__parameters:
@@ -124,6 +130,9 @@
     diagnostics_period: 0.5     # s, the monitor's publishing period
     warn_throttle: 1.0
     executor: events
+    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+      priority: 0
+      cpu: -1
 
 /**/platform_visualizer:
   ros__parameters:
@@ -137,6 +146,9 @@
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
+    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+      priority: 0
+      cpu: -1
 
 /**:
   ros__parameters:

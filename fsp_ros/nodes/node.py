@@ -60,6 +60,26 @@ Config = TypeVar("Config")
 #: Choices of the ``executor`` parameter.
 EXECUTORS = ("events", "single_threaded")
 
+def realtime_specs(priority: int = 0, cpu: int = -1) -> tuple[ParameterSpec, ParameterSpec]:
+    """The ``realtime.*`` parameters (every node has them, in :data:`COMMON_SPECS`) with the given
+    defaults: a node whose own specs include them (see :func:`node_specs`) starts with its own."""
+    return (
+        ParameterSpec(
+            "realtime.priority", priority,
+            "SCHED_FIFO priority (1-99) of the thread that spins this process's executor, set before it "
+            "spins, with the process's memory locked where allowed; 0: normal scheduling. In a process of "
+            "several nodes the first node's value counts",
+            read_only=True, bounds=(0, MAX_FIFO_PRIORITY),
+        ),
+        ParameterSpec(
+            "realtime.cpu", cpu,
+            "CPU the spinning thread is pinned to; -1: any. In a process of several nodes the first node's "
+            "value counts",
+            read_only=True, bounds=(-1, 4095),
+        ),
+    )
+
+
 #: Parameters every node has.
 COMMON_SPECS = (
     ParameterSpec(
@@ -72,18 +92,7 @@ COMMON_SPECS = (
         "cheaper per message) or single_threaded (rclpy's SingleThreadedExecutor)",
         read_only=True, choices=EXECUTORS,
     ),
-    ParameterSpec(
-        "realtime.priority", 0,
-        "SCHED_FIFO priority (1-99) of the thread that spins this process's executor, set before it spins, "
-        "with the process's memory locked where allowed; 0: normal scheduling. In a process of several "
-        "nodes the first node's value counts",
-        read_only=True, bounds=(0, MAX_FIFO_PRIORITY),
-    ),
-    ParameterSpec(
-        "realtime.cpu", -1,
-        "CPU the spinning thread is pinned to; -1: any. In a process of several nodes the first node's value counts",
-        read_only=True, bounds=(-1, 4095),
-    ),
+    *realtime_specs(),
     ParameterSpec(
         "warn_throttle", 1.0,
         "shortest interval between two warnings of the same kind in the log (s); 0 logs all",
@@ -101,7 +110,7 @@ def node_specs(specs: Sequence[ParameterSpec]) -> list[ParameterSpec]:
 
 #: Status key: the real-time scheduling in force for the thread that spins the node (see
 #: :mod:`fsp_ros.core.realtime`); present once the process runner applied it.
-REALTIME_STATUS_KEY = "real-time scheduling"
+REALTIME_STATUS_KEY = "realtime_scheduling"
 #: ``hardware_id`` of every status the nodes publish.
 HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those

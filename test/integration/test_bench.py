@@ -5,7 +5,8 @@ pipeline) and checks the JSON it writes: every benchmark module present, every r
 rows and columns the benchmark table promises (IK against its baseline, FK solvers against scipy,
 LM against BP training, the one-pose fast paths against the batched reference, ik_node's target ->
 first command in and across processes against an echo peer, the targets it received in a stream
-and a rate sweep). Timings are not asserted; they are whatever this machine gives.
+and a rate sweep, the controller's loop and move in each layout quiet and the split layout beside
+busy processes). Timings are not asserted; they are whatever this machine gives.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ import sys
 import pytest
 from ros_harness import INSTALL, REPOSITORY, isolated_domain
 
-from fsp_ros.nodes import status_keys
+from fsp_ros.core.motion import MotionLimits
+from fsp_ros.core.realtime import process_limits
+from fsp_ros.nodes import CONTROL_LOOP, status_keys
 from fsp_ros.tools.cli.bench import available
 
 #: Generous cap: the quick run is meant to take under a minute; this only stops a hang.
@@ -137,15 +140,42 @@ def test_ros_pipeline_counts_the_targets_ik_node_received_in_a_stream_and_a_swee
     assert all(drops == 0 for drops in list(tried.values())[:-1]), sweep
 
 
-def test_controller_compares_four_processes_with_one_suite_process(quick_bench: tuple[dict, str]) -> None:
+def test_controller_runs_each_layout_quiet_and_the_split_one_beside_busy_processes(quick_bench: tuple[dict, str]) -> None:
     rows = rows_of(quick_bench[0], "controller")
-    assert matching(rows, "case", "bare rclpy node")
-    for layout in ("4 processes", "1 control_suite process"):
-        moving = matching(rows, "case", f"{layout}, moving")
-        assert len(moving) == 1 and moving[0]["ticks"] > 0, rows
-        assert moving[0][status_keys.TICK_INTERVAL_P50] > 0.0
-        rest = matching(rows, "case", f"{layout} at rest")
-        assert len(rest) == 1 and rest[0]["suite (% of a core)"] > 0.0, rows
+    bare = matching(rows, "case", "bare rclpy node")
+    assert len(bare) == 2 and len(matching(bare, "case", "2 busy CPU processes")) == 1, rows
+    for row in bare:
+        assert math.isclose(row["ticks missed %"], row["ticks missed"] / (row["ticks"] + row["ticks missed"]) * 100.0)
+    limits = MotionLimits()
+    # the move's shortest duration the limits allow: 10 mm at the linear limits, 3 degrees at the angular one
+    shortest = max(0.010 / limits.max_linear_velocity + limits.max_linear_velocity / limits.max_linear_acceleration,
+                   math.radians(3.0) / limits.max_angular_velocity)
+    limits_here = process_limits()
+    allowed = limits_here.sys_nice or limits_here.rtprio >= 50
+    processes = {
+        "4 processes + the visualizer's": {*CONTROL_LOOP, "platform_visualizer"},
+        "1 control_suite process": {"control_suite"},
+        "split: ik_node + control_suite": {"ik_node", "control_suite"},
+    }
+    for layout, names in processes.items():
+        loads = ("quiet", "2 busy CPU processes") if layout.startswith("split") else ("quiet",)
+        for load in loads:
+            (row,) = matching(rows, "case", f"{layout}, {load}")
+            assert 0.0 <= row["ticks missed % (moving)"] <= 100.0, row
+            assert 0.0 < row["interval p50 (ms)"] <= row["interval p99 (ms)"], row
+            assert row["planned (s)"] >= shortest * 0.99 and row["move (s)"] >= shortest * 0.99, row
+            assert math.isclose(row["move / planned"], row["move (s)"] / row["planned (s)"], rel_tol=1e-9), row
+            per_process = {}
+            for item in str(row["CPU % per process, rest | moving"]).split(", "):
+                name, rest, _, moving = item.rsplit(" ", 3)
+                per_process[name] = (float(rest), float(moving))
+            assert set(per_process) == names, row
+            for column, index in (("CPU % at rest", 0), ("CPU % moving", 1)):
+                total = sum(values[index] for values in per_process.values())
+                assert abs(total - row[column]) <= 0.5 * len(names) + 1e-9, (row, column)
+                assert row[column] > 0.0, row
+            assert row["ik_node scheduling"].startswith(
+                "SCHED_FIFO priority 50" if allowed else "normal scheduling"), row
 
 
 def test_one_pose_times_each_fast_path_beside_its_batched_reference(quick_bench: tuple[dict, str]) -> None:

@@ -16,7 +16,8 @@ from rosbags.rosbag2 import Reader
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
 
-EXECUTABLES = ("load_simulator", "ik_node", "fk_node", "saturation_monitor", "platform_visualizer")
+#: The demo's processes, in the split layout: ik_node alone, the other four nodes in one control_suite.
+PROCESSES = ("ik_node", "control_suite")
 SHIPPED_LINEAR_VELOCITY = 0.005  # m/s, motion.max_linear_velocity of the shipped parameters
 
 
@@ -31,11 +32,12 @@ def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[s
 
 def _assert_all_stopped(output: str, runs: int) -> None:
     pids = [int(pid) for pid in re.findall(r"\(pid (\d+)\)", output)]
-    assert len(pids) == 5 * runs
+    assert len(pids) == len(PROCESSES) * runs
     for pid in pids:
         with pytest.raises(ProcessLookupError, match="No such process"):
             os.kill(pid, 0)
-    stopped = "stopped " + ", ".join(f"{name} (exit 0)" for name in EXECUTABLES)
+    assert output.count("started (split layout) ") == runs
+    stopped = "stopped " + ", ".join(f"{name} (exit 0)" for name in PROCESSES)
     assert output.count(stopped) == runs
 
 
@@ -110,7 +112,7 @@ def test_demo_three_plants_recorded(colcon_install, fk_model_file, tmp_path) -> 
     assert counts["/target_pose"] == 3 * 3  # home and two targets per run, each published once
     assert types["/platform_markers"] == "visualization_msgs/msg/MarkerArray"
     assert f"recorded {sum(counts.values())} messages on {len(counts)} topics to {bag}" in out
-    assert (tmp_path / "logs" / "fk_node.log").is_file()
+    assert (tmp_path / "logs" / "control_suite.log").is_file()
 
 
 def test_demo_without_compensation_misses_by_tens_of_nanometres(colcon_install, fk_model_file, tmp_path) -> None:

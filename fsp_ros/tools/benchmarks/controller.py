@@ -141,8 +141,11 @@ STATUS_PERIOD = 0.2
 COMMAND_QUEUE = 30000
 #: Background loads: label -> busy processes.
 LOADS = {"quiet": 0, "2 busy CPU processes": 2}
+#: ik_node's real-time settings tried beside the shipped ones: case suffix -> its ROS arguments.
+VARIANTS = {"": [], ", ik_node realtime.priority 0": ["-p", "realtime.priority:=0"],
+            ", ik_node pinned to CPU 1": ["-p", "realtime.cpu:=1"]}
 #: Layout -> how its rows name it.
-LAYOUT_NAMES = {"processes": "4 processes", "suite": "1 control_suite process",
+LAYOUT_NAMES = {"processes": "4 processes + the visualizer's", "suite": "1 control_suite process",
                 "split": "split: ik_node + control_suite"}
 
 
@@ -253,14 +256,17 @@ def stop_processes(processes: list[subprocess.Popen[bytes]]) -> None:
         process.wait(timeout=10.0)
 
 
-def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model: Path,
-               log_directory: Path) -> dict[str, object]:
-    """The nodes in ``layout``: a move from home, its ticks and duration, then the CPU at rest."""
+def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model: Path, log_directory: Path,
+               variant: str = "") -> dict[str, object]:
+    """The nodes in ``layout`` (ik_node's ``realtime.*`` as in :data:`VARIANTS` ``variant``): a move from
+    home, its ticks and duration, then the CPU at rest."""
     planned = planned_duration()
+    load_average = os.getloadavg()[0]  # what else ran on this machine, before the benchmark's own load
     arguments = ["-p", "method:=hybrid", "-p", f"model_path:={model}"]
-    with domain_id() as domain, NodeProcesses(prefix, domain, log_directory / f"{layout}_{LOADS[load]}") as nodes:
-        pids = nodes.start_control_loop(layout, arguments, {"ik_node": ["-p", f"diagnostics_period:={STATUS_PERIOD}"]},
-                                        visualizer=True)
+    ik_arguments = ["-p", f"diagnostics_period:={STATUS_PERIOD}", *VARIANTS[variant]]
+    logs = log_directory / f"{layout}_{LOADS[load]}_{len(VARIANTS[variant])}"
+    with domain_id() as domain, NodeProcesses(prefix, domain, logs) as nodes:
+        pids = nodes.start_control_loop(layout, arguments, {"ik_node": ik_arguments}, visualizer=True)
         with probe_context(domain) as context:
             probe = Probe(context)
             names = {f"/{name}" for name in (*CONTROL_LOOP, "platform_visualizer")}
@@ -268,7 +274,8 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
             assert probe.spin_until(lambda: probe.targets.get_subscription_count() > 0, 30.0)
             home = np.array([0.0, 0.0, HOME_Z])
             probe.send(home, np.array([0.0, 0.0, 0.0, 1.0]))
-            assert probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) == "holding", 30.0), probe.ik_status
+            holding = probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) == "holding", 30.0)
+            assert holding, probe.ik_status
             background = busy_processes(LOADS[load])
             try:
                 time.sleep(1.0)  # the load's processes running
@@ -295,7 +302,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
     duration = move_duration(commands)
     per_process = ", ".join(f"{name} {cpu_rest[name]:.0f} | {cpu_moving[name]:.0f}" for name in pids)
     return {
-        "case": f"{LAYOUT_NAMES[layout]}, {load}",
+        "case": f"{LAYOUT_NAMES[layout]}, {load}{variant}",
         "ticks missed % (moving)": missed / max(ticks + missed, 1.0) * 100.0,
         "interval p50 (ms)": float(last_moving[status_keys.TICK_INTERVAL_P50]),
         "interval p99 (ms)": float(last_moving[status_keys.TICK_INTERVAL_P99]),
@@ -306,6 +313,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
         "CPU % moving": sum(cpu_moving.values()),
         "CPU % per process, rest | moving": per_process,
         "ik_node scheduling": before.get(REALTIME_STATUS_KEY, "not reported"),
+        "load average (1 min)": load_average,
     }
 
 
@@ -352,4 +360,7 @@ def run(quick: bool) -> list[dict[str, object]]:
         for layout, load in cases:
             rows.append(layout_row(find_install_prefix(), layout, load, 2.0 if quick else 10.0, model,
                                    directory / "logs"))
+        if not quick:  # what the priority and the pinning each change, beside the load
+            for variant in list(VARIANTS)[1:]:
+                rows.append(layout_row(find_install_prefix(), "split", loaded, 10.0, model, directory / "logs", variant))
     return rows

@@ -1,8 +1,9 @@
-"""``python -m fsp_ros demo``: the controller against three plants, the nodes as separate processes.
+"""``python -m fsp_ros demo``: the controller against three plants, the nodes in the shipped layout.
 
-Each run starts the installed ``ik_node``, ``load_simulator``, ``fk_node``, ``saturation_monitor``
-and ``platform_visualizer`` with the shipped parameters file (and, for the realistic plant,
-``realistic_plant.yaml`` after it), publishes home once and holds it, publishes two targets once
+Each run starts the installed ``ik_node`` in a process of its own and ``load_simulator``,
+``fk_node``, ``saturation_monitor`` and ``platform_visualizer`` in one ``control_suite`` (the
+``split`` layout of :mod:`fsp_ros.tools.processes`) with the shipped parameters file (and, for the
+realistic plant, ``realistic_plant.yaml`` after it), publishes home once and holds it, publishes two targets once
 each (ik_node moves to each along its limited trajectory; the next step waits until its
 ``setpoint_pose`` is the target, then holds it), switches load_simulator to the step profile
 (100 N more along -z, 0.3 s after the switch) and stops the processes. The runs: the exact plant
