@@ -61,6 +61,10 @@ def test_a_limited_move_then_one_target_held_through_step_and_sine(platform, col
                 distance = _errors(estimates[-1:], MOVE, 0.0, math.inf).min(initial=math.inf)
                 assert distance < closest, nodes.log_tails()
                 closest = distance
+            # the probe takes the 1 kHz commands behind the estimates (fk_node's publish_rate): every
+            # command up to the estimate's feedback, the arrival's among them, before they are judged
+            reached = stamp_seconds(estimates[-1].header.stamp)
+            assert rig.spin_until(lambda: stamp_seconds(commands[-1].header.stamp) >= reached, timeout=60.0)
             moved = [m for m in commands if stamp_seconds(m.header.stamp) > sent]
             lengths = np.array([m.position for m in moved])
             times = np.array([stamp_seconds(m.header.stamp) for m in moved])
