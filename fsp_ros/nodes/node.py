@@ -60,6 +60,7 @@ Config = TypeVar("Config")
 #: Choices of the ``executor`` parameter.
 EXECUTORS = ("events", "single_threaded")
 
+
 def realtime_specs(priority: int = 0, cpu: int = -1) -> tuple[ParameterSpec, ParameterSpec]:
     """The ``realtime.*`` parameters (every node has them, in :data:`COMMON_SPECS`) with the given
     defaults: a node whose own specs include them (see :func:`node_specs`) starts with its own."""
