@@ -38,10 +38,12 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
+from fsp_ros.core.realtime import MAX_FIFO_PRIORITY, RealtimeRequest
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
 from fsp_ros.nodes.parameters import (
@@ -58,6 +60,27 @@ Config = TypeVar("Config")
 #: Choices of the ``executor`` parameter.
 EXECUTORS = ("events", "single_threaded")
 
+
+def realtime_specs(priority: int = 0, cpu: int = -1) -> tuple[ParameterSpec, ParameterSpec]:
+    """The ``realtime.*`` parameters (every node has them, in :data:`COMMON_SPECS`) with the given
+    defaults: a node whose own specs include them (see :func:`node_specs`) starts with its own."""
+    return (
+        ParameterSpec(
+            "realtime.priority", priority,
+            "SCHED_FIFO priority (1-99) of the thread that spins this process's executor, set before it "
+            "spins, with the process's memory locked where allowed; 0: normal scheduling. In a process of "
+            "several nodes the first node's value counts",
+            read_only=True, bounds=(0, MAX_FIFO_PRIORITY),
+        ),
+        ParameterSpec(
+            "realtime.cpu", cpu,
+            "CPU the spinning thread is pinned to; -1: any. In a process of several nodes the first node's "
+            "value counts",
+            read_only=True, bounds=(-1, 4095),
+        ),
+    )
+
+
 #: Parameters every node has.
 COMMON_SPECS = (
     ParameterSpec(
@@ -70,6 +93,7 @@ COMMON_SPECS = (
         "cheaper per message) or single_threaded (rclpy's SingleThreadedExecutor)",
         read_only=True, choices=EXECUTORS,
     ),
+    *realtime_specs(),
     ParameterSpec(
         "warn_throttle", 1.0,
         "shortest interval between two warnings of the same kind in the log (s); 0 logs all",
@@ -85,6 +109,9 @@ def node_specs(specs: Sequence[ParameterSpec]) -> list[ParameterSpec]:
     return [*specs, *(spec for spec in COMMON_SPECS if spec.name not in own)]
 
 
+#: Status key: the real-time scheduling in force for the thread that spins the node (see
+#: :mod:`fsp_ros.core.realtime`); present once the process runner applied it.
+REALTIME_STATUS_KEY = "realtime_scheduling"
 #: ``hardware_id`` of every status the nodes publish.
 HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those
@@ -167,15 +194,23 @@ class FspNode(Node, Generic[Config]):
         self._suppressed: Counter[str] = Counter()
         self.withheld = 0  # outputs not published because a value was not finite
         self.last_withheld = ""
+        #: What :func:`~fsp_ros.nodes.runner.run` set for the thread spinning this node (one line), or None.
+        self.realtime_summary: str | None = None
         self.clock_epoch = 0  # backward jumps and time-source changes of the node clock so far
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=self._on_clock_jump,
         )
+        self._sampler: Node | None = None  # the helper node of create_sampled_subscription(), made on first use
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(float(values["diagnostics_period"]), self.publish_diagnostics)
 
     # -- parameters -------------------------------------------------------------------------------
+    def realtime_request(self) -> RealtimeRequest:
+        """The real-time scheduling this node's ``realtime.*`` parameters ask for."""
+        return RealtimeRequest(int(self.get_parameter("realtime.priority").value),
+                               int(self.get_parameter("realtime.cpu").value))
+
     def parameter_values(self) -> dict[str, Any]:
         """Current value of every declared parameter (flat dotted names)."""
         return {name: _plain(self.get_parameter(name).value) for name in self._specs}
@@ -254,8 +289,9 @@ class FspNode(Node, Generic[Config]):
 
         files = ", ".join(self.parameter_files) or "none (declared defaults and overrides)"
         prefix = f"ready: {detail}; " if detail else "ready: "
+        subscribed = [*self.subscriptions, *(self._sampler.subscriptions if self._sampler is not None else ())]
         self.get_logger().info(
-            f"{prefix}subscribes {topics(self.subscriptions)}; publishes {topics(self.publishers)}; "
+            f"{prefix}subscribes {topics(subscribed)}; publishes {topics(self.publishers)}; "
             f"parameters files: {files}"
         )
 
@@ -299,6 +335,30 @@ class FspNode(Node, Generic[Config]):
         return True
 
     # -- input ------------------------------------------------------------------------------------
+    def create_sampled_subscription(self, message_type: type, topic: str, qos: QoSProfile) -> Subscription:
+        """A subscription that no callback serves: the newest ``qos.depth`` messages wait in its queue
+        (older ones are dropped there, never converted) until :meth:`take_waiting` takes them, on a
+        timer of this node at the rate it needs.
+
+        It belongs to a hidden helper node that no executor spins, so a message costs its delivery
+        and nothing more. The topic is resolved (namespace, remapping) by this node.
+        """
+        if self._sampler is None:
+            self._sampler = Node(
+                f"_{self.get_name()}_sampled", namespace=self.get_namespace(), context=self.context,
+                use_global_arguments=False, enable_rosout=False, start_parameter_services=False,
+            )
+        return self._sampler.create_subscription(
+            message_type, self.resolve_topic_name(topic), lambda _: None, qos
+        )
+
+    def destroy_node(self) -> None:
+        """Destroy the helper node of the sampled subscriptions with this one."""
+        if self._sampler is not None:
+            self._sampler.destroy_node()
+            self._sampler = None
+        super().destroy_node()
+
     def take_waiting(self, subscription: Subscription, limit: int = MAX_BATCH - 1) -> list[Any]:
         """Up to ``limit`` messages already queued on ``subscription``, oldest first.
 
@@ -364,6 +424,8 @@ class FspNode(Node, Generic[Config]):
             message = f"{self.withheld} output(s) withheld: a value was not finite (last {self.last_withheld})"
         if self.fatal_error:
             level, message = Level.ERROR, f"stopping: {self.fatal_error}"
+        if self.realtime_summary is not None:
+            values = {**values, REALTIME_STATUS_KEY: self.realtime_summary}
         values = {**values, status_keys.REJECTED_TOTAL: total, status_keys.OUTPUTS_WITHHELD_TOTAL: self.withheld}
         values.update({status_keys.rejected(category): count for category, count in sorted(self.rejections.items())})
         if self.last_rejection:
