@@ -54,7 +54,7 @@ from fsp_ros.nodes.messages import (
     stamp_seconds,
     wrench_message,
 )
-from fsp_ros.nodes.node import FspNode, Reception
+from fsp_ros.nodes.node import FspNode, Reception, realtime_specs
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
 from fsp_ros.nodes.planner import BackgroundPlanner
 from fsp_ros.nodes.runner import run
@@ -187,6 +187,7 @@ SPECS = (
         "low-pass time constant of the load estimate (s); 0 takes each sample",
         bounds=(0.0, 3600.0),
     ),
+    *realtime_specs(priority=50),  # the control thread runs SCHED_FIFO where allowed (doc/realtime.md)
 )
 
 

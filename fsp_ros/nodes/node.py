@@ -109,9 +109,6 @@ def node_specs(specs: Sequence[ParameterSpec]) -> list[ParameterSpec]:
     return [*specs, *(spec for spec in COMMON_SPECS if spec.name not in own)]
 
 
-#: Status key: the real-time scheduling in force for the thread that spins the node (see
-#: :mod:`fsp_ros.core.realtime`); present once the process runner applied it.
-REALTIME_STATUS_KEY = "realtime_scheduling"
 #: ``hardware_id`` of every status the nodes publish.
 HARDWARE_ID = "fsp"
 #: Most messages of one topic handled in one callback: the one the executor hands over and those
@@ -425,7 +422,7 @@ class FspNode(Node, Generic[Config]):
         if self.fatal_error:
             level, message = Level.ERROR, f"stopping: {self.fatal_error}"
         if self.realtime_summary is not None:
-            values = {**values, REALTIME_STATUS_KEY: self.realtime_summary}
+            values = {**values, status_keys.REALTIME_SCHEDULING: self.realtime_summary}
         values = {**values, status_keys.REJECTED_TOTAL: total, status_keys.OUTPUTS_WITHHELD_TOTAL: self.withheld}
         values.update({status_keys.rejected(category): count for category, count in sorted(self.rejections.items())})
         if self.last_rejection:

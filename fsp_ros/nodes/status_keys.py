@@ -10,6 +10,7 @@ This module imports nothing, so every room above the core may use it.
 
 # -- every node (nodes/node.py) ------------------------------------------------------------------
 REJECTED_TOTAL = "rejected_total"
+REALTIME_SCHEDULING = "realtime_scheduling"  # what the spinning thread was granted (realtime.*)
 OUTPUTS_WITHHELD_TOTAL = "outputs_withheld_total"  # not published: a value was not finite
 LAST_REJECTION = "last_rejection"
 

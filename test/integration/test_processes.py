@@ -23,8 +23,7 @@ from std_msgs.msg import Float64MultiArray
 from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.core.platform import default_config_path
 from fsp_ros.core.realtime import CAP_SYS_NICE, process_limits
-from fsp_ros.nodes import NODE_EXECUTABLES
-from fsp_ros.nodes.node import REALTIME_STATUS_KEY
+from fsp_ros.nodes import NODE_EXECUTABLES, status_keys
 from fsp_ros.tools.processes import NodeProcesses, node_environment
 
 #: prctl(2) option that removes a capability from the bounding set (linux/prctl.h).
@@ -155,8 +154,9 @@ def test_the_shipped_real_time_priority_is_set_where_allowed_and_said_where_not(
             lengths = rig.collect(JointState, "leg_lengths")
             targets = rig.publisher(PoseStamped, "target_pose")
             rig.wait_connected(targets, "leg_lengths", timeout=START)
-            status = rig.fresh_status("/ik_node", lambda s: REALTIME_STATUS_KEY in status_values(s), timeout=START)
-            summary = status_values(status)[REALTIME_STATUS_KEY]
+            status = rig.fresh_status("/ik_node", lambda s: status_keys.REALTIME_SCHEDULING in status_values(s),
+                                      timeout=START)
+            summary = status_values(status)[status_keys.REALTIME_SCHEDULING]
             # the main thread spins the executor: its thread id is the process id
             policy, priority = os.sched_getscheduler(process.pid), os.sched_getparam(process.pid).sched_priority
             assert os.sched_getaffinity(process.pid) == {cpu}, summary

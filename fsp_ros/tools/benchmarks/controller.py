@@ -43,7 +43,6 @@ from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, pr
 from fsp_ros.nodes import CONTROL_LOOP, status_keys
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import pose_message, stamp_seconds
-from fsp_ros.nodes.node import REALTIME_STATUS_KEY
 from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
 from fsp_ros.tools.ros_context import probe_context
 
@@ -312,7 +311,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
         "CPU % at rest": sum(cpu_rest.values()),
         "CPU % moving": sum(cpu_moving.values()),
         "CPU % per process, rest | moving": per_process,
-        "ik_node scheduling": before.get(REALTIME_STATUS_KEY, "not reported"),
+        "ik_node scheduling": before.get(status_keys.REALTIME_SCHEDULING, "not reported"),
         "load average (1 min)": load_average,
     }
 
