@@ -23,11 +23,17 @@ from typing import Any
 
 import yaml
 
+from fsp_ros.core.bounded_yaml import YamlLimits, load_bounded
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.platform import PLATFORM_PARAMETERS, Platform, flatten_parameters
 
 #: Top-level keys of a description.
 DESCRIPTION_KEYS = ("digest", "platform")
+#: Bounds of a description's text. The shipped model's is 0.8 kB of 84 YAML nodes nested 5 deep,
+#: and every model has the same parameters (only the digits of its numbers differ, at most 24
+#: characters each: about 2 kB); 16 KiB, 512 nodes and 8 levels are far above any real one and
+#: keep the parse of the worst accepted text to milliseconds.
+DESCRIPTION_LIMITS = YamlLimits(max_bytes=1 << 14, max_nodes=512, max_depth=8)
 
 
 def model_digest(platform: Platform) -> str:
@@ -57,12 +63,10 @@ class Description:
 
     @classmethod
     def parse(cls, text: str) -> Description:
-        """The description in ``text``, validated: a complete platform that passes its checks and
-        whose digest matches the one given; raises :class:`ConfigError` with the reason."""
-        try:
-            document = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise ConfigError(f"platform description is not valid YAML: {' '.join(str(error).split())}") from error
+        """The description in ``text``, validated: YAML within :data:`DESCRIPTION_LIMITS` (no aliases
+        or anchors), a complete platform that passes its checks and whose digest matches the one
+        given; raises :class:`ConfigError` with the reason."""
+        document = load_bounded(text, DESCRIPTION_LIMITS, "platform description")
         if not isinstance(document, dict) or set(document) != set(DESCRIPTION_KEYS):
             keys = sorted(document) if isinstance(document, dict) else type(document).__name__
             raise ConfigError(f"platform description must have exactly the keys {', '.join(DESCRIPTION_KEYS)}, got {keys}")

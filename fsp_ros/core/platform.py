@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from fsp_ros.core.bounded_yaml import YamlLimits, load_bounded
 from fsp_ros.core.errors import ConfigError, echo
 from fsp_ros.core.rotations import FloatArray
 
@@ -49,8 +49,13 @@ PLATFORM_PARAMETERS: dict[str, str] = {
 MIN_HINGE_SEPARATION = 1e-4
 #: Largest condition number of the statics Jacobian accepted at the home pose.
 MAX_HOME_CONDITION = 1e6
-#: Largest parameters file read (bytes); a real one is a few kB.
-MAX_PARAMETERS_FILE_BYTES = 1 << 20
+#: Largest parameters file read (bytes). The shipped one, every parameter with its comment, is
+#: under 9 kB; 64 KiB leaves room for seven times that and keeps the worst text within the other
+#: limits to a fraction of a second of PyYAML's pure-Python parser.
+MAX_PARAMETERS_FILE_BYTES = 1 << 16
+#: Bounds of a parameters file: the shipped one has 336 YAML nodes nested 6 deep; ten times the
+#: nodes, and depth for deeply nested parameter names.
+PARAMETERS_FILE_LIMITS = YamlLimits(max_bytes=MAX_PARAMETERS_FILE_BYTES, max_nodes=4000, max_depth=32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,14 +242,10 @@ def read_parameters_text(path: Path) -> str:
 
 def check_parameters_file(path: str | Path) -> Any:
     """The document of any ROS 2 parameters file, checked as :func:`load_parameters_file` checks
-    one (regular file, bounded size, UTF-8, YAML without duplicate keys or tags); it must be a
-    mapping. Raises :class:`ConfigError`."""
+    one (regular file, UTF-8, YAML within :data:`PARAMETERS_FILE_LIMITS`, without aliases, anchors
+    or duplicate keys); it must be a mapping. Raises :class:`ConfigError`."""
     file_path = Path(path)
-    try:
-        document = _strict_load(read_parameters_text(file_path))
-    except yaml.YAMLError as error:
-        reason = " ".join(str(error).split())
-        raise ConfigError(f"parameters file {file_path} is not valid YAML: {reason[:300]}") from error
+    document = load_bounded(read_parameters_text(file_path), PARAMETERS_FILE_LIMITS, f"parameters file {file_path}")
     if not isinstance(document, dict):
         raise ConfigError(f"parameters file {file_path} is not a mapping of node names to parameters")
     for section, body in document.items():
@@ -258,33 +259,6 @@ def check_parameters_file(path: str | Path) -> Any:
                         f"{' and '.join(sorted(kind.__name__ for kind in kinds))} values in one list"
                     )
     return document
-
-
-def _strict_load(text: str) -> Any:
-    loader = _StrictLoader(text)
-    try:
-        return loader.get_single_data()
-    finally:
-        loader.dispose()
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader that refuses a key given twice in one mapping (instead of last-wins)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                duplicate = key in seen
-            except TypeError:  # an unhashable key: SafeLoader's own error below says so
-                break
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {echo(key)}", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
 
 
 def node_parameters(path: str | Path, section: str) -> dict[str, Any]:

@@ -423,7 +423,12 @@ def start_up_case(tmp_path: Path, case: str) -> tuple[list[str], dict[str, str]]
         params.write_text("/**:\n  ros__parameters:\n    frame_id: a\n    frame_id: b\n")
     elif case == "mixed_list":
         params.write_text("/**:\n  ros__parameters:\n    load:\n      com: [0.0, 'x', 1]\n")
-    if case in ("fifo", "binary", "duplicate", "mixed_list"):
+    elif case == "alias_bomb":  # 8 levels of ten aliases: 10^8 numbers once expanded, 0.8 kB of text
+        levels = [f"&b{i} [{', '.join([f'*b{i - 1}'] * 10)}]" for i in range(1, 9)]
+        params.write_text(f"/**:\n  ros__parameters:\n    load:\n      com: [&b0 [0.1], {', '.join(levels)}, *b8]\n")
+    elif case == "long_list":  # 1 MB
+        params.write_text("/**:\n  ros__parameters:\n    load:\n      com: [" + ", ".join(["0.1"] * 200_000) + "]\n")
+    if case in ("fifo", "binary", "duplicate", "mixed_list", "alias_bomb", "long_list"):
         return ["--params-file", str(params)], {}
     if case == "device":
         return ["--params-file", "/dev/zero"], {}
@@ -437,7 +442,8 @@ def start_up_case(tmp_path: Path, case: str) -> tuple[list[str], dict[str, str]]
 
 
 @pytest.mark.parametrize(
-    "case", ["fifo", "device", "binary", "duplicate", "mixed_list", "malformed_p", "bad_remap", "log_dir"]
+    "case", ["fifo", "device", "binary", "duplicate", "mixed_list", "alias_bomb", "long_list", "malformed_p",
+             "bad_remap", "log_dir"]
 )
 def test_node_start_up_failures_are_one_line_and_exit_2(tmp_path: Path, case: str) -> None:
     arguments, environment = start_up_case(tmp_path, case)
