@@ -46,7 +46,7 @@ from fsp_ros.core.motion import pivot_positions
 from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.learning.dataset import workspaces_from_parameters
-from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPECS, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs, workspace_specs
@@ -61,7 +61,7 @@ PROGRESS_PERIOD = 2.0
 
 SPECS = (
     *platform_specs(),
-    PLATFORM_SOURCE_SPEC,
+    *PLATFORM_SOURCE_SPECS,
     PIVOT_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),

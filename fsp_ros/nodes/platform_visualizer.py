@@ -31,7 +31,7 @@ from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import origin_poses
 from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
-from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPECS, DescriptionFollower
 from fsp_ros.nodes.messages import DEFAULT_QUATERNION_TOLERANCE, Rejected, parse_joint_state, parse_pose
 from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
@@ -58,7 +58,7 @@ LEVEL_VALUES = frozenset(level.value for level in Level)
 
 SPECS = (
     *platform_specs(),
-    PLATFORM_SOURCE_SPEC,
+    *PLATFORM_SOURCE_SPECS,
     PIVOT_SPEC,
     ParameterSpec("frame_id", "fsp_base", "frame of the markers and of the poses they show", read_only=True),
     ParameterSpec("marker_rate", 30.0, "rate of platform_markers (Hz)", read_only=True, bounds=(0.1, 1000.0)),

@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray
 
 from fsp_ros.core.monitor import Input, Level, MonitorReport, MonitorSettings, assess
 from fsp_ros.core.platform import Platform
-from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPECS, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, parse_leg_array
 from fsp_ros.nodes.node import HARDWARE_ID, FspNode, Reception, key_values
 from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
@@ -31,7 +31,7 @@ from fsp_ros.nodes.runner import run
 
 SPECS = (
     *platform_specs(),
-    PLATFORM_SOURCE_SPEC,
+    *PLATFORM_SOURCE_SPECS,
     ParameterSpec(
         "warn_fraction", 0.9,
         "WARN when a voltage or force reaches this fraction of its range, or a leg this close to "

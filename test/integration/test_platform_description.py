@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from fsp_ros.core.description import model_digest
+from fsp_ros.core.description import Description, model_digest
 from fsp_ros.nodes.description import QOS, TOPIC
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
@@ -65,7 +65,9 @@ def test_a_mass_change_on_ik_node_reaches_fk_node_and_the_monitor_within_a_secon
         assert time.monotonic() - start < 1.0
         for node in (loop.fk, loop.monitor):
             assert node.get_parameter("load.mass").value == 60.0  # adopted as a parameter change
-            status = rig.fresh_status(node.get_fully_qualified_name())
+            # a status published before the adoption may still be in flight: wait for one after it
+            status = rig.fresh_status(node.get_fully_qualified_name(),
+                                      lambda s: status_values(s)["platform digest"] == digest)
             values = status_values(status)
             assert values["platform digest"] == values[f"{TOPIC} digest"] == digest
             assert "differs" not in status.message
@@ -141,12 +143,144 @@ def test_a_node_on_its_own_parameters_warns_while_its_model_differs(platform) ->
         assert level(status) == OK and "differs" not in status.message
 
 
+def source_impostor(rig, name: str = "ik_node", namespace: str = "/"):
+    """A node of the source's name that publishes descriptions of the test's choosing."""
+    import rclpy
+
+    node = rig.add(rclpy.create_node(name, namespace=namespace, context=rig.context))
+    return node, node.create_publisher(String, f"/{TOPIC}", QOS)
+
+
+def alias_bomb_description(platform) -> str:
+    """A description whose base hinges are 8 levels of ten aliases (10^8 numbers once expanded)."""
+    levels = [f"&b{i} [{', '.join([f'*b{i - 1}'] * 10)}]" for i in range(1, 9)]
+    bomb = f"[&b0 [0.1], {', '.join(levels)}, *b8]"
+    lines = Description.of(platform).text.splitlines()
+    return "\n".join(f"    base_hinges: {bomb}" if "base_hinges:" in line else line for line in lines) + "\n"
+
+
 def test_a_description_that_does_not_parse_is_counted_and_ignored(platform) -> None:
     with harness() as rig:
         monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(**FAST)))
-        publisher = rig.publisher(String, TOPIC, QOS)
+        _, publisher = source_impostor(rig)
         rig.wait_connected(publisher)
         publisher.publish(String(data="digest: 0\nplatform: {load: {mass: 3.0}}\n"))
         assert rig.spin_until(lambda: monitor.rejections["description"] == 1)
         assert "missing parameter" in monitor.last_rejection
         assert model_digest(monitor.config.platform) == model_digest(platform)
+
+
+def test_an_alias_bomb_or_a_megabyte_description_is_refused_at_once_and_the_next_one_adopted(platform) -> None:
+    """From the source itself: refused by the bounded YAML, counted; the follower keeps working."""
+    with harness() as rig:
+        monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(**FAST)))
+        _, publisher = source_impostor(rig)
+        rig.wait_connected(publisher)
+        publisher.publish(String(data=alias_bomb_description(platform)))
+        assert rig.spin_until(lambda: monitor.rejections["description"] == 1)
+        assert "anchors (&name) are not accepted" in monitor.last_rejection
+        publisher.publish(String(data="[" + ", ".join(["0.1"] * 200_000) + "]"))  # 1 MB
+        assert rig.spin_until(lambda: monitor.rejections["description"] == 2)
+        assert "larger than" in monitor.last_rejection
+        heavier = platform.replace(mass=62.0)
+        publisher.publish(String(data=Description.of(heavier).text))
+        assert rig.spin_until(lambda: model_digest(monitor.config.platform) == model_digest(heavier))
+        assert monitor.description.adoptions == 1
+
+
+def test_a_second_publisher_is_not_followed_and_every_status_names_it(platform) -> None:
+    """An intruder publishes a model of 1000 V stacks, then floods two alternating models: nothing
+    is adopted, ik_node and the followers are WARN with its name; once it has gone they follow
+    ik_node again."""
+    import rclpy
+
+    from fsp_ros.nodes.platform_visualizer import PlatformVisualizer
+
+    with harness() as rig:
+        loop = Loop(rig)
+        visualizer = rig.add(PlatformVisualizer(context=rig.context, parameter_overrides=overrides(**FAST)))
+        followers = (loop.fk, loop.monitor, visualizer)
+        assert rig.spin_until(lambda: all(node.description.published is not None for node in followers))
+        ik_digest = model_digest(platform)
+        intruder = rclpy.create_node("intruder", context=rig.context)
+        rig.add(intruder)
+        publisher = intruder.create_publisher(String, TOPIC, QOS)
+        rig.wait_connected(publisher)
+        models = [platform.replace(max_voltage=1000.0), platform.replace(mass=80.0)]
+        publisher.publish(String(data=Description.of(models[0]).text))
+        for node in followers:
+            status = rig.fresh_status(node.get_fully_qualified_name(), lambda s: "/intruder" in s.message)
+            assert level(status) != OK and "only /ik_node is followed" in status.message  # WARN, or worse already
+            assert status_values(status)[f"{TOPIC} other publishers"] == "/intruder"
+        ik_status = rig.fresh_status("/ik_node", lambda s: "/intruder" in s.message)
+        assert level(ik_status) == WARN and f"another node publishes {TOPIC}" in ik_status.message
+        for index in range(200):
+            publisher.publish(String(data=Description.of(models[index % 2]).text))
+            rig.executor.spin_once(timeout_sec=0.001)
+        assert rig.spin_until(lambda: all(
+            node.rejections["description of another publisher"] >= 1 for node in followers))
+        for node in followers:
+            assert model_digest(node.config.platform) == ik_digest
+            assert node.description.adoptions == 0
+            assert node.get_parameter("pzt.max_voltage").value == platform.max_voltage
+        intruder.destroy_publisher(publisher)
+        digest = loop.change_ik(load__mass=57.0)
+        assert rig.spin_until(lambda: all(model_digest(node.config.platform) == digest for node in followers))
+        for node in followers:
+            status = rig.fresh_status(node.get_fully_qualified_name(), lambda s: "intruder" not in s.message)
+            assert "another node" not in status.message
+            assert f"{TOPIC} other publishers" not in status_values(status)
+        assert "another node" not in rig.fresh_status("/ik_node").message
+
+
+def test_an_impostor_of_ik_node_s_name_is_a_second_publisher(platform) -> None:
+    """A second node named ik_node: the graph lists the name twice; nothing is adopted from either."""
+    with harness() as rig:
+        loop = Loop(rig)
+        _, publisher = source_impostor(rig)
+        rig.wait_connected(publisher)
+        publisher.publish(String(data=Description.of(platform.replace(max_voltage=1000.0)).text))
+        status = rig.fresh_status("/saturation_monitor", lambda s: "second node of that name" in s.message)
+        assert level(status) == WARN and f"another node publishes {TOPIC}: /ik_node" in status.message
+        loop.change_ik(load__mass=58.0)
+        rig.fresh_status("/saturation_monitor", lambda s: "second node of that name" in s.message)  # still
+        for node in (loop.fk, loop.monitor):
+            assert model_digest(node.config.platform) == model_digest(platform)
+
+
+def test_a_follower_that_starts_while_an_intruder_publishes_follows_ik_node_once_it_has_gone(platform) -> None:
+    """Transient local hands the late follower both descriptions: neither is read; once the intruder
+    has gone the follower subscribes afresh and gets ik_node's."""
+    import rclpy
+
+    with harness() as rig:
+        ik = rig.add(IkNode(context=rig.context, parameter_overrides=overrides(load__mass=59.0, **FAST)))
+        intruder = rig.add(rclpy.create_node("intruder", context=rig.context))
+        publisher = intruder.create_publisher(String, TOPIC, QOS)
+        publisher.publish(String(data=Description.of(platform.replace(max_voltage=1000.0)).text))
+        monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(**FAST)))
+        rig.fresh_status("/saturation_monitor", lambda s: "/intruder" in s.message)
+        assert monitor.description.published is None and monitor.config.platform.max_voltage == platform.max_voltage
+        intruder.destroy_publisher(publisher)
+        assert rig.spin_until(lambda: model_digest(monitor.config.platform) == model_digest(ik.config.platform))
+        assert monitor.config.platform.mass == 59.0
+
+
+def test_platform_source_node_names_the_node_to_follow(platform) -> None:
+    """An absolute name in another namespace is followed; a name that is no node name stops the start."""
+    import pytest
+
+    from fsp_ros.core.errors import ConfigError
+
+    with harness() as rig:
+        _, publisher = source_impostor(rig, "controller", "/rig")
+        monitor = rig.add(SaturationMonitor(context=rig.context, parameter_overrides=overrides(
+            platform_source_node="/rig/controller", **FAST)))
+        heavier = platform.replace(mass=63.0)
+        publisher.publish(String(data=Description.of(heavier).text))
+        assert rig.spin_until(lambda: monitor.config.platform.mass == 63.0)
+        status = rig.fresh_status("/saturation_monitor")
+        assert status_values(status)["platform source node"] == "/rig/controller"
+        for bad in ("", "1ik", "ik node", "/ik_node/", "ik_node//x"):
+            with pytest.raises(ConfigError, match="platform_source_node"):
+                SaturationMonitor(context=rig.context, parameter_overrides=overrides(platform_source_node=bad))

@@ -4,6 +4,7 @@ monitor's colours, force arrows and frames; geometry checked against the model w
 from __future__ import annotations
 
 import numpy as np
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from ros_harness import harness, overrides, stamp, status_values, target_message
@@ -165,7 +166,8 @@ def test_the_markers_follow_a_published_model(platform) -> None:
     with harness() as rig:
         viz = VisualizerRig(rig)
         wider = platform.replace(platform_hinges=np.array(platform.platform_hinges) * [1.05, 1.05, 1.0], mass=70.0)
-        publisher = rig.publisher(String, TOPIC, QOS)
+        source = rig.add(rclpy.create_node("ik_node", context=rig.context))  # the only publisher followed
+        publisher = source.create_publisher(String, TOPIC, QOS)
         rig.wait_connected(publisher)
         publisher.publish(String(data=Description.of(wider).text))
         viz.estimates.publish(target_message(ESTIMATE, 1.0))
