@@ -78,7 +78,7 @@ from fsp_ros.nodes.messages import (
     wrench_message,
 )
 from fsp_ros.nodes.node import FspNode
-from fsp_ros.nodes.parameters import ParameterSpec, platform_specs
+from fsp_ros.nodes.parameters import MAX_LOAD_MASS, ParameterSpec, platform_specs
 from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable inputs: 0.1 s of a 1 kHz command stream may wait (the newest acts).
@@ -109,6 +109,22 @@ _PROFILE_DESCRIPTIONS = {
     "application_point": "where the disturbance force acts, in fsp_platform [x, y, z] (m)",
 }
 _PROFILE_CHOICES = {"kind": PROFILE_KINDS}
+#: Largest disturbance force of a profile (N): ten times what the six shipped stacks hold at full
+#: voltage (6 x 170 N blocking force), the weight of MAX_LOAD_MASS.
+MAX_PROFILE_FORCE = 1.0e4
+#: Ranges of the profile parameters: forces (N) and masses (kg) within what the platform could ever
+#: carry, the sine's frequency (Hz) up to a tenth of the largest publish_rate, shock windows (s) no
+#: shorter than a tick of that rate.
+_PROFILE_BOUNDS: dict[str, tuple[float, float]] = {
+    "step_force": (-MAX_PROFILE_FORCE, MAX_PROFILE_FORCE),
+    "sine_amplitude": (-MAX_PROFILE_FORCE, MAX_PROFILE_FORCE),
+    "shock_force": (0.0, MAX_PROFILE_FORCE),
+    "mass_change": (-MAX_LOAD_MASS, MAX_LOAD_MASS),
+    "sine_frequency": (1e-3, 1e3),
+    "shock_interval": (1e-4, 3600.0),
+    "shock_duration": (1e-4, 3600.0),
+    "seed": (0, 2**31 - 1),
+}
 
 
 def _profile_default(name: str) -> Any:
@@ -158,7 +174,8 @@ SPECS = (
         "each leg's true PZT stack stiffness over the model's k = E A / t, 6 values > 0 (dimensionless)",
     ),
     ParameterSpec(
-        PLANT + "mass_offset", 0.0, "true payload mass minus load.mass (kg)", bounds=(-1.0e4, 1.0e4),
+        PLANT + "mass_offset", 0.0, "true payload mass minus load.mass (kg)",
+        bounds=(-MAX_LOAD_MASS, MAX_LOAD_MASS),
     ),
     ParameterSpec(
         PLANT + "com_offset", [0.0, 0.0, 0.0],
@@ -204,7 +221,7 @@ SPECS = (
     *(
         ParameterSpec(
             PARAMETER_PREFIX + item.name, _profile_default(item.name), _PROFILE_DESCRIPTIONS[item.name],
-            choices=_PROFILE_CHOICES.get(item.name),
+            choices=_PROFILE_CHOICES.get(item.name), bounds=_PROFILE_BOUNDS.get(item.name),
         )
         for item in fields(LoadProfile)
         if item.name in _PROFILE_DESCRIPTIONS

@@ -48,8 +48,8 @@ from fsp_ros.nodes.parameters import (
     ParameterSpec,
     accepts_numeric_text,
     change_problem,
+    coerced_value,
     first_problem,
-    numeric_text_value,
 )
 
 Config = TypeVar("Config")
@@ -179,22 +179,24 @@ class FspNode(Node, Generic[Config]):
         self.config = config
 
     def _coerce_overrides(self) -> None:
-        """Numeric text given at start-up for a double parameter (``-p`` or a file) becomes the double."""
+        """Numeric text given at start-up for a double parameter (``-p`` or a file) becomes the double,
+        a boolean for a choice parameter the choice YAML read as it (``off``)."""
         overrides = self._parameter_overrides  # rclpy's own: the values rcl parsed for this node
         for name, parameter in list(overrides.items()):
             spec = self._specs.get(name)
             if spec is not None:
-                value = numeric_text_value(spec, parameter.value)
+                value = coerced_value(spec, parameter.value)
                 if value is not None:
                     overrides[name] = Parameter(name, value=value)
 
     def _coerce_numeric_text(self, parameters: list[Parameter]) -> list[Parameter]:
         """Before rclpy checks types: numeric text for a double parameter becomes the double (the text
-        ``ros2 param load`` sends for a double written with an exponent, ros2/rclpy issue 1672)."""
+        ``ros2 param load`` sends for a double written with an exponent, ros2/rclpy issue 1672), a
+        boolean for a choice parameter the choice YAML read as it (``ros2 param set ... off``)."""
         result = []
         for parameter in parameters:
             spec = self._specs.get(parameter.name)
-            value = None if spec is None else numeric_text_value(spec, parameter.value)
+            value = None if spec is None else coerced_value(spec, parameter.value)
             result.append(parameter if value is None else Parameter(parameter.name, value=value))
         return result
 

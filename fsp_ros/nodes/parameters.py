@@ -10,6 +10,10 @@ A double parameter also takes its value as numeric text (``"4e-05"``), kept as t
 what ``ros2 param load`` sends for every double whose ``str()`` has an exponent and no point: rclpy's
 ``parameter_dict_from_yaml_file`` re-reads each value through ``str()`` and PyYAML, which reads
 ``4e-05`` as a string (YAML 1.1; ros2/rclpy issue 1672, open upstream).
+
+A choice parameter takes the boolean that YAML makes of a word among its choices: ``off`` typed
+unquoted (``-p feedback_correction:=off``, a parameters file, ``ros2 param set``, ``ros2 param
+load``) arrives as ``false`` and is kept as the text ``off``.
 """
 
 from __future__ import annotations
@@ -35,6 +39,11 @@ NUMERIC_TEXT_NOTE = (
     "for a double written with an exponent, ros2/rclpy issue 1672)"
 )
 
+#: The words YAML reads as booleans (YAML 1.1 as PyYAML and rcl's parser read them; rcl adds y and n).
+YAML_BOOLEAN_WORDS: dict[bool, tuple[str, ...]] = {
+    False: ("false", "no", "off", "n"),
+    True: ("true", "yes", "on", "y"),
+}
 #: Descriptions (with units) of the workspace boxes the forward-kinematics network is trained in.
 WORKSPACE_PARAMETERS: dict[str, str] = {
     f"workspace.{name}.{field}": (
@@ -60,7 +69,9 @@ class ParameterSpec:
     def check(self, value: Any) -> str | None:
         """Why ``value`` is not acceptable for this parameter, or None."""
         if self.choices is not None and value not in self.choices:
-            return f"{self.name} must be one of {', '.join(self.choices)}, got {echo(value)}"
+            note = (" (YAML reads true/false, yes/no, on/off unquoted as a boolean; quote the word)"
+                    if isinstance(value, bool) else "")
+            return f"{self.name} must be one of {', '.join(self.choices)}, got {echo(value)}{note}"
         if self.bounds is not None:
             low, high = self.bounds
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -110,6 +121,23 @@ def numeric_text_value(spec: ParameterSpec, value: Any) -> float | list[float] |
     return None if not numbers or any(number is None for number in numbers) else [n for n in numbers if n is not None]
 
 
+def choice_of_boolean(spec: ParameterSpec, value: Any) -> str | None:
+    """The choice of ``spec`` that YAML reads as the boolean ``value`` (``off`` for false when off is
+    a choice); None when ``value`` is no boolean or no choice is such a word."""
+    if spec.choices is None or not isinstance(value, bool):
+        return None
+    words = [choice for choice in spec.choices if choice.lower() in YAML_BOOLEAN_WORDS[value]]
+    return words[0] if len(words) == 1 else None
+
+
+def coerced_value(spec: ParameterSpec, value: Any) -> str | float | list[float] | None:
+    """What a value as YAML delivers it stands for: the choice of a boolean
+    (:func:`choice_of_boolean`) or the double of numeric text (:func:`numeric_text_value`); None
+    when it is to be judged as it is."""
+    choice = choice_of_boolean(spec, value)
+    return choice if choice is not None else numeric_text_value(spec, value)
+
+
 def _plain_number(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         return None
@@ -121,11 +149,19 @@ def shared_defaults() -> dict[str, Any]:
     return load_parameters_file(default_config_path())
 
 
+#: Heaviest moving platform plus payload a node accepts (kg): twenty times the shipped 50 kg; its
+#: weight, 9.8 kN, is ten times what the six shipped stacks hold at full voltage (6 x 170 N
+#: blocking force, E A d33 V / t^2 of config/fsp_params.yaml).
+MAX_LOAD_MASS = 1.0e3
+#: Ranges of platform parameters beyond the platform's own checks (which only ask for > 0).
+PLATFORM_BOUNDS: dict[str, tuple[float, float]] = {"load.mass": (0.0, MAX_LOAD_MASS)}
+
+
 def platform_specs(read_only: bool = False) -> list[ParameterSpec]:
     """Specs of the platform model, defaults from the shipped file."""
     defaults = shared_defaults()
     return [
-        ParameterSpec(name, defaults[name], description, read_only=read_only)
+        ParameterSpec(name, defaults[name], description, read_only=read_only, bounds=PLATFORM_BOUNDS.get(name))
         for name, description in PLATFORM_PARAMETERS.items()
     ]
 

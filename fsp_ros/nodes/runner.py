@@ -133,13 +133,21 @@ def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[s
     try:
         nodes.append(factory(parameter_files=parameter_files))
     except InvalidParameterTypeException as error:
-        return (f"{bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
-                "50.0, not 50)")
+        return f"{bounded(str(error), MAX_TEXT)}{_type_hint(str(error))}"
     except (FspError, ParameterException) as error:
         return bounded(str(error), MAX_TEXT)
     except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
         return f"cannot start: {_first_line(error)}"
     return None
+
+
+def _type_hint(message: str) -> str:
+    """What to type instead, after rclpy's message of a value of the wrong type."""
+    if "expecting type 'DOUBLE'" in message:
+        return " (a double needs a decimal point in YAML and on -p: 50.0, not 50)"
+    if "expecting type 'STRING'" in message:
+        return " (YAML reads unquoted numbers and true/false, yes/no, on/off as other types: quote the text)"
+    return ""
 
 
 def _first_line(error: BaseException | str) -> str:

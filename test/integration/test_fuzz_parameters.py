@@ -295,7 +295,7 @@ DEGENERATE_SETS = {
     "stroke per volt overflows": {"pzt.d33": 1e300, "pzt.layers": 10**10},
     "stroke per volt subnormal": {"pzt.d33": 1e-310},
     "weight underflows to 0": {"load.mass": 1e-200, "load.gravity": 1e-200},
-    "weight overflows": {"load.mass": 1e200, "load.gravity": 1e200},
+    "weight overflows": {"load.mass": 1e3, "load.gravity": 1e306},
 }
 
 
