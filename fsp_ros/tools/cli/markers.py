@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
 
+from fsp_ros.core.errors import FspError
 from fsp_ros.tools.marker_figure import marker_arrays, render
 
 
@@ -14,11 +16,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.time is not None and not math.isfinite(args.time):
+        raise FspError(f"--time must be a finite number of seconds, got {args.time}")
     arrays = marker_arrays(args.bag)
     if args.time is None:
         seconds, array = arrays[-1]
     else:
         seconds, array = min(arrays, key=lambda item: abs(item[0] - args.time))
-    render(array, args.out, f"platform_markers at t = {seconds:.2f} s of the recorded run")
-    print(f"{args.out}: platform_markers at t = {seconds:.2f} s ({len(arrays)} arrays in {args.bag})")
+    skipped = render(array, args.out, f"platform_markers at t = {seconds:.2f} s of the recorded run")
+    note = f"; {skipped} markers not drawable, skipped" if skipped else ""
+    print(f"{args.out}: platform_markers at t = {seconds:.2f} s ({len(arrays)} arrays in {args.bag}{note})")
     return 0
