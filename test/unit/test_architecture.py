@@ -137,8 +137,10 @@ def executable_imports() -> set[str]:
     return external
 
 
-def test_package_xml_run_dependencies_are_what_the_executables_import() -> None:
+def test_package_xml_run_dependencies_are_what_the_executables_import_each_once() -> None:
     document = ElementTree.parse(REPOSITORY / "package.xml").getroot()
-    declared = {element.text for element in document.iter("exec_depend")}
+    listed = [element.text for element in document.iter("exec_depend")]
+    declared = set(listed)
+    assert len(listed) == len(declared), f"listed twice: {sorted({key for key in listed if listed.count(key) > 1})}"
     needed = {ROSDEP_KEYS.get(top, top) for top in executable_imports()}
     assert declared == needed, f"declared, not imported: {declared - needed}; imported, not declared: {needed - declared}"
