@@ -7,6 +7,7 @@ with the executor their ``executor`` parameter names; a background thread that f
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import threading
@@ -203,7 +204,7 @@ def usage(factory: NodeFactory) -> str:
     module = sys.modules.get(getattr(factory, "__module__", ""), None)
     name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
     name = getattr(module, "__name__", name).rsplit(".", 1)[-1] if module is not None else name
-    about = (getattr(module, "__doc__", None) or "").strip()
+    about = plain_text((getattr(module, "__doc__", None) or "").strip())
     specs = [*getattr(module, "SPECS", ()), *COMMON_SPECS]
     lines = [
         f"usage: ros2 run fsp_ros {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]",
@@ -218,5 +219,17 @@ def usage(factory: NodeFactory) -> str:
     for spec in specs:
         default = spec.default if not isinstance(spec.default, list) or len(spec.default) <= 6 else "[...]"
         flag = " [read-only]" if spec.read_only else ""
-        lines.append(f"  {spec.name} = {default!r}: {spec.description}{flag}")
+        lines.append(f"  {spec.name} = {default!r}: {plain_text(spec.description)}{flag}")
     return "\n".join(lines)
+
+
+#: A Sphinx role (:mod:`x`, :class:`~a.b.C`), inline literal (``x``) and escaped space (\ ).
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`<]*?)\s*(?:<[^>]*>)?`")
+_LITERAL = re.compile(r"``(.+?)``")
+
+
+def plain_text(text: str) -> str:
+    """Docstring text as a terminal shows it: Sphinx roles as their target (``~`` keeps the last
+    dotted part), inline literals without their backquotes, escaped spaces dropped."""
+    text = _ROLE.sub(lambda match: match[2].rsplit(".", 1)[-1] if match[1] else match[2], text)
+    return _LITERAL.sub(r"\1", text).replace("\\ ", "")
