@@ -13,15 +13,24 @@ table (steady-state error RMS and max, settling times, peak voltage), writes ``c
 and ``closed_loop_summary.json`` to ``--out`` and exits 0 if every segment reached a steady state
 and every process exited 0. With ``--record FILE.mcap`` every topic of every run goes into one
 ROS 2 MCAP bag (:mod:`fsp_ros.tools.bag`).
+
+The demo runs on the ``ROS_DOMAIN_ID`` of its environment when one is set (so that ``ros2 topic``
+in the same shell sees it), else on a free one. SIGTERM stops it as Ctrl-C does: the node processes
+are stopped, the bag is finished, and the exit code is 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import signal
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
 
 import numpy as np
 import rclpy
@@ -139,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
     began = time.monotonic()
     recordings: list[Recording] = []
     codes: dict[str, dict[str, int]] = {}
-    with domain_id() as domain:
+    with chosen_domain() as domain, sigterm_as_interrupt():
+        print(f"ROS_DOMAIN_ID {domain}")
         context = Context()
         rclpy.init(context=context, domain_id=domain)
         try:
@@ -167,6 +177,39 @@ def run(args: argparse.Namespace) -> int:
         finally:
             rclpy.try_shutdown(context=context)
     return finish(recordings, out, codes, time.monotonic() - began)
+
+
+#: Largest ROS_DOMAIN_ID rcl accepts (with Fast DDS's default port mapping, on Linux).
+MAX_DOMAIN_ID = 232
+
+
+@contextlib.contextmanager
+def chosen_domain() -> Iterator[int]:
+    """The ``ROS_DOMAIN_ID`` of the environment when set (:class:`FspError` unless an integer in
+    0..MAX_DOMAIN_ID), else a free domain for the time of the block."""
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        with domain_id() as domain:
+            yield domain
+        return
+    if not text.isdigit() or int(text) > MAX_DOMAIN_ID:
+        raise FspError(f"ROS_DOMAIN_ID must be an integer from 0 to {MAX_DOMAIN_ID}, got {text[:40]!r}")
+    yield int(text)
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While the block runs, SIGTERM raises KeyboardInterrupt as Ctrl-C does (once: a second one
+    during the clean-up is ignored), so that the nodes are stopped and the bag is finished."""
+    def interrupt(_signum: int, _frame: FrameType | None) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def start_nodes(nodes: NodeProcesses, config: RunConfig, realistic: Path, fk_model: str | None) -> None:
