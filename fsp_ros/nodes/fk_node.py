@@ -51,7 +51,7 @@ from fsp_ros.core.platform import Platform, pivot_of
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.nodes import status_keys
-from fsp_ros.nodes.description import PLATFORM_SOURCE_SPEC, DescriptionFollower
+from fsp_ros.nodes.description import PLATFORM_SOURCE_SPECS, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.node import FspNode, Reception
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs, workspace_specs
@@ -69,7 +69,7 @@ SAMPLED_DEPTH = 1
 
 SPECS = (
     *platform_specs(),
-    PLATFORM_SOURCE_SPEC,
+    *PLATFORM_SOURCE_SPECS,
     PIVOT_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),

@@ -8,6 +8,7 @@ with the executor their ``executor`` parameter names, on a thread given the real
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import threading
@@ -157,13 +158,21 @@ def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[s
         told = isinstance(factory, type) and issubclass(factory, FspNode)  # an FspNode names its files when ready
         nodes.append(factory(parameter_files=parameter_files) if told else factory())
     except InvalidParameterTypeException as error:
-        return (f"{bounded(str(error), MAX_TEXT)} (a double needs a decimal point in YAML and on -p: "
-                "50.0, not 50)")
+        return f"{bounded(str(error), MAX_TEXT)}{_type_hint(str(error))}"
     except (FspError, ParameterException) as error:
         return bounded(str(error), MAX_TEXT)
     except RuntimeError as error:  # rcl refused the node (a bad remapping, name, ...)
         return f"cannot start: {_first_line(error)}"
     return None
+
+
+def _type_hint(message: str) -> str:
+    """What to type instead, after rclpy's message of a value of the wrong type."""
+    if "expecting type 'DOUBLE'" in message:
+        return " (a double needs a decimal point in YAML and on -p: 50.0, not 50)"
+    if "expecting type 'STRING'" in message:
+        return " (YAML reads unquoted numbers and true/false, yes/no, on/off as other types: quote the text)"
+    return ""
 
 
 def _first_line(error: BaseException | str) -> str:
@@ -219,7 +228,7 @@ def usage(factory: NodeFactory) -> str:
     module = sys.modules.get(getattr(factory, "__module__", ""), None)
     name = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
     name = getattr(module, "__name__", name).rsplit(".", 1)[-1] if module is not None else name
-    about = (getattr(module, "__doc__", None) or "").strip()
+    about = plain_text((getattr(module, "__doc__", None) or "").strip())
     specs = node_specs(getattr(module, "SPECS", ()))
     lines = [
         f"usage: ros2 run fsp_ros {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]",
@@ -234,5 +243,17 @@ def usage(factory: NodeFactory) -> str:
     for spec in specs:
         default = spec.default if not isinstance(spec.default, list) or len(spec.default) <= 6 else "[...]"
         flag = " [read-only]" if spec.read_only else ""
-        lines.append(f"  {spec.name} = {default!r}: {spec.description}{flag}")
+        lines.append(f"  {spec.name} = {default!r}: {plain_text(spec.description)}{flag}")
     return "\n".join(lines)
+
+
+#: A Sphinx role (:mod:`x`, :class:`~a.b.C`), inline literal (``x``) and escaped space (\ ).
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(~?)([^`<]*?)\s*(?:<[^>]*>)?`")
+_LITERAL = re.compile(r"``(.+?)``")
+
+
+def plain_text(text: str) -> str:
+    """Docstring text as a terminal shows it: Sphinx roles as their target (``~`` keeps the last
+    dotted part), inline literals without their backquotes, escaped spaces dropped."""
+    text = _ROLE.sub(lambda match: match[2].rsplit(".", 1)[-1] if match[1] else match[2], text)
+    return _LITERAL.sub(r"\1", text).replace("\\ ", "")
