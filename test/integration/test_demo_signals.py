@@ -13,8 +13,7 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from ros_harness import REPO
-from ros_helpers import isolated_domain
+from ros_harness import REPOSITORY, isolated_domain
 
 from fsp_ros.tools.processes import find_install_prefix
 
@@ -36,8 +35,8 @@ def test_a_signal_stops_the_demo_s_nodes_and_finishes_the_bag(tmp_path, fk_model
         demo = subprocess.Popen(
             [sys.executable, "-m", "fsp_ros", "demo", "--install", str(find_install_prefix()), "--runs", "exact",
              "--fk-model", str(fk_model_file), "--out", str(tmp_path / "out"), "--record", str(bag)],
-            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            env={**os.environ, "PYTHONPATH": str(REPO)},
+            cwd=REPOSITORY, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env={**os.environ, "PYTHONPATH": str(REPOSITORY)},
         )
         lines: list[str] = []
         pids: list[int] = []
@@ -81,8 +80,8 @@ def test_a_ros_domain_id_that_is_no_domain_is_one_line_and_exit_2(tmp_path) -> N
     result = subprocess.run(
         [sys.executable, "-m", "fsp_ros", "demo", "--install", str(find_install_prefix()), "--runs", "exact",
          "--out", str(tmp_path / "out")],
-        cwd=REPO, capture_output=True, text=True, timeout=120,
-        env={**os.environ, "PYTHONPATH": str(REPO), "ROS_DOMAIN_ID": "300"},
+        cwd=REPOSITORY, capture_output=True, text=True, timeout=120,
+        env={**os.environ, "PYTHONPATH": str(REPOSITORY), "ROS_DOMAIN_ID": "300"},
     )
     assert result.returncode == 2 and "ROS_DOMAIN_ID must be an integer from 0 to 232" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1

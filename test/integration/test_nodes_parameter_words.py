@@ -13,12 +13,13 @@ import rclpy
 import yaml
 from rclpy.context import Context
 from rclpy.parameter import Parameter, parameter_dict_from_yaml_file
-from ros_helpers import isolated_domain, ros_context
+from ros_harness import isolated_domain
 
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.load_simulator import LoadSimulator
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 from fsp_ros.tools.processes import NodeProcess
+from fsp_ros.tools.ros_context import probe_context
 
 #: Nodes whose choice parameters are tried here (fk_node's methods but newton need a network).
 NODES = {"ik_node": IkNode, "load_simulator": LoadSimulator, "saturation_monitor": SaturationMonitor}
@@ -42,7 +43,7 @@ def loaded(path: Path, section: str) -> dict[str, Parameter]:
 def test_every_choice_round_trips_through_rclpy_s_loader(tmp_path, node_name: str) -> None:
     """Each choice as ``ros2 param dump`` writes it (quoted where YAML needs it) and as a user writes
     it (unquoted), loaded by rclpy's loader: set at run time, or given at start-up when read-only."""
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = NODES[node_name](context=context)
         try:
             cases = choices_of(node)
@@ -69,7 +70,7 @@ def test_every_choice_round_trips_through_rclpy_s_loader(tmp_path, node_name: st
 
 def test_feedback_correction_off_as_ros2_param_set_sends_it(platform) -> None:
     """``ros2 param set /ik_node feedback_correction off`` sends the boolean false."""
-    with isolated_domain() as domain, ros_context(domain) as context:
+    with isolated_domain() as domain, probe_context(domain) as context:
         node = IkNode(context=context)
         try:
             for word in ("off", "Off", "OFF", "no", "false"):
