@@ -67,6 +67,7 @@
     stale_timeout: 1.0          # s without leg_length_feedback -> status STALE
     publish_rate: 250.0         # Hz, estimated_pose from the newest feedback at most this often; 0: every feedback
     platform_source: topic      # topic (follow platform_description from ik_node) | parameters
+    platform_source_node: ik_node  # the only publisher of platform_description followed (relative or /absolute)
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
@@ -127,6 +128,7 @@
     warn_fraction: 0.9
     stale_timeout: 1.0          # s
     platform_source: topic      # topic (follow platform_description from ik_node) | parameters
+    platform_source_node: ik_node  # the only publisher of platform_description followed (relative or /absolute)
     diagnostics_period: 0.5     # s, the monitor's publishing period
     warn_throttle: 1.0
     executor: events
@@ -143,6 +145,7 @@
     monitor_node: saturation_monitor  # whose per-leg statuses colour the legs (relative or /absolute)
     stale_timeout: 2.0          # s, older leg levels are drawn STALE (grey)
     platform_source: topic      # topic (follow platform_description from ik_node) | parameters
+    platform_source_node: ik_node  # the only publisher of platform_description followed (relative or /absolute)
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events

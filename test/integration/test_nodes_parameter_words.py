@@ -78,7 +78,7 @@ def test_feedback_correction_off_as_ros2_param_set_sends_it(platform) -> None:
                 assert sent is False
                 assert node.set_parameters([Parameter("feedback_correction", value=sent)])[0].successful, word
                 assert node.get_parameter("feedback_correction").value == "off"
-                assert node.config.controller.correction == "off"
+                assert node.config.controller.correction_mode == "off"
                 assert node.set_parameters([Parameter("feedback_correction", value="integral")])[0].successful
             # "on" is no choice: true is refused (by rclpy's type check), the value stays
             assert not node.set_parameters([Parameter("feedback_correction", value=True)])[0].successful
