@@ -179,6 +179,11 @@ def test_every_parameter_refuses_invalid_values(node_name: str, fk_model_file) -
     with isolated_domain() as domain, probe_context(domain) as context:
         node = node_factories(fk_model_file)[node_name](context=context)
         try:
+            if node_name == "fk_node":  # its network is loaded from the first spin on: a method change is judged then
+                executor = SingleThreadedExecutor(context=context)
+                executor.add_node(node)
+                assert spin_until(executor, lambda: node.started, 60.0), "fk_node's network was not loaded"
+                executor.remove_node(node)
             before, config = snapshot(node), node.config
             refused = 0
             for name in sorted(declared(node)):
