@@ -126,6 +126,7 @@
 /**/saturation_monitor:
   ros__parameters:
     warn_fraction: 0.9
+    sample_rate: 50.0           # Hz, the newest voltages and leg lengths are taken at this rate
     stale_timeout: 1.0          # s
     platform_source: topic      # topic (follow platform_description from ik_node) | parameters
     platform_source_node: ik_node  # the only publisher of platform_description followed (relative or /absolute)

@@ -12,12 +12,15 @@ follows ``platform_description`` (``platform_source``, see :mod:`fsp_ros.nodes.d
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -43,6 +46,13 @@ SPECS = (
         "stale_timeout", 1.0, "an input older than this makes the legs STALE (s)", bounds=(1e-3, 3600.0),
     ),
     ParameterSpec(
+        "sample_rate", 50.0,
+        "rate at which the newest pzt_voltage and leg_lengths are taken (Hz): the levels judge the latest "
+        "values, so the 1 kHz commands of a moving controller cost no callback each; an input's age is "
+        "known to within one period; 0: a callback for every message",
+        read_only=True, bounds=(0.0, 1000.0),
+    ),
+    ParameterSpec(
         "diagnostics_period", 0.5, "period of the monitor's statuses on /diagnostics (s)",
         read_only=True, bounds=(0.01, 60.0),
     ),
@@ -66,10 +76,24 @@ class SaturationMonitor(FspNode[MonitorConfig]):
         self.voltages_received: Reception | None = None
         self.legs: dict[str, np.ndarray] | None = None
         self.legs_received: Reception | None = None
-        reliable = QoSProfile(depth=10)
-        self.create_subscription(Float64MultiArray, "pzt_voltage", self.on_voltage, reliable)
-        self.create_subscription(JointState, "leg_lengths", self.on_leg_lengths, reliable)
+        rate = float(self.get_parameter("sample_rate").value)
+        inputs = ((Float64MultiArray, "pzt_voltage", self.on_voltage), (JointState, "leg_lengths", self.on_leg_lengths))
+        self.sampled_inputs: list[tuple[Subscription, Callable[[Any], None]]] = []
+        if rate > 0.0:  # each input's newest message waits in a queue of one, taken at sample_rate
+            newest = QoSProfile(depth=1)
+            self.sampled_inputs = [(self.create_sampled_subscription(kind, topic, newest), handler)
+                                   for kind, topic, handler in inputs]
+            self.create_timer(1.0 / rate, self.take_inputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            for kind, topic, handler in inputs:
+                self.create_subscription(kind, topic, handler, QoSProfile(depth=10))
         self.description = DescriptionFollower(self)
+
+    def take_inputs(self) -> None:
+        """Take the newest message of each input (bad ones are counted by their handler)."""
+        for subscription, handler in self.sampled_inputs:
+            for message in self.take_waiting(subscription):
+                handler(message)
 
     def build_config(self, values: dict[str, Any]) -> MonitorConfig:
         return MonitorConfig(

@@ -540,7 +540,8 @@ def test_fk_node_survives_fuzzed_feedback(shipped: Platform, fk_model_file) -> N
 def test_saturation_monitor_survives_fuzzed_voltages_and_legs(shipped: Platform) -> None:
     from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
-    with make_rig(SaturationMonitor, {}, diagnostics_period=0.05, warn_throttle=3600.0) as rig:
+    with make_rig(SaturationMonitor, {}, diagnostics_period=0.05, warn_throttle=3600.0,
+                  sample_rate=0.0) as rig:  # every message through the callback the rig judges
         node = rig.node
         rig.watch("pzt_voltage", malformed_leg_array, lambda: node.voltages)
         rig.watch("leg_lengths", lambda m: malformed_joint_state(m, ("position", "effort")), lambda: node.legs)
@@ -673,6 +674,8 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
     overrides = {"diagnostics_period": 0.05, "warn_throttle": 0.0}
     if node_name == "fk_node":
         overrides.update(model_path=str(fk_model_file), publish_rate=0.0)  # the callback's subscription
+    if node_name == "saturation_monitor":
+        overrides.update(sample_rate=0.0)  # the callbacks' subscriptions
     inputs = huge_inputs(shipped)
     with make_rig(factory, {}, **overrides) as rig:
         node = rig.node
