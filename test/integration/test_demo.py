@@ -16,8 +16,8 @@ from rosbags.rosbag2 import Reader
 
 from fsp_ros.core.platform import default_config_path, load_parameters_file
 
-#: The demo's processes, in the split layout: ik_node alone, the other four nodes in one control_suite.
-PROCESSES = ("ik_node", "control_suite")
+#: The demo's processes: each node in its own (the demo's layout).
+PROCESSES = {"ik_node", "load_simulator", "fk_node", "saturation_monitor", "platform_visualizer"}
 SHIPPED_LINEAR_VELOCITY = 0.005  # m/s, motion.max_linear_velocity of the shipped parameters
 
 
@@ -31,14 +31,19 @@ def _run_demo(install, model, out, *extra: str) -> subprocess.CompletedProcess[s
 
 
 def _assert_all_stopped(output: str, runs: int) -> None:
+    started = re.findall(r"^started \(processes layout\) (.*)$", output, re.M)
+    assert len(started) == runs, output[-2000:]
+    for line in started:
+        assert set(re.findall(r"(\w+) \(pid \d+\)", line)) == PROCESSES, line
     pids = [int(pid) for pid in re.findall(r"\(pid (\d+)\)", output)]
     assert len(pids) == len(PROCESSES) * runs
     for pid in pids:
         with pytest.raises(ProcessLookupError, match="No such process"):
             os.kill(pid, 0)
-    assert output.count("started (split layout) ") == runs
-    stopped = "stopped " + ", ".join(f"{name} (exit 0)" for name in PROCESSES)
-    assert output.count(stopped) == runs
+    stopped = re.findall(r"^stopped (.*)$", output, re.M)
+    assert len(stopped) == runs
+    for line in stopped:
+        assert set(re.findall(r"(\w+) \(exit 0\)", line)) == PROCESSES, line
 
 
 def _table(output: str) -> list[str]:

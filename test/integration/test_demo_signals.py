@@ -47,7 +47,7 @@ def test_a_signal_stops_the_demo_s_nodes_and_finishes_the_bag(tmp_path, fk_model
                 assert line, "".join(lines)
                 lines.append(line)
             pids += [int(pid) for pid in re.findall(r"\(pid (\d+)\)", lines[-1])]
-            assert len(pids) == 2  # the shipped split layout: ik_node, and the rest in one control_suite
+            assert len(pids) == 5  # the demo's five node processes
             assert {child_domain(pid) for pid in pids} == {str(domain)}
             assert f"ROS_DOMAIN_ID {domain}\n" in lines
             deadline = time.monotonic() + 60.0

@@ -1,8 +1,10 @@
-"""``python -m fsp_ros demo``: the controller against three plants, the nodes in the shipped layout.
+"""``python -m fsp_ros demo``: the controller against three plants, each node in a process of its own.
 
-Each run starts the installed ``ik_node`` in a process of its own and ``load_simulator``,
-``fk_node``, ``saturation_monitor`` and ``platform_visualizer`` in one ``control_suite`` (the
-``split`` layout of :mod:`fsp_ros.tools.processes`) with the shipped parameters file (and, for the
+Each run starts the installed ``ik_node``, ``load_simulator``, ``fk_node``, ``saturation_monitor``
+and ``platform_visualizer`` as five processes (the ``processes`` layout of
+:mod:`fsp_ros.tools.processes`: in the ``split`` layout the plant's and the estimator's share of one
+process starves fk_node's estimates while the integral correction changes the command every tick
+against the realistic plant) with the shipped parameters file (and, for the
 realistic plant, ``realistic_plant.yaml`` after it), publishes home once and holds it, publishes two targets once
 each (ik_node moves to each along its limited trajectory; the next step waits until its
 ``setpoint_pose`` is the target, then holds it), switches load_simulator to the step profile
@@ -65,7 +67,10 @@ from fsp_ros.tools.demo_report import (
     rotation_angle,
     summarise,
 )
-from fsp_ros.tools.processes import SHIPPED_LAYOUT, NodeProcesses, find_install_prefix
+from fsp_ros.tools.processes import NodeProcesses, find_install_prefix
+
+#: The layout of the demo's nodes (see the module's docstring for why not the shipped one).
+DEMO_LAYOUT = "processes"
 
 
 @dataclass(frozen=True)
@@ -217,15 +222,15 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
 
 def start_nodes(nodes: NodeProcesses, config: RunConfig, realistic: Path, fk_model: str | None) -> None:
-    """The five nodes of one run, configured for it, in the shipped layout (:data:`SHIPPED_LAYOUT`)."""
+    """The five nodes of one run, configured for it, each in a process of its own (:data:`DEMO_LAYOUT`)."""
     plant = ["--params-file", str(realistic)] if config.realistic_plant else []
-    pids = nodes.start_control_loop(SHIPPED_LAYOUT, node_arguments={
+    pids = nodes.start_control_loop(DEMO_LAYOUT, node_arguments={
         "load_simulator": [*plant, "-p", "profile.kind:=nominal"],
         "ik_node": ["-p", f"compensate:={'true' if config.compensate else 'false'}",
                     "-p", f"feedback_correction:='{config.feedback_correction}'"],
         "fk_node": ["-p", f"model_path:={fk_model}"] if fk_model else [],
     }, visualizer=True)
-    print(f"started ({SHIPPED_LAYOUT} layout) " + ", ".join(f"{name} (pid {pid})" for name, pid in pids.items()))
+    print(f"started ({DEMO_LAYOUT} layout) " + ", ".join(f"{name} (pid {pid})" for name, pid in pids.items()))
 
 
 def finish(recordings: list[Recording], out: Path, codes: dict[str, dict[str, int]], seconds: float) -> int:
