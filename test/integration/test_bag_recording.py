@@ -99,7 +99,7 @@ def test_every_topic_reads_back_with_its_type_count_and_content(platform, tmp_pa
     result = subprocess.run([sys.executable, "-m", "fsp_ros", "markers", str(path), "--out", str(tmp_path / "m.png")],
                             capture_output=True, text=True, timeout=120, cwd=REPOSITORY)
     assert result.returncode == 0, result.stderr
-    assert f"({counts['/platform_markers']} arrays in {path})" in result.stdout
+    assert f"({counts['/platform_markers']} arrays in {path}" in result.stdout
     assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     times = [seconds for seconds, _ in marker_arrays(path)]
     assert len(times) == counts["/platform_markers"] and times[0] == 0.0 and times == sorted(times)

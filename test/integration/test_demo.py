@@ -88,11 +88,13 @@ def test_demo_three_plants_recorded(colcon_install, fk_model_file, tmp_path) -> 
     realistic = default_config_path(colcon_install).with_name("realistic_plant.yaml")
     noise = float(load_parameters_file(realistic, "/**/load_simulator")["noise_std"])
     integral, off = runs["integral"], runs["off"]
-    # the correction holds each steady state to the sensor's noise; the 1 kHz stream gives 800
-    # estimates a window on a quiet machine, and a loaded one far fewer (about 17 seen: the nodes get
-    # a fraction of a core), while 10 already judge an RMS against 3 sigma with a wide margin
+    # the correction holds each steady state to the sensor's noise. The estimate is computed from the
+    # noisy lengths, and forward kinematics maps leg noise sigma to about 2 sigma of position (the
+    # report's Fig N1), so a perfect hold shows RMS ~2 sigma (1.2-1.35 nm seen); 5 sigma bounds it
+    # with a margin and stays far below the model alone's miss (13.6 nm). fk_node estimates at 250 Hz
+    # (200 a window quiet, far fewer loaded), and 10 already judge an RMS
     for segment in integral["segments"]:
-        assert segment["steady_estimates"] >= 10 and segment["rms_position_m"] < 3 * noise, segment
+        assert segment["steady_estimates"] >= 10 and segment["rms_position_m"] < 5 * noise, segment
     for segment in off["segments"]:  # the model alone misses by several times that
         assert segment["rms_position_m"] > 5e-9 and segment["settling_time_s"] is None, segment
     assert off["rms_position_m"] > 4 * integral["rms_position_m"]

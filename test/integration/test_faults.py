@@ -399,7 +399,9 @@ def test_a_failure_in_fk_node_s_preparation_thread_is_never_silent(
         executor.add_node(listener)
         executor.add_node(node)  # the preparation starts with the node's first spin
         try:
-            with contextlib.suppress(ExternalShutdownException):  # the node shuts the context down
+            # the node shuts the context down from its thread, maybe while a spin builds its wait set
+            # (rcl's "context is not valid", a RuntimeError): either way the context must be down
+            with contextlib.suppress(ExternalShutdownException, RuntimeError):
                 spin_until(executor, lambda: not context.ok(), 30.0)
             node.preparation.join(timeout=10.0)
             assert not context.ok(), "the node was not stopped"

@@ -399,10 +399,10 @@ def test_a_node_given_a_tagged_parameters_file_runs_nothing(tmp_path: Path) -> N
                 time.sleep(0.1)
             code = node.stop(signal.SIGINT)
     assert not marker.exists()
-    # rcl reads the tagged value as a plain string list; the node refuses it with one line.
+    # the file is refused before rcl reads it (no tag is constructed): one line, exit 2
     assert code == 2, node.output()
     assert "Traceback" not in node.output()
-    assert "frame_id" in node.output()
+    assert "could not determine a constructor for the tag" in node.output()
 
 
 def wait_for_nodes(names: tuple[str, ...], domain: int, timeout: float) -> set[str]:

@@ -30,6 +30,7 @@ import json
 import math
 import os
 import signal
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -206,19 +207,26 @@ def chosen_domain() -> Iterator[int]:
     yield int(text)
 
 
+#: Set by SIGINT or SIGTERM while the demo runs; its spin loops then raise KeyboardInterrupt.
+STOP_REQUESTED = threading.Event()
+
+
 @contextlib.contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
-    """While the block runs, SIGTERM raises KeyboardInterrupt as Ctrl-C does (once: a second one
-    during the clean-up is ignored), so that the nodes are stopped and the bag is finished."""
+    """While the block runs, SIGTERM is handled as Ctrl-C: either asks the script to stop (once: a
+    second one during the clean-up is ignored), and the driver's next spin raises KeyboardInterrupt,
+    so that the nodes are stopped and the bag is finished. The handler only sets a flag: an exception
+    raised inside rclpy's own calls would come out as one of rclpy's errors instead."""
     def interrupt(_signum: int, _frame: FrameType | None) -> None:
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise KeyboardInterrupt
+        STOP_REQUESTED.set()
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    STOP_REQUESTED.clear()
+    previous = {signum: signal.signal(signum, interrupt) for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def start_nodes(nodes: NodeProcesses, config: RunConfig, realistic: Path, fk_model: str | None) -> None:
@@ -305,10 +313,16 @@ class Driver:
         self.nodes_seen.update(status.name for status in message.status if ":" not in status.name)
 
     # -- script ---------------------------------------------------------------------------------
+    def spin_once(self, timeout: float) -> None:
+        """One spin of the driver's executor; KeyboardInterrupt once a stop was asked for (a signal)."""
+        self.executor.spin_once(timeout_sec=timeout)
+        if STOP_REQUESTED.is_set():
+            raise KeyboardInterrupt
+
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=min(0.01, max(deadline - time.monotonic(), 0.0)))
+            self.spin_once(min(0.01, max(deadline - time.monotonic(), 0.0)))
 
     def wait_ready(self, nodes: NodeProcesses) -> None:
         """Until every node of this run reports on /diagnostics and ik_node subscribes the targets;
@@ -343,7 +357,7 @@ class Driver:
         ))
         deadline = time.monotonic() + 10.0
         while not future.done() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
+            self.spin_once(0.01)
         result = future.result()
         if result is None or not result.results[0].successful:
             raise FspError(f"load_simulator refused profile {values}: {result}")
