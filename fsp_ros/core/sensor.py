@@ -7,7 +7,8 @@ a step of its instant (the caller's step: load_simulator's timer, the simulation
 the next one is due a sensor period later, or half a step after the clock if the clock ran past it
 (a late step costs no more than the samples it missed). While the legs' free lengths and the
 disturbance are exactly those of the last equilibrium, that equilibrium is the answer again and is
-not solved anew; the sensor still reads it afresh (its noise is drawn per sample).
+not solved anew (a solve that failed is not kept); the sensor still reads it afresh (its noise is
+drawn per sample).
 """
 
 from __future__ import annotations
@@ -70,7 +71,9 @@ class SensorStream(Generic[Stamp]):
             state = settled[2]
         else:
             state = self.plant.settle(disturbance)
-            self._settled = (free, np.array(disturbance, dtype=np.float64), state)
+            # only an equilibrium is kept: a solve that failed is tried again (from the plant's last
+            # equilibrium) at the next sample, or a held command would never be read again
+            self._settled = (np.array(free), np.array(disturbance, dtype=np.float64), state) if state.converged[0] else None
         if state.converged[0]:
             self.delay.push(now, Reading(stamp, self.plant.measure(state, self.rng), state.forces[0]))
         return state

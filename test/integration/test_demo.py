@@ -72,9 +72,8 @@ def _assert_exact(run: dict) -> None:
         assert segment["max_position_m"] < 1e-9 and segment["max_angle_rad"] < 1e-8, segment
 
 
-def test_demo_three_plants_recorded(colcon_install, fk_model_file, tmp_path) -> None:
-    bag = tmp_path / "run.mcap"
-    result = _run_demo(colcon_install, fk_model_file, tmp_path, "--record", str(bag))
+def test_demo_three_plants(colcon_install, fk_model_file, tmp_path) -> None:
+    result = _run_demo(colcon_install, fk_model_file, tmp_path)
     print(result.stdout[-4000:])
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     out = result.stdout
@@ -109,6 +108,18 @@ def test_demo_three_plants_recorded(colcon_install, fk_model_file, tmp_path) -> 
             # no faster than the linear speed limit allows (the angles need less time)
             assert segment["move_time_s"] >= np.linalg.norm(end - start) / SHIPPED_LINEAR_VELOCITY
         assert 0.0 < run["peak_voltage_V"] <= 150.0
+    assert (tmp_path / "logs" / "fk_node.log").is_file()
+
+
+def test_demo_recorded(colcon_install, fk_model_file, tmp_path) -> None:
+    """One run recorded as a bag and read back with another library. The exact plant: the demo's
+    own process records every topic, and against the realistic plant's 1 kHz commands a recording
+    driver on a loaded 2-core machine falls behind its own script (the three plants are judged
+    unrecorded above)."""
+    bag = tmp_path / "run.mcap"
+    result = _run_demo(colcon_install, fk_model_file, tmp_path, "--runs", "exact", "--record", str(bag))
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    _assert_all_stopped(result.stdout, 1)
     with Reader(bag) as reader:  # another library than the one that wrote it
         counts = {connection.topic: connection.msgcount for connection in reader.connections}
         types = {connection.topic: connection.msgtype for connection in reader.connections}
@@ -116,10 +127,9 @@ def test_demo_three_plants_recorded(colcon_install, fk_model_file, tmp_path) -> 
             "/setpoint_pose", "/estimated_wrench", "/estimated_pose", "/load_wrench", "/diagnostics",
             "/platform_markers", "/platform_description")
     assert all(counts.get(topic, 0) > 0 for topic in loop), counts
-    assert counts["/target_pose"] == 3 * 3  # home and two targets per run, each published once
+    assert counts["/target_pose"] == 3  # home and two targets, each published once
     assert types["/platform_markers"] == "visualization_msgs/msg/MarkerArray"
-    assert f"recorded {sum(counts.values())} messages on {len(counts)} topics to {bag}" in out
-    assert (tmp_path / "logs" / "control_suite.log").is_file()
+    assert f"recorded {sum(counts.values())} messages on {len(counts)} topics to {bag}" in result.stdout
 
 
 def test_demo_without_compensation_misses_by_tens_of_nanometres(colcon_install, fk_model_file, tmp_path) -> None:
