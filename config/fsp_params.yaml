@@ -31,6 +31,15 @@
       gain: 50.0                # 1/s (the step per feedback sample is min(gain * interval, 1))
       limit: 2.0e-7             # m, largest correction of a leg; held there with status ERROR
       settle_time: 0.05         # s after a move's end before feedback feeds the correction (the legs lag)
+    on_target:                  # a move is done when the errors stay within both windows for the dwell
+      position_window: 1.0e-8   # m, estimate (or a leg, without one) against the setpoint
+      orientation_window: 1.0e-7  # rad
+      dwell: 0.05               # s
+      timeout: 5.0              # s after the setpoint came to rest: a MoveTo goal not on target aborts
+    following_error:            # an error over a limit for the duration: halt, ERROR, moves refused until clear_fault
+      limit: 5.0e-5             # m, estimated pivot against the setpoint in force at its stamp
+      leg_limit: 5.0e-5         # m, a measured leg against the setpoint's (used without a recent estimate)
+      duration: 0.05            # s
     feedback_timeout: 0.1       # s without leg_length_feedback -> correction frozen, WARN
     feedback_stamp_tolerance: 0.05  # s a feedback stamp may lie ahead of the node clock; later ones are rejected
     load_source: topic          # topic (load_wrench) | estimated (from the feedback) | nominal

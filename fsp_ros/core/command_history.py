@@ -23,6 +23,8 @@ class CommandHistory:
     corrections: FloatArray = field(init=False)
     jacobians: FloatArray = field(init=False)
     disturbances: FloatArray = field(init=False)
+    positions: FloatArray = field(init=False)
+    rotations: FloatArray = field(init=False)
     count: int = 0
 
     def __post_init__(self) -> None:
@@ -32,11 +34,14 @@ class CommandHistory:
         self.corrections = np.zeros((self.capacity, 6))
         self.jacobians = np.zeros((self.capacity, 6, 6))
         self.disturbances = np.zeros((self.capacity, 6))
+        self.positions = np.zeros((self.capacity, 3))
+        self.rotations = np.zeros((self.capacity, 3, 3))
 
     def append(self, time: float, geometric: FloatArray, commanded: FloatArray, correction: FloatArray,
-               jacobian: FloatArray, disturbance: FloatArray) -> None:
+               jacobian: FloatArray, disturbance: FloatArray, position: FloatArray, rotation: FloatArray) -> None:
         """Record the command sent at ``time`` (s; not earlier than the last one) with the correction it
-        applied, the statics Jacobian and the disturbance its model compression was computed for."""
+        applied, the statics Jacobian, the disturbance its model compression was computed for and the
+        setpoint it commands (pivot position in m, rotation)."""
         index = self.count % self.capacity
         self.times[index] = time
         self.geometric[index] = geometric
@@ -44,6 +49,8 @@ class CommandHistory:
         self.corrections[index] = correction
         self.jacobians[index] = jacobian
         self.disturbances[index] = disturbance
+        self.positions[index] = position
+        self.rotations[index] = rotation
         self.count += 1
 
     def in_force(self, time: float) -> int | None:

@@ -40,9 +40,11 @@ from fsp_ros.core.command_history import CommandHistory
 from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
 from fsp_ros.core.load_estimate import LoadEstimate, estimate_load, load_of_wrench
-from fsp_ros.core.motion import PathRefusal, Trajectory, check_path, origin_poses, plan
+from fsp_ros.core.motion import MotionLimits, PathRefusal, Trajectory, check_path, origin_poses, plan
 from fsp_ros.core.platform import Platform
-from fsp_ros.core.rotations import FloatArray
+from fsp_ros.core.profile import Profile
+from fsp_ros.core.rotations import FloatArray, rotation_log
+from fsp_ros.core.supervision import ErrorSample, FollowingErrorMonitor, OnTargetJudge
 
 #: load_wrench samples kept to look up the load at a feedback stamp.
 DISTURBANCE_LOG_LENGTH = 64
@@ -61,7 +63,6 @@ class Feedback(enum.Enum):
 class MotionState(enum.Enum):
     """What the setpoint does."""
 
-    IDLE = "idle"  # no target yet: nothing commanded
     MOVING = "moving"
     HOLDING = "holding"
     REFUSED = "refused"  # holding (or still moving) after the last target was refused
@@ -80,12 +81,13 @@ class TickResult:
 @dataclass(frozen=True)
 class PlannedMove:
     """A checked move ready to start: from ``base`` (the move it leaves at its clock ``switch``; None
-    and None from rest) at the node clock ``start`` (s)."""
+    and None from rest) at the node clock ``start`` (s), planned at the controller's ``revision``."""
 
     trajectory: Trajectory
     base: Trajectory | None
     switch: float | None
     start: float
+    revision: int = 0
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,8 @@ class _Entry:
     correction: FloatArray  # the correction it applies (less than c when clamped)
     jacobian: FloatArray
     disturbance: FloatArray  # the disturbance its model compression was computed for
+    position: FloatArray  # (3,) the setpoint it commands: pivot position, m
+    rotation: FloatArray  # (3, 3)
 
 
 @dataclass(frozen=True)
@@ -113,7 +117,7 @@ class Controller:
     def __init__(self, platform: Platform, settings: ControllerSettings) -> None:
         self.platform = platform
         self.settings = settings
-        self.state = MotionState.IDLE
+        self.state = MotionState.HOLDING  # the home pose from the start
         self.trajectory: Trajectory | None = None
         self.pending: PlannedMove | None = None  # an accepted move not yet started
         self.move_clock = 0.0  # s along the current move
@@ -143,6 +147,13 @@ class Controller:
         self.last_refusal = ""
         self.tick_refusals = 0
         self.feedback_unmatched = 0
+        self.enabled = True  # disabled: no new moves, the command held
+        self.revision = 0  # raised by halt, stop and disable: moves planned before are refused
+        self.halts = 0
+        self.following = FollowingErrorMonitor()
+        self.on_target_judge = OnTargetJudge()
+        self.estimate_time: float | None = None  # node clock of the latest pose estimate, s
+        self.estimates_unmatched = 0
 
     # -- inputs -----------------------------------------------------------------------------------
     def configure(self, platform: Platform, settings: ControllerSettings) -> None:
@@ -219,10 +230,12 @@ class Controller:
         return self.accept(self.plan_move(position, rotation, now, lead))
 
     def plan_move(
-        self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0
+        self, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0, speed_scale: float = 1.0
     ) -> PlannedMove | PathRefusal:
         """The move of the pivot frame to a target starting ``lead`` s after ``now`` (longer than planning
         and checking take), from the setpoint and its velocity then, without a jump; or why not.
+        ``speed_scale`` in (0, 1] scales the motion limits' velocities (accelerations by its square: the
+        same path in time stretched by 1 / scale); the legs' speed limit stays the platform's.
 
         The target is judged first, then the move's duration (``motion.max_duration``), then the whole
         path (under the load and correction in use). Nothing changes: the controller's state is only
@@ -231,6 +244,9 @@ class Controller:
         stream of targets faster than the lead would otherwise put the start off for ever.
         """
         target = np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64)
+        blocked = self.blocked()
+        if blocked is not None:
+            return blocked
         end = self._judge_end(*target, now)
         if end is not None:
             return end
@@ -238,7 +254,13 @@ class Controller:
         start = now + lead if pending is None else max(now, min(now + lead, pending.start))
         switch = None if base is None else min(self._clock_at(start), base.duration)
         p, r, v, w = _state_of(base, 0.0 if switch is None else switch, self.hold_position, self.hold_rotation)
-        trajectory = plan(self.platform, settings.limits, settings.pivot, p, r, *target, v, w)
+        limits = settings.limits if speed_scale == 1.0 else dataclasses.replace(
+            settings.limits, max_linear_velocity=settings.limits.max_linear_velocity * speed_scale,
+            max_angular_velocity=settings.limits.max_angular_velocity * speed_scale,
+            max_linear_acceleration=settings.limits.max_linear_acceleration * speed_scale**2,
+            max_angular_acceleration=settings.limits.max_angular_acceleration * speed_scale**2,
+        )
+        trajectory = plan(self.platform, limits, settings.pivot, p, r, *target, v, w)
         if trajectory.duration > settings.limits.max_duration:
             return PathRefusal(0.0, "duration", None,
                                f"the move would take {trajectory.duration:.3g} s, longer than motion.max_duration "
@@ -247,7 +269,7 @@ class Controller:
             self.platform, trajectory, settings.pivot, settings.policy, self.load_in_use(r, now),
             self.correction if settings.correction_mode == "integral" else None, 1.0 / settings.control_rate,
         )
-        return PlannedMove(trajectory, base, switch, start) if refusal is None else refusal
+        return PlannedMove(trajectory, base, switch, start, self.revision) if refusal is None else refusal
 
     def current(self, planned: PlannedMove | PathRefusal) -> bool:
         """Whether ``planned`` still starts from the move in progress (else it must be planned again)."""
@@ -258,9 +280,115 @@ class Controller:
         in progress goes on); a move is pending until its start. ``planned`` must be :meth:`current`."""
         if isinstance(planned, PathRefusal):
             return self._refuse(planned)
+        if planned.revision != self.revision:  # planned before a halt, stop, disable or fault
+            return self._refuse(self.blocked() or PathRefusal(
+                0.0, "halted", None, "planned before a halt or stop took over: send the target again"))
         self.pending = planned
+        self.state = MotionState.MOVING  # accepted: it moves from its start
         self.moves += 1
+        self.on_target_judge.reset()
         return None
+
+    def blocked(self) -> PathRefusal | None:
+        """Why no move may start now (disabled, or a following-error fault not cleared); None if one may."""
+        if self.following.fault:
+            return PathRefusal(0.0, "fault", None, f"fault: {self.following.fault}; call clear_fault to move again")
+        if not self.enabled:
+            return PathRefusal(0.0, "disabled", None, "disabled: enable the controller to move")
+        return None
+
+    # -- operator commands -------------------------------------------------------------------------
+    def halt(self, now: float) -> None:
+        """Decelerate along the setpoint's current velocity within the acceleration limits, then hold
+        (a move accepted but not started is dropped; moves planned before are refused)."""
+        self.revision += 1
+        self.halts += 1
+        self.pending = None
+        if self.trajectory is None:
+            self._rest()
+            return
+        switch = min(self._clock_at(now), self.trajectory.duration)
+        p, r, v, w = self._state(switch)
+        stop = stopping_trajectory(self.settings.limits, p, r, v, w)
+        self.pending = PlannedMove(stop, self.trajectory, switch, now, self.revision)
+
+    def stop(self, now: float) -> None:
+        """Hold the last tick's setpoint from now on (the commands still step no faster than
+        ``leg.max_velocity``); nothing accepted or planned before moves."""
+        self.revision += 1
+        self.pending = None
+        if self.trajectory is not None:
+            self.hold_position, self.hold_rotation, _, _ = self._state(self.move_clock)
+            self.trajectory = None
+            self.moved_until = now
+        self._rest()
+
+    def _rest(self) -> None:
+        """Nothing moves or is accepted any more: a moving state holds."""
+        if self.state is MotionState.MOVING:
+            self.state = MotionState.HOLDING
+
+    def set_enabled(self, enabled: bool, now: float) -> None:
+        """Disabling halts the platform and refuses new moves (the command is held, the stacks keep their
+        voltage); enabling lets moves start again."""
+        if not enabled and self.enabled:
+            self.halt(now)
+        self.enabled = enabled
+
+    def clear_fault(self) -> str:
+        """Clear the following-error fault (the monitor starts afresh); the reason cleared, "" if none."""
+        cleared = self.following.fault
+        self.following.clear()
+        return cleared
+
+    def judge_target(self, position: ArrayLike, rotation: ArrayLike, now: float) -> PathRefusal | None:
+        """Whether a move to the pose may start and its end point passes the judge (its path unchecked)."""
+        return self.blocked() or self._judge_end(np.asarray(position, dtype=np.float64),
+                                                 np.asarray(rotation, dtype=np.float64), now)
+
+    def hold_target(self) -> tuple[FloatArray, FloatArray]:
+        """Where the setpoint comes to rest: the end of the move accepted last, or the pose held."""
+        for path in (None if self.pending is None else self.pending.trajectory, self.trajectory):
+            if path is not None:
+                return path.target_position, path.target_rotation
+        return self.hold_position, self.hold_rotation
+
+    def home_pose(self) -> tuple[FloatArray, FloatArray]:
+        """The pivot frame's pose at home: position (m) and rotation."""
+        return np.asarray(self.platform.home_position + self.settings.pivot, dtype=np.float64), np.eye(3)
+
+    def at_rest(self) -> bool:
+        """The setpoint rests: no move in progress or accepted."""
+        return self.trajectory is None and self.pending is None
+
+    def on_target(self) -> bool:
+        """The setpoint rests and the errors stayed within the on-target windows for the dwell."""
+        return self.at_rest() and self.on_target_judge.on_target(self.settings.on_target)
+
+    def _supervise(self, sample: ErrorSample, now: float) -> None:
+        """An error sample goes to the on-target judge and the following-error monitor; a trip halts."""
+        self.on_target_judge.update(sample, self.settings.on_target, self.at_rest() and sample.stamp >= self.moved_until)
+        if self.following.update(sample, self.settings.following):
+            self.halt(now)
+
+    def on_estimate(self, position: ArrayLike, rotation: ArrayLike, stamp: float, now: float) -> bool:
+        """A pose estimate of the pivot frame (m, rotation) at ``stamp`` (s), received at ``now``: its
+        error against the setpoint in force then feeds on-target and the following error. False when
+        no command was in force at its stamp."""
+        slot = self.history.in_force(stamp)
+        if slot is None or stamp > now + self.settings.feedback_stamp_tolerance:
+            self.estimates_unmatched += 1
+            return False
+        error = float(np.linalg.norm(np.asarray(position, dtype=np.float64) - self.history.positions[slot]))
+        turn = rotation_log(np.asarray(rotation, dtype=np.float64) @ self.history.rotations[slot].T)
+        self.estimate_time = now
+        self._supervise(ErrorSample(stamp, error, float(np.linalg.norm(turn))), now)
+        return True
+
+    def estimate_recent(self, now: float) -> bool:
+        """A pose estimate arrived within ``feedback_timeout``: on-target and the following error use it
+        instead of the leg errors."""
+        return self.estimate_time is not None and now - self.estimate_time <= self.settings.feedback_timeout
 
     def _judge_end(self, position: FloatArray, rotation: FloatArray, now: float) -> PathRefusal | None:
         """The target itself judged first: an end point that fails refuses the move without planning it."""
@@ -330,6 +458,9 @@ class Controller:
         history = self.history
         error = history.geometric[slot] - lengths
         self.last_error = error
+        if not self.estimate_recent(now):
+            leg = int(np.argmax(np.abs(error)))
+            self._supervise(ErrorSample(stamp, float(abs(error[leg])), 0.0, leg), now)
         # While the setpoint moves, the error is mostly the legs' lag behind it, which the next
         # samples take back: integrating it winds the correction up (to the voltage limit with a
         # realistic lag), so the correction in force is held until the move ends.
@@ -378,8 +509,8 @@ class Controller:
         return np.asarray(np.abs(self.correction) >= self.settings.correction_limit, dtype=np.bool_)
 
     # -- the tick ---------------------------------------------------------------------------------
-    def tick(self, now: float) -> TickResult | None:
-        """The command at ``now`` and whether it is sent; None while idle (no target yet).
+    def tick(self, now: float) -> TickResult:
+        """The command at ``now`` and whether it is sent (from the start: the home pose is held).
 
         A refused tick holds the command in force and the move's clock where it was, so the setpoint
         does not run away from the platform; a command that would step a leg faster than
@@ -388,8 +519,6 @@ class Controller:
         """
         clock = (self.trajectory, self.move_clock)
         self._advance(now)
-        if self.state is MotionState.IDLE:
-            return None
         computed = self._compute(now)
         verdict = computed.verdict
         if isinstance(verdict, Refusal):
@@ -444,7 +573,7 @@ class Controller:
         not recorded again (the history's newest entry is it), unless the history was forgotten."""
         if command is not self.command or self.history.count == 0:
             self.history.append(now, command.geometric_lengths, command.lengths, entry.correction, entry.jacobian,
-                                entry.disturbance)
+                                entry.disturbance, entry.position, entry.rotation)
         self.command, self._in_force, self.sent_at = command, entry, now
 
     def _compute(self, now: float) -> _Computed:
@@ -465,7 +594,7 @@ class Controller:
             applied = (verdict.compression - np.atleast_2d(solution.compression)[0] if settings.policy.compensate
                        else np.zeros(6))
             entry = _Entry(np.asarray(applied, dtype=np.float64), solution.jacobian.reshape(-1, 6, 6)[0],
-                           disturbance)
+                           disturbance, position, rotation)
         computed = _Computed(position, rotation, verdict, entry)
         self._held = (key, computed) if self.trajectory is None else None
         return computed
@@ -479,3 +608,19 @@ def _state_of(trajectory: Trajectory | None, clock: float, hold_position: FloatA
         return hold_position, hold_rotation, np.zeros(3), np.zeros(3)
     samples = trajectory.sample(clock)
     return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
+
+
+def stopping_trajectory(limits: MotionLimits, position: FloatArray, rotation: FloatArray, linear_velocity: FloatArray,
+                        angular_velocity: FloatArray) -> Trajectory:
+    """From the pivot frame at ``position`` (m), ``rotation`` moving at ``linear_velocity`` (m/s) and
+    ``angular_velocity`` (rad/s, fsp_base axes): straight on to rest under one constant deceleration,
+    in ``T = max(|v| / a, |ω| / α)`` s (the acceleration limits), over ``v T / 2`` and ``ω T / 2``."""
+    v, w = np.asarray(linear_velocity, dtype=np.float64), np.asarray(angular_velocity, dtype=np.float64)
+    stopping_time = max(float(np.linalg.norm(v)) / limits.max_linear_acceleration,
+                        float(np.linalg.norm(w)) / limits.max_angular_acceleration)
+    if stopping_time == 0.0:
+        profile = Profile(0.0, np.zeros(0), np.zeros(0))
+    else:  # s from 0 to 1 at s' = 2 / T down to rest: the velocity it starts with is (v, ω)
+        profile = Profile(2.0 / stopping_time, np.array([stopping_time]), np.array([-2.0 / stopping_time**2]))
+    half = 0.5 * stopping_time
+    return Trajectory(position, rotation, half * v, half * w, profile, np.zeros(3), np.zeros(3), 0.0)

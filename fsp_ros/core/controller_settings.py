@@ -14,6 +14,7 @@ from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.platform import pivot_of
 from fsp_ros.core.rotations import FloatArray
+from fsp_ros.core.supervision import FollowingErrorLimits, OnTargetWindow
 
 #: Choices of ``feedback_correction``.
 CORRECTIONS = ("integral", "off")
@@ -26,6 +27,8 @@ CONTROLLER_PARAMETERS = (
     "motion.pivot", "control_rate", "feedback_correction", "correction.gain", "correction.limit",
     "feedback_timeout", "load_source", "wrench_timeout", "estimate_time_constant", "command_deadband", "hold_rate",
     "motion.max_duration", "max_catch_up", "correction.settle_time", "feedback_stamp_tolerance",
+    "on_target.position_window", "on_target.orientation_window", "on_target.dwell", "on_target.timeout",
+    "following_error.limit", "following_error.leg_limit", "following_error.duration",
 )
 
 
@@ -50,6 +53,8 @@ class ControllerSettings:
     max_catch_up: int = 5  # control periods a late tick may advance the setpoint by
     settle_time: float = 0.05  # s after a move's end before its feedback feeds the correction (the legs lag)
     feedback_stamp_tolerance: float = 0.05  # s a feedback stamp may lie ahead of the clock
+    on_target: OnTargetWindow = field(default_factory=OnTargetWindow)
+    following: FollowingErrorLimits = field(default_factory=FollowingErrorLimits)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "pivot", pivot_of(self.pivot))
@@ -107,4 +112,13 @@ class ControllerSettings:
             max_catch_up=int(values["max_catch_up"]),
             settle_time=float(values["correction.settle_time"]),
             feedback_stamp_tolerance=float(values["feedback_stamp_tolerance"]),
+            on_target=OnTargetWindow(
+                position_window=float(values["on_target.position_window"]),
+                orientation_window=float(values["on_target.orientation_window"]),
+                dwell=float(values["on_target.dwell"]), timeout=float(values["on_target.timeout"]),
+            ),
+            following=FollowingErrorLimits(
+                limit=float(values["following_error.limit"]), leg_limit=float(values["following_error.leg_limit"]),
+                duration=float(values["following_error.duration"]),
+            ),
         )

@@ -25,17 +25,19 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
 
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
-from fsp_ros.core.controller import Controller, Feedback, MotionState
+from fsp_ros.core.controller import Controller, Feedback
 from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform, check_home_condition
@@ -44,6 +46,7 @@ from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
+    Pose,
     Rejected,
     joint_state_message,
     leg_array_message,
@@ -56,7 +59,7 @@ from fsp_ros.nodes.messages import (
 )
 from fsp_ros.nodes.node import FspNode, Reception, realtime_specs
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
-from fsp_ros.nodes.planner import BackgroundPlanner
+from fsp_ros.nodes.planner import BackgroundPlanner, MoveRequest
 from fsp_ros.nodes.runner import run
 
 #: History depth of the reliable outputs: 1 s of a 1 kHz stream for a reader that falls behind.
@@ -69,6 +72,10 @@ TIMING_WINDOW = 2000
 #: The GIL switch interval of the process (s): a tick waiting for the interpreter gets it from the
 #: planner's thread within this time (Python's default, 5 ms, is five control periods).
 SWITCH_INTERVAL = 2e-4
+#: Pose estimates kept for the supervision timer (at fk_node's 250 Hz: 40 ms at a 50 Hz timer).
+ESTIMATE_DEPTH = 10
+#: Latched outputs: the newest value for a late joiner.
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 SPECS = (
     *platform_specs(),
@@ -187,6 +194,29 @@ SPECS = (
         "low-pass time constant of the load estimate (s); 0 takes each sample",
         bounds=(0.0, 3600.0),
     ),
+    ParameterSpec("on_target.position_window", _DEFAULT.on_target.position_window,
+                  "on target: the estimated pivot (or, without an estimate, every measured leg) within this of "
+                  "the setpoint's (m)", bounds=(1e-12, 1e-2)),
+    ParameterSpec("on_target.orientation_window", _DEFAULT.on_target.orientation_window,
+                  "on target: the estimated orientation within this angle of the setpoint's (rad)", bounds=(1e-12, 1.0)),
+    ParameterSpec("on_target.dwell", _DEFAULT.on_target.dwell,
+                  "on target once the errors stayed within both windows this long, the setpoint at rest (s)",
+                  bounds=(0.0, 60.0)),
+    ParameterSpec("on_target.timeout", _DEFAULT.on_target.timeout,
+                  "a MoveTo goal not on target this long after its setpoint came to rest is aborted (s)",
+                  bounds=(1e-3, 3600.0)),
+    ParameterSpec("following_error.limit", _DEFAULT.following.limit,
+                  "largest error of the estimated pivot against the setpoint in force at its stamp (m): over it "
+                  "for following_error.duration halts, status ERROR, moves refused until clear_fault",
+                  bounds=(1e-9, 1.0)),
+    ParameterSpec("following_error.leg_limit", _DEFAULT.following.leg_limit,
+                  "largest error of a measured leg against the setpoint's, used without a recent estimate (m)",
+                  bounds=(1e-9, 1.0)),
+    ParameterSpec("following_error.duration", _DEFAULT.following.duration,
+                  "time an error must stay over its limit to trip the following-error fault (s)", bounds=(0.0, 60.0)),
+    ParameterSpec("supervision_rate", 50.0,
+                  "rate at which pose estimates are taken for on-target and the following error, on_target is "
+                  "published and MoveTo goals get feedback (Hz)", read_only=True, bounds=(1.0, 1000.0)),
     *realtime_specs(priority=50),  # the control thread runs SCHED_FIFO where allowed (doc/realtime.md)
 )
 
@@ -218,7 +248,7 @@ class IkNode(FspNode[IkConfig]):
         self.held_refusal = ""  # why the last tick held the previous command
         self.last_feedback_problem = ""  # why the last refused leg_length_feedback was refused
         sys.setswitchinterval(SWITCH_INTERVAL)
-        self.planner = BackgroundPlanner(self.controller, self.seconds_now, self.config.planning_share)
+        self.planner = BackgroundPlanner(self.seconds_now, self.config.planning_share)
         self.last_tick_time: float | None = None  # node clock, s
         self.tick_intervals: deque[float] = deque(maxlen=TIMING_WINDOW)  # s between ticks
         self.tick_computes: deque[float] = deque(maxlen=TIMING_WINDOW)  # s of work per tick
@@ -231,11 +261,23 @@ class IkNode(FspNode[IkConfig]):
         self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", outputs)
         self.setpoint_publisher = self.create_publisher(PoseStamped, "setpoint_pose", outputs)
         self.estimate_publisher = self.create_publisher(WrenchStamped, "estimated_wrench", 10)
+        self.active_target_publisher = self.create_publisher(PoseStamped, "active_target", LATCHED)
+        self.on_target_publisher = self.create_publisher(Bool, "on_target", LATCHED)
+        self.on_target_published: bool | None = None
         self.target_subscription = self.create_subscription(
             PoseStamped, "target_pose", self.on_target, QoSProfile(depth=self.get_parameter("target_depth").value)
         )
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
         self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
+        self.estimate_subscription = self.create_sampled_subscription(
+            PoseStamped, "estimated_pose", QoSProfile(depth=ESTIMATE_DEPTH))
+        self.create_service(Trigger, "halt", self.on_halt)
+        self.create_service(Trigger, "stop", self.on_stop)
+        self.create_service(Trigger, "home", self.on_home)
+        self.create_service(SetBool, "enable", self.on_enable)
+        self.create_service(Trigger, "clear_fault", self.on_clear_fault)
+        self.supervision_timer = self.create_timer(1.0 / float(self.get_parameter("supervision_rate").value),
+                                                   self.on_supervise)
         self.timer: Timer = self.create_timer(1.0 / self.config.controller.control_rate, self.on_tick)
         self.wrench_received: Reception | None = None
         self.clock_epoch_seen = self.clock_epoch
@@ -314,7 +356,12 @@ class IkNode(FspNode[IkConfig]):
                 self.reject("target_pose", pose)
                 continue
             self.valid_targets += 1
-            self.planner.submit(pose)  # replaces (and counts) an older one still waiting
+            self.submit_move(pose)
+
+    def submit_move(self, pose: Pose, speed_scale: float = 1.0, origin: object = None) -> None:
+        """Hand a target to the planner (a request still waiting is replaced and counted)."""
+        plan = partial(self.controller.plan_move, pose.position, pose.rotation, speed_scale=speed_scale)
+        self.planner.submit(MoveRequest(plan, origin))
 
     def accept_planned(self) -> None:
         """Commit the planner's newest outcome: a move starts at its start, a refusal is counted; a plan
@@ -322,13 +369,91 @@ class IkNode(FspNode[IkConfig]):
         outcome = self.planner.take()
         if outcome is None:
             return
-        pose, planned = outcome
+        request, planned = outcome
         if not self.controller.current(planned):
-            self.planner.retry(pose)
+            self.planner.retry(request)
             return
         refusal = self.controller.accept(planned)
         if refusal is not None:
             self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
+            return
+        self.publish_active_target(*self.controller.hold_target())
+
+    def publish_active_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
+        """Where the setpoint is going now (latched, for the visualizer and late joiners)."""
+        self.publish_checked((self.active_target_publisher,
+                              pose_message(self.get_clock().now().to_msg(), self.config.frame_id, position,
+                                           matrix_to_quaternion(rotation))))
+
+    # -- operator services ---------------------------------------------------------------------------
+    def _halted(self, halt: bool) -> str:
+        """Halt (decelerate, then hold) or stop (hold now): the planner's waiting target is dropped."""
+        self.follow_clock()
+        self.planner.discard()
+        now = self.seconds_now()
+        (self.controller.halt if halt else self.controller.stop)(now)
+        position, rotation = self.controller.hold_target()
+        self.publish_active_target(position, rotation)
+        return "halting: decelerating within the acceleration limits, then holding" if halt else "stopped: holding"
+
+    def on_halt(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = True, self._halted(halt=True)
+        return response
+
+    def on_stop(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = True, self._halted(halt=False)
+        return response
+
+    def on_home(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """A move to the home pose, its end judged at once (its path on the planner's thread)."""
+        self.follow_clock()
+        position, rotation = self.controller.home_pose()
+        refusal = self.controller.judge_target(position, rotation, self.seconds_now())
+        if refusal is not None:
+            response.success, response.message = False, f"home refused: {refusal.reason}"
+            return response
+        self.submit_move(Pose(position, matrix_to_quaternion(rotation), rotation))
+        response.success, response.message = True, "homing: the move's path is checked before it starts"
+        return response
+
+    def on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """Disable: halt, then hold the command (the stacks keep their voltage), new moves refused."""
+        self.follow_clock()
+        if not request.data:
+            self.planner.discard()
+        self.controller.set_enabled(bool(request.data), self.seconds_now())
+        response.success = True
+        response.message = "enabled" if request.data else "disabled: halting, then holding the command"
+        return response
+
+    def on_clear_fault(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        cleared = self.controller.clear_fault()
+        response.success = True
+        response.message = f"cleared: {cleared}" if cleared else "no fault to clear"
+        if cleared:
+            self.get_logger().info(f"fault cleared: {cleared}")
+        return response
+
+    # -- supervision ---------------------------------------------------------------------------------
+    def on_supervise(self) -> None:
+        """The pose estimates that arrived feed on-target and the following error; on_target is published
+        when it changes."""
+        self.follow_clock()
+        now = self.seconds_now()
+        had_fault = bool(self.controller.following.fault)
+        for message in self.take_waiting(self.estimate_subscription):
+            pose = parse_pose(message, self.config.frame_id, self.config.quaternion_tolerance)
+            if isinstance(pose, Rejected):
+                self.reject("estimated_pose", pose)
+                continue
+            self.controller.on_estimate(pose.position, pose.rotation, stamp_seconds(message.header.stamp), now)
+        if not had_fault and self.controller.following.fault:
+            self.planner.discard()
+            self.get_logger().error(f"halted: {self.controller.following.fault}")
+        on_target = self.controller.on_target()
+        if on_target != self.on_target_published and self.publish_checked(
+                (self.on_target_publisher, Bool(data=on_target))):
+            self.on_target_published = on_target
 
     def follow_clock(self) -> None:
         """After the node clock jumped back or changed source, every input and command time is from
@@ -364,8 +489,6 @@ class IkNode(FspNode[IkConfig]):
     def tick(self, now: float, stamp: Any) -> None:
         """The controller's tick at ``now`` (s) and the command it sends, published stamped ``stamp``."""
         result = self.controller.tick(now)
-        if result is None:
-            return
         self.ticks += 1
         verdict = result.verdict
         if isinstance(verdict, Refusal):
@@ -441,6 +564,16 @@ class IkNode(FspNode[IkConfig]):
             values[status_keys.LOAD_WRENCH_AGE] = age
             values[status_keys.LOAD_WRENCH] = _legs(controller.disturbance)
         command = controller.command
+        values[status_keys.ON_TARGET] = controller.on_target()
+        values[status_keys.ENABLED] = controller.enabled
+        values[status_keys.HALTS] = controller.halts
+        values[status_keys.FOLLOWING_ERROR_FAULTS] = controller.following.trips
+        latest = controller.on_target_judge.latest
+        if latest is not None:
+            values[status_keys.FOLLOWING_ERROR] = latest.position
+            values[status_keys.FOLLOWING_ERROR_SOURCE] = "pose estimate" if latest.leg is None else f"leg {latest.leg + 1}"
+        if controller.following.fault:
+            return Level.ERROR, f"fault: {controller.following.fault}; moves refused until clear_fault", values
         if self.held_refusal:
             return Level.ERROR, f"holding the last command: {self.held_refusal}", values
         if command is not None and command.clamped:
@@ -448,7 +581,7 @@ class IkNode(FspNode[IkConfig]):
         if config.correction_mode == "integral" and np.any(controller.at_limit()):
             legs = " ".join(str(i + 1) for i in np.flatnonzero(controller.at_limit()))
             return Level.ERROR, f"correction held at its limit on leg(s) {legs}", values
-        if controller.state is not MotionState.IDLE and controller.correction_frozen(now):
+        if controller.correction_frozen(now):
             cause = f" (the last one was refused: {self.last_feedback_problem})" if self.last_feedback_problem else ""
             return Level.WARN, f"no recent usable leg_length_feedback: correction frozen{cause}", values
         if config.load_source == "topic" and age is not None and age > config.wrench_timeout:

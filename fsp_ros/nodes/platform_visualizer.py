@@ -5,10 +5,12 @@ Publishes ``platform_markers`` (visualization_msgs/MarkerArray in ``frame_id``, 
 and hinges, the six legs coloured by the saturation monitor's level of each leg (from its
 ``<monitor>: leg_i`` statuses on ``/diagnostics``; grey when STALE or older than
 ``stale_timeout``, blue before any), the platform at the estimated pose (``estimated_pose``; home
-until one arrives), the ``target_pose`` and ``setpoint_pose`` frames, and an arrow per leg of its
+until one arrives), the target ik_node moves to (``active_target``, latched: only the controller
+subscribes to ``target_pose``) and the ``setpoint_pose`` frame, and an arrow per leg of its
 axial force (``leg_lengths`` effort, ``force_scale`` m per N). These inputs are subscribed best
-effort (reliable and best-effort publishers both match) with a queue of one that no callback
-serves: each drawing takes the newest of each, so a 1 kHz input costs nothing in between. The platform model follows
+effort (reliable and best-effort publishers both match; ``active_target`` reliable and transient
+local) with a queue of one that no callback serves: each drawing takes the newest of each, so a
+1 kHz input costs nothing in between. The platform model follows
 ``platform_description`` (see :mod:`fsp_ros.nodes.description`); the geometry is
 :mod:`fsp_ros.core.markers`.
 """
@@ -23,7 +25,7 @@ import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PoseStamped, Vector3
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
@@ -131,11 +133,13 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
             (self.create_sampled_subscription(message_type, topic, newest), handler)
             for message_type, topic, handler in (
                 (PoseStamped, "estimated_pose", self.on_estimate),
-                (PoseStamped, "target_pose", self.on_target),
                 (PoseStamped, "setpoint_pose", self.on_setpoint),
                 (JointState, "leg_lengths", self.on_leg_lengths),
             )
         ]
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.sampled_inputs.append(
+            (self.create_sampled_subscription(PoseStamped, "active_target", latched), self.on_target))
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, QoSProfile(depth=50))
         self.publisher = self.create_publisher(MarkerArray, "platform_markers", 10)
         self.description = DescriptionFollower(self)
@@ -163,7 +167,7 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         self.estimate = self._pose("estimated_pose", message) or self.estimate
 
     def on_target(self, message: PoseStamped) -> None:
-        self.target = self._pose("target_pose", message) or self.target
+        self.target = self._pose("active_target", message) or self.target
 
     def on_setpoint(self, message: PoseStamped) -> None:
         self.setpoint = self._pose("setpoint_pose", message) or self.setpoint

@@ -56,6 +56,12 @@ ESTIMATED_MASS = "estimated_payload_mass_kg"
 ESTIMATED_COM_OFFSET = "estimated_com_offset_xy_m"  # fsp_base x, y
 LOAD_WRENCH = "load_wrench"  # Fx Fy Fz Mx My Mz of the latest, or that none was received
 LOAD_WRENCH_AGE = "load_wrench_age_s"
+ON_TARGET = "on_target"
+ENABLED = "enabled"
+HALTS = "halts"  # halt calls, disables and following-error trips
+FOLLOWING_ERROR = "following_error_m"  # of the latest error sample
+FOLLOWING_ERROR_SOURCE = "following_error_source"  # pose estimate, or the leg it was largest on
+FOLLOWING_ERROR_FAULTS = "following_error_faults"
 
 # -- ik_node and fk_node --------------------------------------------------------------------------
 FEEDBACK_AGE = "leg_length_feedback_age_s"

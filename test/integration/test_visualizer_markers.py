@@ -7,6 +7,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from ros_harness import harness, overrides, stamp, status_values, target_message
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
@@ -44,7 +45,9 @@ class VisualizerRig:
         self.node = rig.add(PlatformVisualizer(context=rig.context, parameter_overrides=overrides(**parameters)))
         self.arrays = rig.collect(MarkerArray, "platform_markers")
         self.estimates = rig.publisher(PoseStamped, "estimated_pose")
-        self.targets = rig.publisher(PoseStamped, "target_pose")
+        # ik_node's latched active_target (the visualizer never subscribes target_pose)
+        self.targets = rig.publisher(PoseStamped, "active_target",
+                                     QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.legs = rig.publisher(JointState, "leg_lengths")
         rig.wait_connected(self.estimates, self.targets, self.legs, "platform_markers")
 

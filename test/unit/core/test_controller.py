@@ -61,7 +61,8 @@ def _mismatched(platform):
 def test_history_gives_the_command_in_force_at_a_stamp() -> None:
     history = CommandHistory(capacity=8)
     for k in range(20):
-        history.append(float(k), np.full(6, k), np.full(6, k + 0.5), np.zeros(6), np.eye(6), np.zeros(6))
+        history.append(float(k), np.full(6, k), np.full(6, k + 0.5), np.zeros(6), np.eye(6), np.zeros(6), np.zeros(3),
+                       np.eye(3))
     assert history.in_force(19.7) is not None and history.commanded[history.in_force(19.7)][0] == 19.5
     assert history.commanded[history.in_force(15.0)][0] == 15.5
     assert history.commanded[history.in_force(12.999)][0] == 12.5
