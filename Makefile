@@ -9,21 +9,31 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 INSTALL_STAMP := install/.built
+INTERFACE_FILES := fsp_interfaces/package.xml fsp_interfaces/CMakeLists.txt \
+	$(wildcard fsp_interfaces/action/*.action fsp_interfaces/srv/*.srv fsp_interfaces/msg/*.msg)
 
 .PHONY: setup build lint demo test test-unit bench report docs clean
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt
+# The wheels' exported CMake targets name the include directories of the machine they were built
+# on; fix_cmake_includes.py points them at this interpreter's (fsp_interfaces does not configure
+# otherwise).
+$(STAMP): requirements.txt scripts/fix_cmake_includes.py
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(VPY) scripts/fix_cmake_includes.py
 	touch $@
 
 build: $(INSTALL_STAMP)
 
-$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.rviz')
-	source $(VENV)/bin/activate && colcon --log-base log build --base-paths . --build-base build \
+# Both packages: fsp_ros (this directory) and the interface package fsp_interfaces inside it, which
+# colcon does not discover by itself in a package's directory. CMake finds the ROS packages of
+# .venv through AMENT_PREFIX_PATH (the wheels install their ament index in .venv/share).
+$(INSTALL_STAMP): $(STAMP) setup.py setup.cfg package.xml $(shell find fsp_ros config -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.rviz') $(INTERFACE_FILES)
+	source $(VENV)/bin/activate && export AMENT_PREFIX_PATH="$${AMENT_PREFIX_PATH:+$$AMENT_PREFIX_PATH:}$(CURDIR)/$(VENV)" && \
+		colcon --log-base log build --paths . fsp_interfaces --build-base build \
 		--install-base install --event-handlers console_cohesion- summary-
 	touch $@
 

@@ -21,6 +21,9 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <!-- The controller's MoveTo action and CheckPose service (fsp_interfaces/ in this repository). -->
+  <exec_depend>fsp_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- fk_node trains its network in torch when no cached model exists. -->

@@ -4,8 +4,9 @@ The one launcher of the package: the demo, the benchmarks and the tests start no
 The executables are those ``colcon build`` installs in ``<prefix>/lib/fsp_ros/`` (what
 ``ros2 run fsp_ros <node>`` runs); the parameters file is ``<prefix>/share/fsp_ros/config/``.
 Every child gets the same ``ROS_DOMAIN_ID``, DDS discovery limited to this machine (unless the
-caller's environment chooses a range), a private ``ROS_HOME`` if asked, and the install on its
-Python and ament paths, so it runs with or without a sourced ROS environment. Its output goes
+caller's environment chooses a range), a private ``ROS_HOME`` if asked, and the install (with the
+interface package ``fsp_interfaces`` installed next to it) on its Python, library and ament paths,
+so it runs with or without a sourced ROS environment. Its output goes
 to ``<name>.log``. Processes are stopped by their PID: SIGINT, then SIGTERM, then SIGKILL.
 """
 
@@ -27,6 +28,8 @@ from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes import CONTROL_LOOP, EXECUTABLES
 
 PACKAGE = "fsp_ros"
+#: The interface package (the controller's action and service), built next to the package.
+INTERFACES = "fsp_interfaces"
 #: How the control loop's nodes can run: each in its own process; all in one ``control_suite``; or
 #: ``split``, the shipped layout for two cores: ik_node (the controller, with its real-time
 #: priority) in a process of its own and the other nodes together in one ``control_suite``.
@@ -55,21 +58,39 @@ def find_install_prefix(explicit: str | Path | None = None) -> Path:
     raise FspError(f"no fsp_ros install with the node executables found in {where}; run `make build` first")
 
 
+def install_prefixes(prefix: Path) -> list[Path]:
+    """``prefix`` and, in an isolated colcon install, the interface package's prefix next to it
+    (``install/fsp_interfaces`` beside ``install/fsp_ros``), whose messages the nodes import."""
+    companion = prefix.parent / INTERFACES
+    if companion != prefix and (companion / "share" / INTERFACES / "package.xml").is_file():
+        return [prefix, companion]
+    return [prefix]
+
+
 def node_environment(
     prefix: Path, domain: int, ros_home: Path | None = None, extra: Mapping[str, str] | None = None
 ) -> dict[str, str]:
     """Environment of a child node: this one plus the domain, discovery limited to this machine
-    (unless already chosen), the install on the Python and ament prefix paths, one BLAS thread,
-    a private ``ROS_HOME`` (and its log directory) if given, then ``extra``."""
+    (unless already chosen), the install (and the interface package's install next to it, with
+    its type support libraries on ``LD_LIBRARY_PATH``) on the Python and ament prefix paths, one
+    BLAS thread, a private ``ROS_HOME`` (and its log directory) if given, then ``extra``."""
     environment = dict(os.environ)
-    site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
-    paths = [str(site)] + [p for p in environment.get("PYTHONPATH", "").split(os.pathsep) if p]
-    prefixes = [str(prefix)] + [p for p in environment.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    installs = install_prefixes(prefix)
+
+    def joined(variable: str, first: list[Path]) -> str:
+        entries = [str(p) for p in first] + [p for p in environment.get(variable, "").split(os.pathsep) if p]
+        return os.pathsep.join(dict.fromkeys(entries))
+
+    python = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    sites = [install / "lib" / python / "site-packages" for install in installs]
+    libraries = [install / "lib" for install in installs if any((install / "lib").glob("*.so"))]
     environment.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if libraries:
+        environment["LD_LIBRARY_PATH"] = joined("LD_LIBRARY_PATH", libraries)
     environment.update({
-        "AMENT_PREFIX_PATH": os.pathsep.join(dict.fromkeys(prefixes)),
+        "AMENT_PREFIX_PATH": joined("AMENT_PREFIX_PATH", installs),
         "ROS_DOMAIN_ID": str(domain),
-        "PYTHONPATH": os.pathsep.join(paths),
+        "PYTHONPATH": joined("PYTHONPATH", sites),
         "PYTHONUNBUFFERED": "1",
         "RCUTILS_COLORIZED_OUTPUT": "0",
         "OMP_NUM_THREADS": "1",
