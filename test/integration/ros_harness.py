@@ -172,6 +172,17 @@ class Harness:
     def publisher(self, message_type: type, topic: str, qos: QoSProfile | int = 10) -> Any:
         return self.probe.create_publisher(message_type, topic, qos)
 
+    def call(self, service_type: type, name: str, request: Any, timeout: float = WAIT) -> Any:
+        """Call the service ``name`` from the probe and spin until it answers; the response."""
+        client = self.probe.create_client(service_type, name)
+        try:
+            assert self.spin_until(client.service_is_ready, timeout), f"{name} not served"
+            future = client.call_async(request)
+            assert self.spin_until(future.done, timeout), f"{name} did not answer"
+            return future.result()
+        finally:
+            self.probe.destroy_client(client)
+
     def now(self) -> float:
         """The probe's clock (s)."""
         return self.probe.get_clock().now().nanoseconds * 1e-9

@@ -145,7 +145,7 @@ def test_a_path_that_leaves_the_stroke_is_refused_and_nothing_moves(platform) ->
 
 
 @pytest.mark.parametrize(("case", "category"), [("nan", "non_finite"), ("frame", "frame_id"), ("quaternion", "quaternion")])
-def test_bad_targets_move_nothing_and_are_counted(case: str, category: str) -> None:
+def test_bad_targets_move_nothing_and_are_counted(platform, case: str, category: str) -> None:
     message = target_message(TARGET, 1.0)
     if case == "nan":
         message.pose.position.y = float("nan")
@@ -158,7 +158,11 @@ def test_bad_targets_move_nothing_and_are_counted(case: str, category: str) -> N
         ik.targets.publish(message)
         assert rig.spin_until(lambda: ik.node.rejections[category] == 1)
         rig.spin_until(lambda: False, timeout=0.2)
-        assert len(ik.lengths) == 0 and ik.node.controller.state.value == "idle"
+        # the home pose held from the start, and nothing else
+        home = _solution(platform, np.array([0.0, 0.0, platform.home_height, 0.0, 0.0, 0.0]))
+        assert ik.lengths and ik.node.controller.moves == 0
+        for message in ik.lengths:
+            np.testing.assert_allclose(message.position, home.commanded_lengths[0], atol=1e-15)
         status = rig.fresh_status("/ik_node", lambda s: status_keys.rejected(category) in status_values(s))
         assert "target_pose" in status_values(status)[status_keys.LAST_REJECTION]
 
