@@ -13,6 +13,10 @@ class PoseError(FspError, ValueError):
     """A pose (or a batch of poses) is malformed or cannot be reached."""
 
 
+class TrajectoryError(FspError, ValueError):
+    """A timed trajectory or a twist is malformed (shapes, non-finite values, times, too many points, too long)."""
+
+
 class LegLengthError(FspError, ValueError):
     """Leg lengths are malformed (wrong count, non-finite, non-positive)."""
 

@@ -13,6 +13,12 @@ current velocity along the new path is the profile's initial speed; the rest dec
 ``v⊥ h(t)``, ``h(t) = t (1 - t/τ)²`` (``h(0) = 0``, ``h'(0) = 1``, zero after ``τ``), with ``τ``
 long enough for the acceleration limits. Limits are shared between the profile and the blend, and
 :func:`check_path` verifies the result on samples before anything moves.
+
+Any motion of the pivot frame that can be sampled is a :class:`Path` (a :class:`Trajectory`, a timed
+path of waypoints in :mod:`~fsp_ros.core.timed_path`, a twist or a stop in
+:mod:`~fsp_ros.core.twist_path`); :func:`check_path` and :func:`peak_usage` judge any of them, and
+:func:`check_path` also keeps a path inside the soft limits of a work frame when given a
+:class:`PoseLimits` (:class:`~fsp_ros.core.frames.WorkspaceLimits`).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -74,6 +81,30 @@ class Samples:
     rotations: FloatArray  # (N, 3, 3)
     linear_velocities: FloatArray  # (N, 3) of the pivot point, m/s
     angular_velocities: FloatArray  # (N, 3) rad/s
+
+
+class Path(Protocol):
+    """A motion of the pivot frame the controller can follow: sampled at any times (s since its
+    start; before it, its start; after ``duration``, at rest at the target)."""
+
+    @property
+    def duration(self) -> float:
+        """Time until the setpoint rests at the target (s)."""
+        ...
+
+    @property
+    def target_position(self) -> FloatArray:
+        """(3,) where the pivot point rests at the end, m (fsp_base)."""
+        ...
+
+    @property
+    def target_rotation(self) -> FloatArray:
+        """(3, 3) the pivot frame's rotation at the end."""
+        ...
+
+    def sample(self, times: ArrayLike) -> Samples:
+        """The pivot frame at ``times`` (a scalar or ``(N,)``), batched: always ``(N, ...)`` arrays."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -247,7 +278,7 @@ def plan(
     return trajectory
 
 
-def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, trajectory: Trajectory) -> float:
+def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, trajectory: Path) -> float:
     """Largest fraction of a limit a trajectory uses: pivot speed and acceleration, leg rate (on samples)."""
     times = np.linspace(0.0, trajectory.duration, USAGE_SAMPLES)
     samples = trajectory.sample(times)
@@ -269,7 +300,7 @@ class PathRefusal:
     """Why a move is refused: the first failing sample (time along the move, leg, limit)."""
 
     time: float  # s along the move
-    category: str  # a judge refusal category, or "leg_velocity"
+    category: str  # a judge refusal category, "leg_velocity", "soft_limit" (frames) or "motion_limit" (timed_path)
     leg: int | None  # 0-based
     reason: str
 
@@ -286,21 +317,39 @@ def leg_rates(platform: Platform, samples: Samples, pivot: FloatArray) -> FloatA
     return np.asarray(np.einsum("nki,nki->nk", units, hinge_velocity), dtype=np.float64)
 
 
+class PoseLimits(Protocol):
+    """Limits on the poses of a path besides the judge's (the soft limits of a work frame:
+    :class:`~fsp_ros.core.frames.WorkspaceLimits`)."""
+
+    def first_violation(self, times: FloatArray, positions: FloatArray, rotations: FloatArray,
+                        duration: float | None = None) -> PathRefusal | None:
+        """The first of the pivot-frame poses ``(N, 3)``, ``(N, 3, 3)`` at ``times`` ``(N,)`` (s, increasing,
+        along a move of ``duration`` s) outside the limits, or None."""
+        ...
+
+
 def check_path(
     platform: Platform,
-    trajectory: Trajectory,
+    trajectory: Path,
     pivot: ArrayLike,
     policy: CommandPolicy,
     disturbance: ArrayLike | None,
     correction: ArrayLike | None,
     sample_interval: float,
+    workspace: PoseLimits | None = None,
 ) -> PathRefusal | None:
-    """Judge a move before it starts: every leg's rate, and the command at enough poses.
+    """Judge a move before it starts: every leg's rate, the soft limits, and the command at enough poses.
 
     The leg rates are checked against ``platform.max_leg_velocity`` every ``sample_interval`` s
     (the control period). Commands are judged by :func:`judge` at the end points, every
     :data:`CHECK_INTERVAL` s, and wherever a leg's rate changes sign (its length's extremum,
     located between two rate samples), so that no leg's extremum is missed.
+
+    With a ``workspace``, its limits (the soft limits of the tool frame in the work frame) are
+    checked on the same poses: those of the leg-rate samples and those judged. A leg too fast is
+    refused first, as without a workspace; among the poses, the earliest that fails wins, the soft
+    limit before the judge at the same time. Without a workspace, or with one that has no finite
+    limit, the outcome is that of the leg rates and the judge alone.
     """
     arm = np.asarray(pivot, dtype=np.float64)
     duration = trajectory.duration
@@ -326,10 +375,24 @@ def check_path(
     coarse = np.linspace(0.0, duration, int(min(MAX_CHECK_SAMPLES, max(2, math.ceil(duration / CHECK_INTERVAL) + 1))))
     times = np.unique(np.concatenate([coarse, np.asarray(extrema, dtype=np.float64)]))
     samples = trajectory.sample(times)
+    outside: PathRefusal | None = None
+    if workspace is not None:
+        found = [refusal for refusal in (
+            workspace.first_violation(dense.times, dense.positions, dense.rotations, duration),
+            workspace.first_violation(times, samples.positions, samples.rotations, duration),
+        ) if refusal is not None]
+        outside = min(found, key=lambda refusal: refusal.time) if found else None
+    if outside is not None:  # only the poses before it can fail first
+        keep = times < outside.time
+        times = times[keep]
+        samples = Samples(times, samples.positions[keep], samples.rotations[keep],
+                          samples.linear_velocities[keep], samples.angular_velocities[keep])
+        if len(times) == 0:
+            return outside
     origins = origin_poses(samples.positions, samples.rotations, arm)
     solution = solve_inverse(platform, origins, samples.rotations, disturbance, compensate=policy.compensate)
     for time, verdict in zip(times, judge(platform, solution, policy, correction), strict=True):
         if isinstance(verdict, Refusal):
             return PathRefusal(float(time), verdict.category, verdict.leg,
                                f"at t = {time:.3f} s of {duration:.3f} s along the move: {verdict.reason}")
-    return None
+    return outside
