@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,11 +41,11 @@ from fsp_ros.core.command_history import CommandHistory
 from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
 from fsp_ros.core.load_estimate import LoadEstimate, estimate_load, load_of_wrench
-from fsp_ros.core.motion import MotionLimits, PathRefusal, Trajectory, check_path, origin_poses, plan
+from fsp_ros.core.motion import Path, PathRefusal, check_path, origin_poses, plan
 from fsp_ros.core.platform import Platform
-from fsp_ros.core.profile import Profile
 from fsp_ros.core.rotations import FloatArray, rotation_log
-from fsp_ros.core.supervision import ErrorSample, FollowingErrorMonitor, OnTargetJudge
+from fsp_ros.core.supervision import ErrorSample, FollowingErrorMonitor, OnTargetJudge, OnTargetWindow
+from fsp_ros.core.twist_path import stopping_path
 
 #: load_wrench samples kept to look up the load at a feedback stamp.
 DISTURBANCE_LOG_LENGTH = 64
@@ -83,11 +84,22 @@ class PlannedMove:
     """A checked move ready to start: from ``base`` (the move it leaves at its clock ``switch``; None
     and None from rest) at the node clock ``start`` (s), planned at the controller's ``revision``."""
 
-    trajectory: Trajectory
-    base: Trajectory | None
+    trajectory: Path
+    base: Path | None
     switch: float | None
     start: float
     revision: int = 0
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """A check of moves through poses (nothing moved): the first refusal and the index of its pose, the
+    duration of the moves up to it (s), and the command at the end when all pass."""
+
+    refusal: PathRefusal | None
+    failing_pose: int | None
+    duration: float
+    end: Command | None
 
 
 @dataclass(frozen=True)
@@ -118,7 +130,7 @@ class Controller:
         self.platform = platform
         self.settings = settings
         self.state = MotionState.HOLDING  # the home pose from the start
-        self.trajectory: Trajectory | None = None
+        self.trajectory: Path | None = None
         self.pending: PlannedMove | None = None  # an accepted move not yet started
         self.move_clock = 0.0  # s along the current move
         self.last_tick: float | None = None  # s
@@ -153,6 +165,8 @@ class Controller:
         self.following = FollowingErrorMonitor()
         self.on_target_judge = OnTargetJudge()
         self.estimate_time: float | None = None  # node clock of the latest pose estimate, s
+        self.estimate_pose: tuple[FloatArray, FloatArray] | None = None  # its pivot position (m) and rotation
+        self.goal_window: OnTargetWindow | None = None  # a goal's own windows, in place of settings.on_target
         self.estimates_unmatched = 0
 
     # -- inputs -----------------------------------------------------------------------------------
@@ -247,19 +261,51 @@ class Controller:
         blocked = self.blocked()
         if blocked is not None:
             return blocked
-        end = self._judge_end(*target, now)
-        if end is not None:
-            return end
-        settings, pending, base = self.settings, self.pending, self.trajectory
+        pending, base = self.pending, self.trajectory
         start = now + lead if pending is None else max(now, min(now + lead, pending.start))
         switch = None if base is None else min(self._clock_at(start), base.duration)
-        p, r, v, w = _state_of(base, 0.0 if switch is None else switch, self.hold_position, self.hold_rotation)
+        state = _state_of(base, 0.0 if switch is None else switch, self.hold_position, self.hold_rotation)
+        move = self._checked_move(state, target, now, speed_scale)
+        return move if isinstance(move, PathRefusal) else PlannedMove(move, base, switch, start, self.revision)
+
+    def check_poses(self, poses: Sequence[tuple[ArrayLike, ArrayLike]], now: float,
+                    start: tuple[ArrayLike, ArrayLike] | None = None, speed_scale: float = 1.0) -> PoseCheck:
+        """The moves through ``poses`` (pivot position in m, rotation), each from the previous at rest, the
+        first from ``start`` at rest or else from the setpoint and its velocity at ``now``: judged as
+        :meth:`plan_move` judges a move (one judge), nothing moved or counted."""
+        blocked = self.blocked()
+        if blocked is not None:
+            return PoseCheck(blocked, 0, 0.0, None)
+        zero = np.zeros(3)
+        state = self.setpoint(now) if start is None else (
+            np.asarray(start[0], dtype=np.float64), np.asarray(start[1], dtype=np.float64), zero, zero)
+        duration = 0.0
+        for index, (position, rotation) in enumerate(poses):
+            target = np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64)
+            move = self._checked_move(state, target, now, speed_scale)
+            if isinstance(move, PathRefusal):
+                return PoseCheck(move, index, duration, None)
+            duration += move.duration
+            state = (*target, zero, zero)
+        end = self._end_verdict(state[0], state[1], now)
+        return PoseCheck(None, None, duration, end if isinstance(end, Command) else None)
+
+    def _checked_move(self, state: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+                      target: tuple[FloatArray, FloatArray], now: float, speed_scale: float) -> Path | PathRefusal:
+        """The move from ``state`` (pivot position, rotation, linear and angular velocity) to ``target``,
+        or why not: the end point judged first, then the move's duration (``motion.max_duration``), then
+        the whole path under the load and correction in use."""
+        end = self._end_verdict(*target, now)
+        if isinstance(end, Refusal):
+            return PathRefusal(math.inf, end.category, end.leg, f"at the end of the move: {end.reason}")
+        settings = self.settings
         limits = settings.limits if speed_scale == 1.0 else dataclasses.replace(
             settings.limits, max_linear_velocity=settings.limits.max_linear_velocity * speed_scale,
             max_angular_velocity=settings.limits.max_angular_velocity * speed_scale,
             max_linear_acceleration=settings.limits.max_linear_acceleration * speed_scale**2,
             max_angular_acceleration=settings.limits.max_angular_acceleration * speed_scale**2,
         )
+        p, r, v, w = state
         trajectory = plan(self.platform, limits, settings.pivot, p, r, *target, v, w)
         if trajectory.duration > settings.limits.max_duration:
             return PathRefusal(0.0, "duration", None,
@@ -269,7 +315,7 @@ class Controller:
             self.platform, trajectory, settings.pivot, settings.policy, self.load_in_use(r, now),
             self.correction if settings.correction_mode == "integral" else None, 1.0 / settings.control_rate,
         )
-        return PlannedMove(trajectory, base, switch, start, self.revision) if refusal is None else refusal
+        return trajectory if refusal is None else refusal
 
     def current(self, planned: PlannedMove | PathRefusal) -> bool:
         """Whether ``planned`` still starts from the move in progress (else it must be planned again)."""
@@ -309,7 +355,7 @@ class Controller:
             return
         switch = min(self._clock_at(now), self.trajectory.duration)
         p, r, v, w = self._state(switch)
-        stop = stopping_trajectory(self.settings.limits, p, r, v, w)
+        stop = stopping_path(self.settings.limits, p, r, v, w)
         self.pending = PlannedMove(stop, self.trajectory, switch, now, self.revision)
 
     def stop(self, now: float) -> None:
@@ -343,8 +389,13 @@ class Controller:
 
     def judge_target(self, position: ArrayLike, rotation: ArrayLike, now: float) -> PathRefusal | None:
         """Whether a move to the pose may start and its end point passes the judge (its path unchecked)."""
-        return self.blocked() or self._judge_end(np.asarray(position, dtype=np.float64),
-                                                 np.asarray(rotation, dtype=np.float64), now)
+        blocked = self.blocked()
+        if blocked is not None:
+            return blocked
+        end = self._end_verdict(np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64), now)
+        if isinstance(end, Refusal):
+            return PathRefusal(math.inf, end.category, end.leg, f"at the end of the move: {end.reason}")
+        return None
 
     def hold_target(self) -> tuple[FloatArray, FloatArray]:
         """Where the setpoint comes to rest: the end of the move accepted last, or the pose held."""
@@ -363,11 +414,15 @@ class Controller:
 
     def on_target(self) -> bool:
         """The setpoint rests and the errors stayed within the on-target windows for the dwell."""
-        return self.at_rest() and self.on_target_judge.on_target(self.settings.on_target)
+        return self.at_rest() and self.on_target_judge.on_target(self.on_target_window())
+
+    def on_target_window(self) -> OnTargetWindow:
+        """The windows in use: the active goal's, else ``on_target.*``."""
+        return self.settings.on_target if self.goal_window is None else self.goal_window
 
     def _supervise(self, sample: ErrorSample, now: float) -> None:
         """An error sample goes to the on-target judge and the following-error monitor; a trip halts."""
-        self.on_target_judge.update(sample, self.settings.on_target, self.at_rest() and sample.stamp >= self.moved_until)
+        self.on_target_judge.update(sample, self.on_target_window(), self.at_rest() and sample.stamp >= self.moved_until)
         if self.following.update(sample, self.settings.following):
             self.halt(now)
 
@@ -382,6 +437,7 @@ class Controller:
         error = float(np.linalg.norm(np.asarray(position, dtype=np.float64) - self.history.positions[slot]))
         turn = rotation_log(np.asarray(rotation, dtype=np.float64) @ self.history.rotations[slot].T)
         self.estimate_time = now
+        self.estimate_pose = (np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64))
         self._supervise(ErrorSample(stamp, error, float(np.linalg.norm(turn))), now)
         return True
 
@@ -390,17 +446,15 @@ class Controller:
         instead of the leg errors."""
         return self.estimate_time is not None and now - self.estimate_time <= self.settings.feedback_timeout
 
-    def _judge_end(self, position: FloatArray, rotation: FloatArray, now: float) -> PathRefusal | None:
-        """The target itself judged first: an end point that fails refuses the move without planning it."""
+    def _end_verdict(self, position: FloatArray, rotation: FloatArray, now: float) -> Command | Refusal:
+        """The judge's verdict on a pose of the pivot frame under the load and correction in use (a move's
+        end point is judged first: one that fails refuses the move without planning it)."""
         settings = self.settings
         origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
                                  compensate=settings.policy.compensate)
-        verdict = judge(self.platform, solution, settings.policy,
-                        self.correction if settings.correction_mode == "integral" else None)[0]
-        if isinstance(verdict, Refusal):
-            return PathRefusal(math.inf, verdict.category, verdict.leg, f"at the end of the move: {verdict.reason}")
-        return None
+        return judge(self.platform, solution, settings.policy,
+                     self.correction if settings.correction_mode == "integral" else None)[0]
 
     def _refuse(self, refusal: PathRefusal) -> PathRefusal:
         self.refused += 1
@@ -600,7 +654,7 @@ class Controller:
         return computed
 
 
-def _state_of(trajectory: Trajectory | None, clock: float, hold_position: FloatArray,
+def _state_of(trajectory: Path | None, clock: float, hold_position: FloatArray,
               hold_rotation: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Pivot position (m), rotation, linear (m/s) and angular velocity (rad/s) at ``clock`` s along
     ``trajectory``; the hold pose at rest without one."""
@@ -609,18 +663,3 @@ def _state_of(trajectory: Trajectory | None, clock: float, hold_position: FloatA
     samples = trajectory.sample(clock)
     return samples.positions[0], samples.rotations[0], samples.linear_velocities[0], samples.angular_velocities[0]
 
-
-def stopping_trajectory(limits: MotionLimits, position: FloatArray, rotation: FloatArray, linear_velocity: FloatArray,
-                        angular_velocity: FloatArray) -> Trajectory:
-    """From the pivot frame at ``position`` (m), ``rotation`` moving at ``linear_velocity`` (m/s) and
-    ``angular_velocity`` (rad/s, fsp_base axes): straight on to rest under one constant deceleration,
-    in ``T = max(|v| / a, |ω| / α)`` s (the acceleration limits), over ``v T / 2`` and ``ω T / 2``."""
-    v, w = np.asarray(linear_velocity, dtype=np.float64), np.asarray(angular_velocity, dtype=np.float64)
-    stopping_time = max(float(np.linalg.norm(v)) / limits.max_linear_acceleration,
-                        float(np.linalg.norm(w)) / limits.max_angular_acceleration)
-    if stopping_time == 0.0:
-        profile = Profile(0.0, np.zeros(0), np.zeros(0))
-    else:  # s from 0 to 1 at s' = 2 / T down to rest: the velocity it starts with is (v, ω)
-        profile = Profile(2.0 / stopping_time, np.array([stopping_time]), np.array([-2.0 / stopping_time**2]))
-    half = 0.5 * stopping_time
-    return Trajectory(position, rotation, half * v, half * w, profile, np.zeros(3), np.zeros(3), 0.0)
