@@ -39,6 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
 from fsp_ros.core.controller import Controller, Feedback
 from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
+from fsp_ros.core.goal import GoalCode, GoalOutcome, goal_outcome, goal_progress, refused
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion
@@ -58,6 +59,7 @@ from fsp_ros.nodes.messages import (
     wrench_message,
 )
 from fsp_ros.nodes.node import FspNode, Reception, realtime_specs
+from fsp_ros.nodes.operator import GoalRecord, OperatorInterface
 from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
 from fsp_ros.nodes.planner import BackgroundPlanner, MoveRequest
 from fsp_ros.nodes.runner import run
@@ -278,6 +280,8 @@ class IkNode(FspNode[IkConfig]):
         self.create_service(Trigger, "clear_fault", self.on_clear_fault)
         self.supervision_timer = self.create_timer(1.0 / float(self.get_parameter("supervision_rate").value),
                                                    self.on_supervise)
+        self.goals: list[GoalRecord] = []  # accepted by the controller, not over yet (control thread only)
+        self.operator = OperatorInterface(self)
         self.timer: Timer = self.create_timer(1.0 / self.config.controller.control_rate, self.on_tick)
         self.wrench_received: Reception | None = None
         self.clock_epoch_seen = self.clock_epoch
@@ -302,7 +306,10 @@ class IkNode(FspNode[IkConfig]):
             self.planner.share = config.planning_share
 
     def destroy_node(self) -> None:
-        """Stop the planner's thread before the node goes."""
+        """Stop the operator's and the planner's threads before the node goes."""
+        operator = getattr(self, "operator", None)
+        if operator is not None:
+            operator.destroy()
         planner = getattr(self, "planner", None)
         if planner is not None:
             planner.stop()
@@ -349,19 +356,29 @@ class IkNode(FspNode[IkConfig]):
         valid ones are coalesced); nothing is planned on the executor's thread."""
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
-        config = self.config
         for item in batch:
-            pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
+            pose = self.parse_target(item)
             if isinstance(pose, Rejected):
                 self.reject("target_pose", pose)
                 continue
             self.valid_targets += 1
             self.submit_move(pose)
 
-    def submit_move(self, pose: Pose, speed_scale: float = 1.0, origin: object = None) -> None:
-        """Hand a target to the planner (a request still waiting is replaced and counted)."""
+    def parse_target(self, message: PoseStamped) -> Pose | Rejected:
+        """A target pose of the pivot frame from a message (target_pose, a MoveTo goal, CheckPose)."""
+        return parse_pose(message, self.config.frame_id, self.config.quaternion_tolerance)
+
+    def submit_move(self, pose: Pose, speed_scale: float = 1.0, origin: GoalRecord | None = None) -> None:
+        """Hand a target to the planner (a request still waiting is replaced and counted; a goal's is
+        preempted)."""
         plan = partial(self.controller.plan_move, pose.position, pose.rotation, speed_scale=speed_scale)
-        self.planner.submit(MoveRequest(plan, origin))
+        replaced = self.planner.submit(MoveRequest(plan, origin))
+        if replaced is not None and isinstance(replaced.origin, GoalRecord):
+            replaced.origin.finish(GoalOutcome(GoalCode.PREEMPTED, "a newer target or goal arrived before it was planned"))
+
+    def start_goal(self, record: GoalRecord, pose: Pose) -> None:
+        """A MoveTo goal's move goes to the planner (called on the goal's thread)."""
+        self.submit_move(pose, record.goal.speed_scale, record)
 
     def accept_planned(self) -> None:
         """Commit the planner's newest outcome: a move starts at its start, a refusal is counted; a plan
@@ -373,10 +390,21 @@ class IkNode(FspNode[IkConfig]):
         if not self.controller.current(planned):
             self.planner.retry(request)
             return
+        record = request.origin if isinstance(request.origin, GoalRecord) else None
+        if record is not None and record.cancel_requested:
+            record.finish(GoalOutcome(GoalCode.CANCELLED, "cancelled before its move started"))
+            return
         refusal = self.controller.accept(planned)
         if refusal is not None:
-            self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
+            self.reject("move_to" if record else "target_pose",
+                        Rejected(refusal.category, f"path refused: {refusal.reason}"))
+            if record is not None:
+                record.finish(refused(refusal.reason))
             return
+        self.controller.goal_window = None if record is None else record.goal.window
+        if record is not None:
+            record.goal.accepted_at, record.goal.move = self.seconds_now(), self.controller.moves
+            self.goals.append(record)
         self.publish_active_target(*self.controller.hold_target())
 
     def publish_active_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
@@ -387,9 +415,10 @@ class IkNode(FspNode[IkConfig]):
 
     # -- operator services ---------------------------------------------------------------------------
     def _halted(self, halt: bool) -> str:
-        """Halt (decelerate, then hold) or stop (hold now): the planner's waiting target is dropped."""
+        """Halt (decelerate, then hold) or stop (hold now): the planner's waiting target is dropped, the
+        active goal ends (cancelled) once the setpoint rests."""
         self.follow_clock()
-        self.planner.discard()
+        self.end_goals("halted by the halt service" if halt else "stopped by the stop service")
         now = self.seconds_now()
         (self.controller.halt if halt else self.controller.stop)(now)
         position, rotation = self.controller.hold_target()
@@ -420,7 +449,7 @@ class IkNode(FspNode[IkConfig]):
         """Disable: halt, then hold the command (the stacks keep their voltage), new moves refused."""
         self.follow_clock()
         if not request.data:
-            self.planner.discard()
+            self.end_goals("the controller was disabled", GoalCode.ABORTED_FAULT)
         self.controller.set_enabled(bool(request.data), self.seconds_now())
         response.success = True
         response.message = "enabled" if request.data else "disabled: halting, then holding the command"
@@ -433,6 +462,15 @@ class IkNode(FspNode[IkConfig]):
         if cleared:
             self.get_logger().info(f"fault cleared: {cleared}")
         return response
+
+    def end_goals(self, reason: str, code: GoalCode = GoalCode.CANCELLED) -> None:
+        """The planner's waiting request is dropped (a goal's ends at once), the accepted goals end once
+        the setpoint rests."""
+        waiting = self.planner.discard()
+        if waiting is not None and isinstance(waiting.origin, GoalRecord):
+            waiting.origin.finish(GoalOutcome(code, reason))
+        for record in self.goals:
+            record.goal.ended_by, record.goal.code_if_ended = reason, code
 
     # -- supervision ---------------------------------------------------------------------------------
     def on_supervise(self) -> None:
@@ -448,8 +486,9 @@ class IkNode(FspNode[IkConfig]):
                 continue
             self.controller.on_estimate(pose.position, pose.rotation, stamp_seconds(message.header.stamp), now)
         if not had_fault and self.controller.following.fault:
-            self.planner.discard()
+            self.end_goals(self.controller.following.fault, GoalCode.ABORTED_FOLLOWING_ERROR)
             self.get_logger().error(f"halted: {self.controller.following.fault}")
+        self.judge_goals(now)
         on_target = self.controller.on_target()
         if on_target != self.on_target_published and self.publish_checked(
                 (self.on_target_publisher, Bool(data=on_target))):
@@ -485,6 +524,24 @@ class IkNode(FspNode[IkConfig]):
             self.tick(now, stamp)
         finally:
             self.tick_computes.append(time.perf_counter() - began)
+
+    def judge_goals(self, now: float) -> None:
+        """Each accepted goal: over (its outcome) or its progress; a cancelled one halts the platform."""
+        for record in list(self.goals):
+            goal = record.goal
+            if record.cancel_requested and not goal.ended_by:
+                goal.ended_by = "cancelled by the client"
+                if self.controller.moves == goal.move:
+                    self.controller.halt(now)
+            outcome = goal_outcome(self.controller, goal, now)
+            if outcome is None:
+                record.progress = goal_progress(self.controller, goal, now)
+                record.updated.set()
+                continue
+            record.finish(outcome)
+            self.goals.remove(record)
+            if not self.goals:
+                self.controller.goal_window = None
 
     def tick(self, now: float, stamp: Any) -> None:
         """The controller's tick at ``now`` (s) and the command it sends, published stamped ``stamp``."""

@@ -1,0 +1,185 @@
+"""The operator's interface with every installed node running as its own process (the exact plant,
+the shipped parameters): MoveTo succeeded with feedback, refused, cancelled and preempted; CheckPose
+as the move judges; halt; a target published once, as ``ros2 topic pub --once`` does, is used every
+time with the visualizer running. Figures are checked against the motion limits and the stroke the
+test reads from the shipped parameters."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+import rclpy
+from fsp_interfaces.action import MoveTo
+from fsp_interfaces.srv import CheckPose
+from geometry_msgs.msg import PoseStamped
+from rclpy.action import ActionClient
+from rclpy.action.client import ClientGoalHandle
+from ros_harness import Harness, ros_context, status_values, target_message
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from fsp_ros.core.motion import MotionLimits
+from fsp_ros.nodes import status_keys
+from fsp_ros.nodes.messages import stamp_seconds
+from fsp_ros.tools.processes import NodeProcesses
+
+START = 120.0  # s; five Python processes starting on a loaded 2-core machine
+LIMITS = MotionLimits()  # the shipped motion limits are the defaults
+CONTROL_RATE = 1000.0  # Hz, the shipped control_rate
+
+
+class Operator:
+    """The probe's action client, its outputs and the node processes."""
+
+    def __init__(self, rig: Harness, nodes: NodeProcesses) -> None:
+        self.rig, self.nodes = rig, nodes
+        self.client = ActionClient(rig.probe, MoveTo, "/move_to")
+        self.commands = rig.collect(JointState, "leg_lengths", 10000)
+        self.targets = rig.publisher(PoseStamped, "target_pose")
+
+    def send(self, pose: np.ndarray, feedback: list | None = None, **goal_fields: float) -> ClientGoalHandle:
+        goal = MoveTo.Goal(target=target_message(pose, 0.0), **goal_fields)
+        future = self.client.send_goal_async(goal, feedback_callback=None if feedback is None else feedback.append)
+        assert self.rig.spin_until(future.done), "goal not answered"
+        handle = future.result()
+        assert handle.accepted
+        return handle
+
+    def result(self, handle: ClientGoalHandle, timeout: float = 60.0) -> MoveTo.Result:
+        future = handle.get_result_async()
+        assert self.rig.spin_until(future.done, timeout), "no result"
+        return future.result().result
+
+    def status(self) -> dict[str, str]:
+        return status_values(self.rig.fresh_status("/ik_node"))
+
+
+@pytest.fixture(scope="module")
+def operator(colcon_install, fk_model_file, tmp_path_factory) -> Iterator[Operator]:
+    logs = tmp_path_factory.mktemp("operator_logs")
+    with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, logs) as nodes:
+        nodes.start_control_loop("processes", ["-p", f"model_path:={fk_model_file}"], visualizer=True)
+        rig = Harness(context)
+        try:
+            ops = Operator(rig, nodes)
+            assert rig.spin_until(lambda: ops.client.server_is_ready() and not nodes.exited(), START), (
+                nodes.exited(), nodes.log_tails())
+            assert rig.spin_until(lambda: "/fk_node" in rig.diagnostics and "/saturation_monitor" in rig.diagnostics,
+                                  START), nodes.log_tails()
+            yield ops
+        finally:
+            rig.close()
+    assert set(nodes.exit_codes.values()) == {0}, nodes.log_tails()
+
+
+def _home(platform) -> np.ndarray:
+    return np.array([0.0, 0.0, platform.home_height, 0.0, 0.0, 0.0])
+
+
+def test_a_goal_succeeds_on_target_with_feedback_during_the_move(operator, platform) -> None:
+    feedback: list = []
+    target = _home(platform) + [0.002, -0.001, 0.0, 0.0, 0.0, 0.004]
+    result = operator.result(operator.send(target, feedback))
+    assert result.code == MoveTo.Result.SUCCEEDED, result.reason
+    window = 1e-8  # m, the shipped on_target.position_window
+    assert 0.0 <= result.position_error <= window and 0.0 <= result.orientation_error <= 1e-7
+    distance = float(np.linalg.norm(target[:3] - _home(platform)[:3]))
+    planned = distance / LIMITS.max_linear_velocity  # a lower bound of the move's time
+    assert result.move_time >= planned * 0.99 and result.settle_time >= 0.0
+    remaining = [f.feedback.distance_remaining for f in feedback]
+    assert len(remaining) >= 3 and remaining[0] > remaining[-1]
+    assert any(f.feedback.estimate_valid for f in feedback)
+    print(f"MoveTo 2.2 mm: move {result.move_time:.3f} s (>= {planned:.3f} s), settle {result.settle_time:.3f} s, "
+          f"final error {result.position_error * 1e9:.3f} nm, {len(feedback)} feedback messages")
+
+
+def test_a_goal_outside_the_stroke_is_refused_at_once_and_nothing_moves(operator, platform) -> None:
+    moves = int(operator.status()[status_keys.MOVES_STARTED])
+    result = operator.result(operator.send(_home(platform) + [0.0, 0.0, 0.2, 0.0, 0.0, 0.0]), timeout=30.0)
+    assert result.code == MoveTo.Result.REFUSED and "stroke" in result.reason
+    assert int(operator.status()[status_keys.MOVES_STARTED]) == moves
+
+
+def test_a_cancel_decelerates_within_the_limits_and_a_new_goal_preempts(operator, platform) -> None:
+    rig = operator.rig
+    start = rig.now()
+    handle = operator.send(_home(platform) + [0.008, 0.0, 0.0, 0.0, 0.0, 0.0])
+    rig.spin_until(lambda: rig.now() > start + 0.6, timeout=10.0)  # cruising
+    cancel = handle.cancel_goal_async()
+    assert rig.spin_until(cancel.done)
+    result = operator.result(handle)
+    assert result.code == MoveTo.Result.CANCELLED, result.reason
+    moved = [m for m in operator.commands if stamp_seconds(m.header.stamp) >= start]
+    lengths = np.array([m.position for m in moved])
+    ticks = np.maximum(np.round(np.diff([stamp_seconds(m.header.stamp) for m in moved]) * CONTROL_RATE), 1.0)
+    steps = np.max(np.abs(np.diff(lengths, axis=0)), axis=1)
+    assert np.max(steps / np.minimum(ticks, 5.0)) <= platform.max_leg_velocity / CONTROL_RATE * 1.01
+
+    first = operator.send(_home(platform) + [0.0, 0.004, 0.0, 0.0, 0.0, 0.0])
+    rig.spin_until(lambda: rig.now() > start + 1.5, timeout=10.0)
+    second = operator.send(_home(platform))
+    assert operator.result(first).code == MoveTo.Result.PREEMPTED
+    assert operator.result(second).code == MoveTo.Result.SUCCEEDED
+
+
+def test_check_pose_answers_as_the_move_does_and_moves_nothing(operator, platform) -> None:
+    moves = int(operator.status()[status_keys.MOVES_STARTED])
+    cases = {
+        "reachable": (_home(platform) + [0.003, 0.0, 0.0, 0.0, 0.0, 0.0], True, ""),
+        "stroke": (_home(platform) + [0.0, 0.0, 0.2, 0.0, 0.0, 0.0], False, "stroke"),
+    }
+    for name, (pose, reachable, layer) in cases.items():
+        request = CheckPose.Request(poses=[target_message(pose, 0.0)])
+        response = operator.rig.call(CheckPose, "/check_pose", request)
+        assert response.reachable is reachable, (name, response.reason)
+        assert response.limit_layer == layer, (name, response.limit_layer)
+        if reachable:
+            assert len(response.stroke_headroom) == 6 and min(response.stroke_headroom) > 0.0
+            assert response.duration >= 0.003 / LIMITS.max_linear_velocity * 0.99
+        # the move answers the same
+        result = operator.result(operator.send(pose))
+        assert (result.code == MoveTo.Result.SUCCEEDED) is reachable, (name, result.reason)
+        if not reachable:
+            assert result.reason.replace("path refused: ", "") == response.reason
+    assert int(operator.status()[status_keys.MOVES_STARTED]) == moves + 1  # only the reachable one moved
+
+
+def test_halt_stops_within_the_stopping_distance(operator, platform) -> None:
+    rig = operator.rig
+    setpoints = rig.collect(PoseStamped, "setpoint_pose", 10000)
+    handle = operator.send(_home(platform) + [-0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+    start = rig.now()
+    rig.spin_until(lambda: rig.now() > start + 1.0, timeout=10.0)
+    called = rig.now()
+    assert rig.call(Trigger, "/halt", Trigger.Request()).success
+    result = operator.result(handle)
+    assert result.code == MoveTo.Result.CANCELLED and "halt" in result.reason
+    rig.spin_until(lambda: rig.now() > called + 0.5, timeout=10.0)
+    times = np.array([stamp_seconds(m.header.stamp) for m in setpoints])
+    x = np.array([m.pose.position.x for m in setpoints])
+    before = x[times <= called]
+    speed = abs(before[-1] - before[-2]) / max(times[times <= called][-1] - times[times <= called][-2], 1e-3)
+    bound = LIMITS.max_linear_velocity**2 / (2 * LIMITS.max_linear_acceleration) + speed / CONTROL_RATE
+    # the call reaches ik_node a little after `called`: the travel at full speed in that time is added
+    travelled = before[-1] - x[-1]
+    print(f"halt: {travelled * 1e6:.1f} um after the call at {speed * 1e3:.2f} mm/s, bound {bound * 1e6:.1f} um "
+          f"+ the call's latency")
+    assert 0.0 <= travelled <= bound + speed * 0.05  # 50 ms for the service call on a loaded machine
+
+
+def test_a_target_published_once_is_used_every_time_with_the_visualizer_running(operator, platform) -> None:
+    rig = operator.rig
+    used = int(operator.status()[status_keys.TARGETS_RECEIVED])
+    for attempt in range(20):
+        node = rclpy.create_node(f"once_{attempt}", context=rig.context)  # a new publisher each time
+        publisher = node.create_publisher(PoseStamped, "/target_pose", 10)
+        assert rig.spin_until(lambda: publisher.get_subscription_count() > 0, timeout=30.0)  # as --once waits
+        offset = 1e-4 * (attempt % 2)
+        publisher.publish(target_message(_home(platform) + [offset, 0.0, 0.0, 0.0, 0.0, 0.0], 0.0))
+        rig.spin_until(lambda: False, timeout=0.1)  # the CLI's default --keep-alive
+        node.destroy_node()
+    counts: list[int] = []
+    assert rig.spin_until(lambda: counts.append(int(operator.status()[status_keys.TARGETS_RECEIVED])) or
+                          counts[-1] == used + 20, timeout=30.0), (used, counts[-1:])
