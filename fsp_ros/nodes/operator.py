@@ -6,7 +6,7 @@ coroutines they need, and a check of a long sequence of moves must not delay a t
 node ``_<ik_node>_operator`` (the same namespace) carries both, on a multi-threaded executor at
 normal scheduling. Its threads only hand work over: a goal becomes a
 :class:`~fsp_ros.core.goal.MoveGoal` that the control thread plans, accepts and judges
-(:meth:`IkNode.on_supervise <fsp_ros.nodes.ik_node.IkNode.on_supervise>`); the goal's thread waits for
+(ik_node's supervision timer); the goal's thread waits for
 that judgement, publishes the feedback and returns the result. CheckPose runs
 :meth:`~fsp_ros.core.controller.Controller.check_poses`, which only reads the controller, as the
 planner's thread does.
@@ -18,7 +18,7 @@ import contextlib
 import math
 import threading
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 from fsp_interfaces.action import MoveTo
@@ -29,13 +29,11 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
+from fsp_ros.core.controller import Controller
 from fsp_ros.core.goal import GoalCode, GoalOutcome, GoalProgress, MoveGoal
 from fsp_ros.core.rotations import matrix_to_quaternion
 from fsp_ros.core.supervision import OnTargetWindow
 from fsp_ros.nodes.messages import Pose, Rejected, pose_message
-
-if TYPE_CHECKING:
-    from fsp_ros.nodes.ik_node import IkNode
 
 #: Threads of the operator node's executor: goals waiting for their outcome each hold one.
 OPERATOR_THREADS = 4
@@ -65,10 +63,27 @@ class GoalRecord:
         self.updated.set()
 
 
+class OperatorHost(Protocol):
+    """What the operator interface needs of its ik_node."""
+
+    controller: Controller
+
+    @property
+    def context(self) -> Any: ...
+    @property
+    def config(self) -> Any: ...
+    def get_name(self) -> str: ...
+    def get_namespace(self) -> str: ...
+    def get_clock(self) -> Any: ...
+    def seconds_now(self) -> float: ...
+    def parse_target(self, message: Any) -> Pose | Rejected: ...
+    def start_goal(self, record: GoalRecord, pose: Pose) -> None: ...
+
+
 class OperatorInterface:
     """The ``move_to`` action and the ``check_pose`` service of an ik_node."""
 
-    def __init__(self, ik: IkNode) -> None:
+    def __init__(self, ik: OperatorHost) -> None:
         self.ik = ik
         self.node = Node(
             f"_{ik.get_name()}_operator", namespace=ik.get_namespace(), context=ik.context,

@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fsp_ros.core.motion import MotionLimits
+from fsp_ros.core.platform import default_config_path, node_parameters
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import NodeProcesses
@@ -183,3 +184,43 @@ def test_a_target_published_once_is_used_every_time_with_the_visualizer_running(
     counts: list[int] = []
     assert rig.spin_until(lambda: counts.append(int(operator.status()[status_keys.TARGETS_RECEIVED])) or
                           counts[-1] == used + 20, timeout=30.0), (used, counts[-1:])
+
+
+def test_a_sagging_plant_trips_the_following_error_fault_until_it_is_cleared(operator, platform) -> None:
+    """Last in this module: it leaves the plant as it found it, but runs it into the fault first."""
+    rig = operator.rig
+    rig.set_parameter("load_simulator", "plant.stiffness_scale", [0.01] * 6)  # the stacks give way 100×
+    status = rig.fresh_status("/ik_node", lambda s: "fault" in s.message, timeout=60.0)
+    assert status.level == b"\x02" and "following error" in status.message
+    result = operator.result(operator.send(_home(platform) + [0.001, 0.0, 0.0, 0.0, 0.0, 0.0]), timeout=30.0)
+    assert result.code == MoveTo.Result.REFUSED and "clear_fault" in result.reason
+    rig.set_parameter("load_simulator", "plant.stiffness_scale", [1.0] * 6)
+    assert rig.call(Trigger, "/clear_fault", Trigger.Request()).success
+    result = operator.result(operator.send(_home(platform)))
+    assert result.code == MoveTo.Result.SUCCEEDED, result.reason
+    values = status_values(rig.fresh_status("/ik_node", lambda s: "fault" not in s.message))
+    assert int(values[status_keys.FOLLOWING_ERROR_FAULTS]) == 1
+
+
+@pytest.mark.slow
+def test_on_the_realistic_plant_a_goal_succeeds_within_three_times_the_sensor_noise(
+        colcon_install, fk_model_file, tmp_path, platform) -> None:
+    realistic = default_config_path(colcon_install).with_name("realistic_plant.yaml")
+    noise = float(node_parameters(realistic, "/**/load_simulator")["noise_std"])
+    with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
+        nodes.start_control_loop("processes", ["-p", f"model_path:={fk_model_file}", "--params-file", str(realistic)])
+        rig = Harness(context)
+        try:
+            ops = Operator(rig, nodes)
+            assert rig.spin_until(lambda: ops.client.server_is_ready() and "/fk_node" in rig.diagnostics
+                                  and not nodes.exited(), START), (nodes.exited(), nodes.log_tails())
+            window = 3.0 * noise
+            result = ops.result(ops.send(_home(platform) + [0.002, 0.0, 0.0, 0.0, 0.0, 0.0],
+                                         position_tolerance=window), timeout=60.0)
+            print(f"realistic plant: {result.code=} {result.reason!r}, final error {result.position_error * 1e9:.3f} nm "
+                  f"(window {window * 1e9:.2f} nm), settle {result.settle_time:.3f} s")
+            assert result.code == MoveTo.Result.SUCCEEDED, result.reason
+            assert 0.0 <= result.position_error <= window
+        finally:
+            rig.close()
+    assert set(nodes.exit_codes.values()) == {0}, nodes.log_tails()
