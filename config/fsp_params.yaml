@@ -36,6 +36,7 @@
       orientation_window: 1.0e-7  # rad
       dwell: 0.05               # s
       timeout: 5.0              # s after the setpoint came to rest: a MoveTo goal not on target aborts
+    supervision_rate: 50.0      # Hz: estimates taken for on_target and the following error; MoveTo feedback
     following_error:            # an error over a limit for the duration: halt, ERROR, moves refused until clear_fault
       limit: 5.0e-5             # m, estimated pivot against the setpoint in force at its stamp
       leg_limit: 5.0e-5         # m, a measured leg against the setpoint's (used without a recent estimate)

@@ -14,8 +14,15 @@ by at most ``max_catch_up`` periods) and publishes ``leg_lengths`` (JointState, 
 commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
 ``setpoint_pose`` (PoseStamped) when the controller sends a command: when it changed by more than
-``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped,
-stamped with each feedback's sampling time) is the load the feedback implies.
+``command_deadband``, and at ``hold_rate`` while it holds (from the first tick: the home pose).
+``estimated_wrench`` (WrenchStamped, stamped with each feedback's sampling time) is the load the
+feedback implies.
+
+For the operator (doc/operator.md): the services ``halt``, ``stop``, ``home``, ``clear_fault``
+(std_srvs/Trigger) and ``enable`` (std_srvs/SetBool); ``estimated_pose`` taken at
+``supervision_rate`` for the on-target criterion and the following-error fault; latched
+``on_target`` (std_msgs/Bool) and ``active_target`` (PoseStamped); the ``move_to`` action and the
+``check_pose`` service on a helper node of their own (:mod:`fsp_ros.nodes.operator`).
 """
 
 from __future__ import annotations

@@ -62,7 +62,7 @@ class IkRig:
         moves = self.node.controller.moves
         self.targets.publish(target_message(pose, 1.0))
         assert self.rig.spin_until(lambda: self.node.controller.moves > moves, timeout)
-        assert self.rig.spin_until(lambda: self.node.controller.state.value == "holding", timeout)
+        assert self.rig.spin_until(self.node.controller.at_rest, timeout)
         self.rig.spin_until(lambda: False, timeout=0.05)  # the last commands reach the probe
 
 

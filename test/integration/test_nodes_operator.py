@@ -84,13 +84,12 @@ def test_halt_stops_within_the_stopping_distance_and_cancels_the_move(platform) 
         assert rig.spin_until(ops.node.controller.at_rest)
         rig.spin_until(lambda: False, timeout=0.1)
         times, positions = ops.setpoint_positions()
+        # the last setpoint before the answer came back: the halt had arrived by then
         before = positions[times <= called][-1]
-        speed = float(np.linalg.norm(positions[times <= called][-1] - positions[times <= called][-2])
-                      / np.diff(times[times <= called][-2:])[0])
         travelled = positions[-1][0] - before[0]
-        bound = speed**2 / (2 * ACCELERATION) + speed * 1e-3
-        print(f"halted at {speed * 1e3:.2f} mm/s after {travelled * 1e6:.1f} um (bound {bound * 1e6:.1f} um)")
-        assert 0.0 < travelled <= bound * 1.02  # 1 tick of the probe's speed estimate
+        bound = SPEED**2 / (2 * ACCELERATION) + SPEED * 1e-3  # cruising at (at most) the speed limit
+        print(f"halted after {travelled * 1e6:.1f} um (bound {bound * 1e6:.1f} um)")
+        assert 0.0 < travelled <= bound
         assert positions[-1][0] < target[0] - 0.004  # nowhere near the old target
         steps = np.max(np.abs(np.diff([m.position for m in ops.lengths], axis=0)), axis=1)
         dt = np.diff([stamp_seconds(m.header.stamp) for m in ops.lengths])

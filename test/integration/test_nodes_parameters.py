@@ -95,7 +95,7 @@ def test_an_accepted_change_takes_effect(platform) -> None:
         targets = rig.publisher(PoseStamped, "target_pose")
         rig.wait_connected(targets, "leg_lengths")
         targets.publish(target_message(pose, 1.0))
-        assert rig.spin_until(lambda: ik.controller.state.value == "holding")
+        assert rig.spin_until(lambda: ik.controller.moves == 1 and ik.controller.at_rest())
         # held at the target: the change applies from the next tick, without a new target
         [result] = ik.set_parameters([Parameter("load.mass", value=60.0)])
         assert result.successful
