@@ -1,7 +1,8 @@
 # Two entry points for a fresh machine (both idempotent, see README):
 #   make demo  - set up .venv, build with colcon, run the main job
 #   make test  - set up the same way, lint, run the whole test suite
-# For development: make lint, make test-unit (the ROS-free tests not marked slow, no build).
+# For development: make lint, make test-unit (the tests without DDS not marked slow; the nodes' unit
+# tests import the interface package, so it builds first when sources changed).
 SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 PYTHON ?= python3
@@ -55,8 +56,8 @@ test: lint build
 		FASTRTPS_DEFAULT_PROFILES_FILE=$(CURDIR)/install/fsp_ros/share/fsp_ros/config/fastdds_loopback_udp.xml \
 		python -m pytest test/integration/test_faults.py
 
-test-unit: $(STAMP)
-	source $(VENV)/bin/activate && python -m pytest test -m "not integration and not slow"
+test-unit: build
+	source $(VENV)/bin/activate && source install/setup.bash && python -m pytest test -m "not integration and not slow"
 
 bench: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros bench
@@ -65,8 +66,8 @@ report: build
 	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros report --out report
 
 # The parameter reference, generated from the nodes' parameter specs (a test checks it is current).
-docs: $(STAMP)
-	source $(VENV)/bin/activate && python -m fsp_ros docs --out doc/parameters.md
+docs: build
+	source $(VENV)/bin/activate && source install/setup.bash && python -m fsp_ros docs --out doc/parameters.md
 
 clean:
 	rm -rf build install log $(VENV)
