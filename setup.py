@@ -27,5 +27,6 @@ setup(
     maintainer_email="maintainers@fsp-ros.org",
     description="Kinematics, piezo compensation and ROS 2 nodes for a flexible Stewart platform",
     license="Apache-2.0",
-    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+    # each through fsp_ros/nodes/start.py, which imports the node's module when called
+    entry_points={"console_scripts": [f"{name} = {PACKAGE}.nodes.start:{name}" for name in EXECUTABLES]},
 )

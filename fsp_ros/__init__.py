@@ -11,11 +11,36 @@ The public API below is the ROS-free core: everything a script needs to compute 
 poses without a running ROS graph.
 """
 
-from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
-from fsp_ros.core.errors import ConfigError, FspError, LegLengthError, ModelFileError, PoseError
-from fsp_ros.core.forward import ForwardSolution, solve_forward
-from fsp_ros.core.kinematics import InverseSolution, check_limits, solve_inverse
-from fsp_ros.core.platform import Platform, load_platform
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fsp_ros.core.command import Command, CommandPolicy, Refusal, judge
+    from fsp_ros.core.errors import ConfigError, FspError, LegLengthError, ModelFileError, PoseError
+    from fsp_ros.core.forward import ForwardSolution, solve_forward
+    from fsp_ros.core.kinematics import InverseSolution, check_limits, solve_inverse
+    from fsp_ros.core.platform import Platform, load_platform
+
+#: The public API and the core module of each name: imported when first used, so that importing any
+#: part of the package (a node executable's start, ``setup.py``) does not load numpy first.
+_PUBLIC = {
+    **dict.fromkeys(("Command", "CommandPolicy", "Refusal", "judge"), "fsp_ros.core.command"),
+    **dict.fromkeys(("ConfigError", "FspError", "LegLengthError", "ModelFileError", "PoseError"), "fsp_ros.core.errors"),
+    **dict.fromkeys(("ForwardSolution", "solve_forward"), "fsp_ros.core.forward"),
+    **dict.fromkeys(("InverseSolution", "check_limits", "solve_inverse"), "fsp_ros.core.kinematics"),
+    **dict.fromkeys(("Platform", "load_platform"), "fsp_ros.core.platform"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """A name of the public API, from its core module on first use."""
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'fsp_ros' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    globals()[name] = value
+    return value
 
 
 def _package_version() -> str:

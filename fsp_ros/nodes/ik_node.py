@@ -645,7 +645,8 @@ class IkNode(FspNode[IkConfig]):
         if config.correction_mode == "integral" and np.any(controller.at_limit()):
             legs = " ".join(str(i + 1) for i in np.flatnonzero(controller.at_limit()))
             return Level.ERROR, f"correction held at its limit on leg(s) {legs}", values
-        if controller.correction_frozen(now):
+        # the home pose held from the start, before any move or feedback, is not a frozen correction yet
+        if controller.correction_frozen(now) and (controller.moves or controller.feedback_time is not None):
             cause = f" (the last one was refused: {self.last_feedback_problem})" if self.last_feedback_problem else ""
             return Level.WARN, f"no recent usable leg_length_feedback: correction frozen{cause}", values
         if config.load_source == "topic" and age is not None and age > config.wrench_timeout:

@@ -6,6 +6,8 @@ the signals themselves are sent to node processes in ``test_faults.py``.
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -18,6 +20,8 @@ from ros_harness import isolated_domain
 
 from fsp_ros.nodes.node import EXECUTORS
 from fsp_ros.nodes.runner import SPIN_PERIOD, spin
+from fsp_ros.nodes.start import INTERRUPTED
+from fsp_ros.tools.processes import node_environment
 from fsp_ros.tools.ros_context import probe_context
 
 #: Slack on top of one bounded wait for the loop to notice (a loaded 2-core machine).
@@ -61,3 +65,25 @@ def test_spin_stops_when_the_context_shuts_down(executor: str) -> None:
     ticks, stopped_after, returned = spin_then_stop(executor, lambda context, stop: rclpy.try_shutdown(context=context))
     assert ticks >= 5, "the timer callback was not served"
     assert returned and stopped_after < SPIN_PERIOD + STOP_SLACK, f"stopped after {stopped_after:.2f} s"
+
+
+@pytest.mark.parametrize("delay", [0.2, 0.4])
+def test_a_ctrl_c_while_a_node_starts_ends_it_quietly(colcon_install, tmp_path, delay: float) -> None:
+    """SIGINT while the executable imports (rclpy, numpy: most of its first second): one line and
+    exit code 130, or, on a fast machine that got further, a clean exit; never a traceback. (In the
+    first ~0.1 s the interpreter runs setuptools' entry-point script, before any of the package's
+    code: a SIGINT there is Python's own KeyboardInterrupt.)"""
+    executable = colcon_install / "lib" / "fsp_ros" / "ik_node"
+    with isolated_domain() as domain:
+        process = subprocess.Popen([str(executable)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                   env=node_environment(colcon_install, domain, tmp_path / "ros_home"))
+        try:
+            time.sleep(delay)
+            process.send_signal(signal.SIGINT)
+            output, _ = process.communicate(timeout=60.0)
+        finally:
+            process.kill()  # a node that took no notice would run on
+    assert "Traceback" not in output, output
+    assert process.returncode in (0, INTERRUPTED), (process.returncode, output)
+    if process.returncode == INTERRUPTED:
+        assert output.strip().endswith("ik_node: interrupted while starting")
