@@ -26,6 +26,19 @@
       max_angular_velocity: 0.05       # rad/s
       max_angular_acceleration: 0.5    # rad/s^2
       max_duration: 300.0              # s, a longer move is refused before its path is checked
+    speed_scale: 1.0            # (0, 1]: the next move or trajectory at this share of the speed limits (times stretched)
+    twist_timeout: 0.1          # s a target_twist is held: with no newer one its path decelerates to rest (dead-man)
+    # The work frame in fsp_base, [x, y, z, roll, pitch, yaw] (m, rad; R = Rz(yaw) Ry(pitch) Rx(roll)). The tool
+    # frame (frames.tool) is shared by ik_node, fk_node and platform_visualizer: it is in the /** section below.
+    frames:
+      work: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      work_id: fsp_work         # frame_id of targets given in the work frame, and of work_pose
+      tool_id: fsp_tool         # frame_id of targets relative to the setpoint, in the tool frame
+    # Soft limits of the tool frame in the work frame, [x, y, z, roll, pitch, yaw] (m, rad): every path is
+    # checked to stay within them. .inf / -.inf: no limit (YAML's infinities).
+    limits:
+      work_min: [-.inf, -.inf, -.inf, -.inf, -.inf, -.inf]
+      work_max: [.inf, .inf, .inf, .inf, .inf, .inf]
     feedback_correction: integral      # integral | off
     correction:
       gain: 50.0                # 1/s (the step per feedback sample is min(gain * interval, 1))
@@ -165,8 +178,13 @@
 
 /**:
   ros__parameters:
-    # The point in fsp_platform (m) whose pose targets, setpoints and FK estimates give; rotations turn
-    # about it. ik_node, fk_node and platform_visualizer read this one value.
+    # The tool frame in fsp_platform, [x, y, z, roll, pitch, yaw] (m, rad): targets, setpoints and FK
+    # estimates are its poses, and rotations turn about its origin. ik_node, fk_node and
+    # platform_visualizer read this one value (read-only: restart the three to change it).
+    frames:
+      tool: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # The former name of frames.tool[0:3], kept as an alias: a non-zero value is the tool's origin when
+    # frames.tool[0:3] is zero; both non-zero is refused at start-up.
     motion:
       pivot: [0.0, 0.0, 0.0]
     geometry:

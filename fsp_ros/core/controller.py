@@ -39,18 +39,26 @@ from numpy.typing import ArrayLike
 from fsp_ros.core.command import Command, Refusal, judge
 from fsp_ros.core.command_history import CommandHistory
 from fsp_ros.core.controller_settings import ControllerSettings
+from fsp_ros.core.errors import ConfigError, TrajectoryError
+from fsp_ros.core.frames import TwistFrame, WorkspaceLimits, pose_violation
 from fsp_ros.core.kinematics import gravity_wrench, solve_inverse
 from fsp_ros.core.load_estimate import LoadEstimate, estimate_load, load_of_wrench
-from fsp_ros.core.motion import Path, PathRefusal, check_path, origin_poses, plan
+from fsp_ros.core.motion import MotionLimits, Path, PathRefusal, check_path, origin_poses, plan
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray, rotation_log
 from fsp_ros.core.supervision import ErrorSample, FollowingErrorMonitor, OnTargetJudge, OnTargetWindow
-from fsp_ros.core.twist_path import stopping_path
+from fsp_ros.core.timed_path import MAX_WAYPOINTS, as_finite_array, as_rotations, check_motion_limits, timed_path
+from fsp_ros.core.twist_path import stopping_path, twist_path
 
 #: load_wrench samples kept to look up the load at a feedback stamp.
 DISTURBANCE_LOG_LENGTH = 64
 #: s, the round-off of tick times allowed when the hold period is due (ticks at k / control_rate).
 HOLD_TOLERANCE = 1e-9
+#: Bisection steps for the largest share of a twist whose path passes the check (1/64 of the twist).
+TWIST_BISECTION_STEPS = 6
+
+#: The pivot frame's state: position (m), rotation, linear (m/s) and angular velocity (rad/s), fsp_base.
+State = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 
 
 class Feedback(enum.Enum):
@@ -89,6 +97,8 @@ class PlannedMove:
     switch: float | None
     start: float
     revision: int = 0
+    scale: float = 1.0  # the share of a twist its path keeps (1: the whole twist)
+    limited_by: str = ""  # why a twist was scaled down: the refusal of the whole twist
 
 
 @dataclass(frozen=True)
@@ -160,7 +170,9 @@ class Controller:
         self.tick_refusals = 0
         self.feedback_unmatched = 0
         self.enabled = True  # disabled: no new moves, the command held
-        self.revision = 0  # raised by halt, stop and disable: moves planned before are refused
+        self.revision = 0  # raised by halt, stop, disable and a change of frames: moves planned before are refused
+        self.revision_reason = ""  # why the revision was last raised (the refusal of a move planned before)
+        self.time_lost = 0.0  # s of node clock the moves fell behind by (ticks later than max_catch_up periods)
         self.halts = 0
         self.following = FollowingErrorMonitor()
         self.on_target_judge = OnTargetJudge()
@@ -171,8 +183,16 @@ class Controller:
 
     # -- inputs -----------------------------------------------------------------------------------
     def configure(self, platform: Platform, settings: ControllerSettings) -> None:
-        """New parameters: they apply from the next tick (the move in progress goes on)."""
+        """New parameters: they apply from the next tick (the move in progress goes on). New frames or soft
+        limits refuse the moves planned before them (their targets and checks were of the old ones)."""
+        old = self.settings
         self.platform, self.settings = platform, settings
+        if settings.frames != old.frames or settings.soft_limits != old.soft_limits:
+            self._new_revision("planned before the frames or soft limits changed: send it again")
+
+    def _new_revision(self, reason: str) -> None:
+        self.revision += 1
+        self.revision_reason = reason
 
     def set_disturbance(self, wrench: ArrayLike, now: float, stamp: float | None = None) -> None:
         """The latest ``load_wrench`` (the disturbance on top of gravity), received at ``now`` and
@@ -261,12 +281,172 @@ class Controller:
         blocked = self.blocked()
         if blocked is not None:
             return blocked
+        start, base, switch, state = self._start(now, lead)
+        move = self._checked_move(state, target, now, speed_scale)
+        return move if isinstance(move, PathRefusal) else PlannedMove(move, base, switch, start, self.revision)
+
+    def _start(self, now: float, lead: float) -> tuple[float, Path | None, float | None, State]:
+        """Where a new move starts: its node-clock start (``lead`` s after ``now``, or the start of the move
+        accepted but not started that it replaces, never before ``now``), the move it leaves and the clock
+        along it at the switch (None and None from rest), and the pivot frame's state there."""
         pending, base = self.pending, self.trajectory
         start = now + lead if pending is None else max(now, min(now + lead, pending.start))
         switch = None if base is None else min(self._clock_at(start), base.duration)
         state = _state_of(base, 0.0 if switch is None else switch, self.hold_position, self.hold_rotation)
+        return start, base, switch, state
+
+    def plan_target(self, frame: TwistFrame, position: ArrayLike, rotation: ArrayLike, now: float, lead: float = 0.0,
+                    speed_scale: float = 1.0) -> PlannedMove | PathRefusal:
+        """:meth:`plan_move` to a target of the *tool* frame given in ``frame``: absolute in fsp_base
+        ("base") or in the work frame ("work"), or relative to the setpoint where the move starts, along
+        and about the tool's axes there ("tool")."""
+        blocked = self.blocked()
+        if blocked is not None:
+            return blocked
+        start, base, switch, state = self._start(now, lead)
+        try:
+            target = self.settings.frames.pivot_pose_of_target(
+                frame, as_finite_array("position", position, (3,)), as_rotations("rotation", rotation), state[0], state[1])
+        except (ConfigError, TrajectoryError) as error:
+            return PathRefusal(0.0, "target", None, str(error))
         move = self._checked_move(state, target, now, speed_scale)
         return move if isinstance(move, PathRefusal) else PlannedMove(move, base, switch, start, self.revision)
+
+    def plan_trajectory(
+        self, frame: TwistFrame, times_from_start: ArrayLike, positions: ArrayLike, rotations: ArrayLike, now: float,
+        lead: float = 0.0, velocities: ArrayLike | None = None, angular_velocities: ArrayLike | None = None,
+        speed_scale: float = 1.0,
+    ) -> PlannedMove | PathRefusal:
+        """A timed trajectory of the tool frame through waypoints (times in s from the start, positions (N, 3)
+        m, rotations (N, 3, 3), optional velocities (N, 3) m/s and rad/s, all in ``frame``; for "tool"
+        relative to the setpoint and the tool's axes where it starts), from the setpoint's state ``lead`` s
+        after ``now`` (:func:`~fsp_ros.core.timed_path.timed_path`), or why not.
+
+        ``speed_scale`` (times ``speed_scale`` of the settings) stretches its times by 1 / scale (the
+        velocities shrink by the scale). Checked as a whole before it starts: its waypoints, then the motion
+        limits (:func:`~fsp_ros.core.timed_path.check_motion_limits`, every control period), then the path
+        (:func:`~fsp_ros.core.motion.check_path`: leg rates, soft limits, the judge). A refusal names the
+        first failing time and the waypoint it comes before.
+        """
+        blocked = self.blocked()
+        if blocked is not None:
+            return blocked
+        settings = self.settings
+        start, base, switch, state = self._start(now, lead)
+        p, r, v, w = state
+        try:
+            scale = self._speed_scale(speed_scale)
+            count = _count(times_from_start)
+            times = as_finite_array("times_from_start", times_from_start, (), count) / scale
+            targets = settings.frames.pivot_pose_of_target(
+                frame, as_finite_array("positions", positions, (3,), count),
+                as_rotations("rotations", rotations, count), p, r)
+            axes = settings.frames.axes_of(frame, r)
+            given = [None if values is None else as_finite_array(name, values, (3,), count) @ axes.T * scale
+                     for name, values in (("velocities", velocities), ("angular_velocities", angular_velocities))]
+            path = timed_path(settings.limits, p, r, v, w, times, *targets, given[0], given[1])
+        except (ConfigError, TrajectoryError) as error:
+            return PathRefusal(0.0, "trajectory", None, f"trajectory refused: {error}")
+        refusal = check_motion_limits(path, settings.limits, 1.0 / settings.control_rate) or self._check(path, now)
+        if refusal is not None:
+            waypoint = int(np.searchsorted(times, refusal.time, side="left"))
+            where = (f"before waypoint {waypoint} (from 0) of {len(times)}" if waypoint < len(times)
+                     else f"after the last waypoint, {len(times) - 1} (from 0)")
+            return dataclasses.replace(refusal, reason=f"trajectory refused {where}: {refusal.reason}")
+        return PlannedMove(path, base, switch, start, self.revision)
+
+    def plan_twist(self, frame: TwistFrame, linear: ArrayLike, angular: ArrayLike, now: float,
+                   lead: float = 0.0) -> PlannedMove | PathRefusal:
+        """The velocity input: the pivot point's velocity (m/s) and the angular velocity (rad/s) given in
+        ``frame`` ("tool": the tool's axes where the path starts), from the setpoint's state ``lead`` s after
+        ``now``, held ``twist_timeout`` s and then decelerated to rest
+        (:func:`~fsp_ros.core.twist_path.twist_path`, within the motion limits).
+
+        Its path is checked as a move's (:meth:`_check`). When the whole twist is refused, the largest share
+        of it whose path passes is found by bisection (:data:`TWIST_BISECTION_STEPS`), so a twist toward a
+        soft limit or the end of the stroke slows down and stops inside; :attr:`PlannedMove.scale` is the
+        share kept and :attr:`PlannedMove.limited_by` the refusal of the whole. Refused only when even a
+        stop from the state at the start is (the move in progress, whose stop was checked, then goes on).
+        """
+        blocked = self.blocked()
+        if blocked is not None:
+            return blocked
+        settings = self.settings
+        start, base, switch, (p, r, v, w) = self._start(now, lead)
+        try:
+            target = settings.frames.twist_in_base(
+                frame, as_finite_array("linear", linear, (3,)), as_finite_array("angular", angular, (3,)), r)
+        except (ConfigError, TrajectoryError) as error:
+            return PathRefusal(0.0, "twist", None, f"twist refused: {error}")
+
+        def attempt(share: float) -> tuple[Path, PathRefusal | None] | PathRefusal:
+            try:
+                path = twist_path(settings.limits, p, r, v, w, share * target[0], share * target[1],
+                                  settings.twist_timeout)
+            except TrajectoryError as error:
+                return PathRefusal(0.0, "twist", None, f"twist refused: {error}")
+            return path, self._check(path, now)
+
+        whole = attempt(1.0)
+        if isinstance(whole, PathRefusal):
+            return whole
+        if whole[1] is None:
+            return PlannedMove(whole[0], base, switch, start, self.revision)
+        refusal = whole[1]
+        moving = bool(np.any(target[0]) or np.any(target[1]))
+        stop = attempt(0.0) if moving else whole
+        if isinstance(stop, PathRefusal):
+            return stop
+        if stop[1] is not None:
+            return dataclasses.replace(stop[1], reason=f"twist refused, even a stop from the setpoint: {stop[1].reason}")
+        low, high, best = 0.0, 1.0, stop[0]
+        for _ in range(TWIST_BISECTION_STEPS):
+            middle = 0.5 * (low + high)
+            tried = attempt(middle)
+            if not isinstance(tried, PathRefusal) and tried[1] is None:
+                low, best = middle, tried[0]
+            else:
+                high = middle
+        return PlannedMove(best, base, switch, start, self.revision, low, refusal.reason)
+
+    def _speed_scale(self, speed_scale: float) -> float:
+        """The scale of the motion limits' velocities: ``speed_scale`` times the settings' (both in (0, 1])."""
+        if not (math.isfinite(speed_scale) and 0.0 < speed_scale <= 1.0):
+            raise ConfigError(f"speed_scale must be in (0, 1], got {speed_scale!r}")
+        return speed_scale * self.settings.speed_scale
+
+    def _scaled_limits(self, speed_scale: float) -> MotionLimits:
+        """The motion limits for a move at ``speed_scale`` (:meth:`_speed_scale`): velocities times the
+        scale, accelerations times its square (the same path in time stretched by 1 / scale)."""
+        limits, scale = self.settings.limits, self._speed_scale(speed_scale)
+        return limits if scale == 1.0 else dataclasses.replace(
+            limits, max_linear_velocity=limits.max_linear_velocity * scale,
+            max_angular_velocity=limits.max_angular_velocity * scale,
+            max_linear_acceleration=limits.max_linear_acceleration * scale**2,
+            max_angular_acceleration=limits.max_angular_acceleration * scale**2,
+        )
+
+    def _check(self, path: Path, now: float) -> PathRefusal | None:
+        """The whole-path check of a move (:func:`~fsp_ros.core.motion.check_path`): leg rates, the soft
+        limits and the judge under the load and correction in use.
+
+        A path that starts outside a soft limit (the limits changed, or the home pose lies outside them) may
+        come back in: on that axis it may not go further out than where it starts (its end point is judged
+        against the limits themselves, :meth:`_end_verdict`).
+        """
+        settings = self.settings
+        start = path.sample(0.0)
+        workspace = settings.workspace
+        if settings.soft_limits.active:
+            values = settings.frames.tool_pose_in_work(start.positions[0], start.rotations[0]).values
+            widened = settings.soft_limits.widened_to(values)
+            if widened is not settings.soft_limits:
+                workspace = WorkspaceLimits(settings.frames, widened)
+        return check_path(
+            self.platform, path, settings.pivot, settings.policy, self.load_in_use(start.rotations[0], now),
+            self.correction if settings.correction_mode == "integral" else None, 1.0 / settings.control_rate,
+            workspace,
+        )
 
     def check_poses(self, poses: Sequence[tuple[ArrayLike, ArrayLike]], now: float,
                     start: tuple[ArrayLike, ArrayLike] | None = None, speed_scale: float = 1.0) -> PoseCheck:
@@ -299,22 +479,17 @@ class Controller:
         if isinstance(end, Refusal):
             return PathRefusal(math.inf, end.category, end.leg, f"at the end of the move: {end.reason}")
         settings = self.settings
-        limits = settings.limits if speed_scale == 1.0 else dataclasses.replace(
-            settings.limits, max_linear_velocity=settings.limits.max_linear_velocity * speed_scale,
-            max_angular_velocity=settings.limits.max_angular_velocity * speed_scale,
-            max_linear_acceleration=settings.limits.max_linear_acceleration * speed_scale**2,
-            max_angular_acceleration=settings.limits.max_angular_acceleration * speed_scale**2,
-        )
+        try:
+            limits = self._scaled_limits(speed_scale)
+        except ConfigError as error:
+            return PathRefusal(0.0, "speed_scale", None, str(error))
         p, r, v, w = state
         trajectory = plan(self.platform, limits, settings.pivot, p, r, *target, v, w)
         if trajectory.duration > settings.limits.max_duration:
             return PathRefusal(0.0, "duration", None,
                                f"the move would take {trajectory.duration:.3g} s, longer than motion.max_duration "
                                f"{settings.limits.max_duration:g} s")
-        refusal = check_path(
-            self.platform, trajectory, settings.pivot, settings.policy, self.load_in_use(r, now),
-            self.correction if settings.correction_mode == "integral" else None, 1.0 / settings.control_rate,
-        )
+        refusal = self._check(trajectory, now)
         return trajectory if refusal is None else refusal
 
     def current(self, planned: PlannedMove | PathRefusal) -> bool:
@@ -326,9 +501,9 @@ class Controller:
         in progress goes on); a move is pending until its start. ``planned`` must be :meth:`current`."""
         if isinstance(planned, PathRefusal):
             return self._refuse(planned)
-        if planned.revision != self.revision:  # planned before a halt, stop, disable or fault
+        if planned.revision != self.revision:  # planned before a halt, stop, disable, fault or new frames
             return self._refuse(self.blocked() or PathRefusal(
-                0.0, "halted", None, "planned before a halt or stop took over: send the target again"))
+                0.0, "halted", None, self.revision_reason or "planned before a halt or stop took over: send it again"))
         self.pending = planned
         self.state = MotionState.MOVING  # accepted: it moves from its start
         self.moves += 1
@@ -347,7 +522,7 @@ class Controller:
     def halt(self, now: float) -> None:
         """Decelerate along the setpoint's current velocity within the acceleration limits, then hold
         (a move accepted but not started is dropped; moves planned before are refused)."""
-        self.revision += 1
+        self._new_revision("planned before a halt or stop took over: send the target again")
         self.halts += 1
         self.pending = None
         if self.trajectory is None:
@@ -361,7 +536,7 @@ class Controller:
     def stop(self, now: float) -> None:
         """Hold the last tick's setpoint from now on (the commands still step no faster than
         ``leg.max_velocity``); nothing accepted or planned before moves."""
-        self.revision += 1
+        self._new_revision("planned before a halt or stop took over: send the target again")
         self.pending = None
         if self.trajectory is not None:
             self.hold_position, self.hold_rotation, _, _ = self._state(self.move_clock)
@@ -447,9 +622,12 @@ class Controller:
         return self.estimate_time is not None and now - self.estimate_time <= self.settings.feedback_timeout
 
     def _end_verdict(self, position: FloatArray, rotation: FloatArray, now: float) -> Command | Refusal:
-        """The judge's verdict on a pose of the pivot frame under the load and correction in use (a move's
-        end point is judged first: one that fails refuses the move without planning it)."""
+        """The judge's verdict on a pose of the pivot frame under the load and correction in use, the soft
+        limits first (a move's end point is judged first: one that fails refuses the move without planning it)."""
         settings = self.settings
+        outside = pose_violation(settings.frames, settings.soft_limits, position, rotation)
+        if outside is not None:
+            return Refusal("soft_limit", outside)
         origin = origin_poses(position[None], rotation[None], settings.pivot)[0]
         solution = solve_inverse(self.platform, origin, rotation, self.load_in_use(rotation, now),
                                  compensate=settings.policy.compensate)
@@ -473,10 +651,11 @@ class Controller:
         self.last_tick = now
         if self.trajectory is not None:
             self.move_clock += advance
+            self.time_lost += elapsed - advance
         if self.pending is not None:
             pending = self.pending
-            if pending.switch is None and now >= pending.start:  # from rest
-                self.trajectory, self.move_clock, self.pending = pending.trajectory, 0.0, None
+            if pending.switch is None and now >= pending.start:  # from rest, at its start (as late ticks catch up)
+                self.trajectory, self.move_clock, self.pending = pending.trajectory, min(now - pending.start, advance), None
                 self.state = MotionState.MOVING
             elif pending.switch is not None and self.trajectory is not None and self.move_clock >= pending.switch:
                 # the old move's state at the switch is where the new one starts
@@ -652,6 +831,20 @@ class Controller:
         computed = _Computed(position, rotation, verdict, entry)
         self._held = (key, computed) if self.trajectory is None else None
         return computed
+
+
+def _count(times: object) -> int:
+    """How many waypoints ``times`` gives (at most :data:`~fsp_ros.core.timed_path.MAX_WAYPOINTS`), looked at
+    before anything is converted; :class:`TrajectoryError` otherwise."""
+    try:
+        count = len(times)  # type: ignore[arg-type]
+    except TypeError:
+        raise TrajectoryError(f"times_from_start must be a sequence of times (s), got {type(times).__name__}") from None
+    if isinstance(times, str | bytes) or count == 0:
+        raise TrajectoryError("a trajectory needs at least one waypoint (times_from_start)")
+    if count > MAX_WAYPOINTS:
+        raise TrajectoryError(f"a trajectory takes at most {MAX_WAYPOINTS} waypoints, got {count}")
+    return count
 
 
 def _state_of(trajectory: Path | None, clock: float, hold_position: FloatArray,

@@ -7,12 +7,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from fsp_ros.core.command import CommandPolicy
 from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.frames import Frames, SoftLimits, WorkspaceLimits, resolve_tool
 from fsp_ros.core.motion import MotionLimits
-from fsp_ros.core.platform import pivot_of
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.core.supervision import FollowingErrorLimits, OnTargetWindow
 
@@ -29,6 +27,7 @@ CONTROLLER_PARAMETERS = (
     "motion.max_duration", "max_catch_up", "correction.settle_time", "feedback_stamp_tolerance",
     "on_target.position_window", "on_target.orientation_window", "on_target.dwell", "on_target.timeout",
     "following_error.limit", "following_error.leg_limit", "following_error.duration",
+    "frames.work", "frames.tool", "limits.work_min", "limits.work_max", "twist_timeout", "speed_scale",
 )
 
 
@@ -39,7 +38,8 @@ class ControllerSettings:
 
     policy: CommandPolicy = field(default_factory=CommandPolicy)
     limits: MotionLimits = field(default_factory=MotionLimits)
-    pivot: FloatArray = field(default_factory=lambda: np.zeros(3))  # (3,) m, in fsp_platform
+    frames: Frames = field(default_factory=Frames)  # the work frame in fsp_base, the tool frame in fsp_platform
+    soft_limits: SoftLimits = field(default_factory=SoftLimits)  # of the tool frame in the work frame
     control_rate: float = 1000.0  # Hz
     correction_mode: str = "integral"  # one of CORRECTIONS
     gain: float = 50.0  # 1/s
@@ -55,9 +55,19 @@ class ControllerSettings:
     feedback_stamp_tolerance: float = 0.05  # s a feedback stamp may lie ahead of the clock
     on_target: OnTargetWindow = field(default_factory=OnTargetWindow)
     following: FollowingErrorLimits = field(default_factory=FollowingErrorLimits)
+    twist_timeout: float = 0.1  # s a twist is held before its path decelerates to rest (the dead-man)
+    speed_scale: float = 1.0  # in (0, 1]: the motion limits' velocities of moves and trajectories scaled by it
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "pivot", pivot_of(self.pivot))
+        if not isinstance(self.frames, Frames):
+            raise ConfigError(f"frames must be Frames, got {type(self.frames).__name__}")
+        if not isinstance(self.soft_limits, SoftLimits):
+            raise ConfigError(f"soft_limits must be SoftLimits, got {type(self.soft_limits).__name__}")
+        if not (math.isfinite(self.speed_scale) and 0.0 < self.speed_scale <= 1.0):
+            raise ConfigError(f"speed_scale must be in (0, 1], got {self.speed_scale!r}")
+        if not (math.isfinite(self.twist_timeout) and 0.0 <= self.twist_timeout <= self.limits.max_duration):
+            raise ConfigError(f"twist_timeout must be a number of seconds in [0, motion.max_duration "
+                              f"{self.limits.max_duration:g}], got {self.twist_timeout!r}")
         if self.correction_mode not in CORRECTIONS:
             raise ConfigError(f"feedback_correction must be one of {CORRECTIONS}, got {self.correction_mode!r}")
         if self.load_source not in LOAD_SOURCES:
@@ -72,6 +82,16 @@ class ControllerSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    @property
+    def pivot(self) -> FloatArray:
+        """(3,) the point of fsp_platform the controller moves (m): the tool frame's origin."""
+        return self.frames.pivot
+
+    @property
+    def workspace(self) -> WorkspaceLimits:
+        """The frames and soft limits every path check keeps (:func:`~fsp_ros.core.motion.check_path`)."""
+        return WorkspaceLimits(self.frames, self.soft_limits)
 
     @classmethod
     def from_parameters(
@@ -98,7 +118,10 @@ class ControllerSettings:
             policy=CommandPolicy(compensate=bool(values["compensate"]), saturation_policy=str(values["saturation_policy"]),
                                  max_condition=float(values["max_condition_number"])),
             limits=limits,
-            pivot=pivot_of(values["motion.pivot"]),
+            frames=Frames(work=values["frames.work"], tool=resolve_tool(values["frames.tool"], values["motion.pivot"])),
+            soft_limits=SoftLimits(work_min=values["limits.work_min"], work_max=values["limits.work_max"]),
+            twist_timeout=float(values["twist_timeout"]),
+            speed_scale=float(values["speed_scale"]),
             control_rate=float(values["control_rate"]),
             correction_mode=str(values["feedback_correction"] if correction_mode is None else correction_mode),
             gain=float(values["correction.gain"]),

@@ -142,6 +142,17 @@ class Frames:
         """(3, 3) the tool frame's axes in fsp_platform."""
         return _frozen(rpy_to_matrix(self.tool[3:]))
 
+    @cached_property
+    def tool_tilted(self) -> bool:
+        """Whether the tool frame's axes differ from the platform's (else a tool pose's rotation is the
+        pivot frame's)."""
+        return any(self.tool[3:])
+
+    @cached_property
+    def work_is_base(self) -> bool:
+        """Whether the work frame is fsp_base itself."""
+        return not any(self.work)
+
     # -- targets ---------------------------------------------------------------------------------------
     def pivot_pose_of_work_target(self, position: ArrayLike, rotation: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The pivot-frame pose in fsp_base ``(3,)``, ``(3, 3)`` (or batches ``(..., 3)``, ``(..., 3, 3)``) that puts
@@ -177,15 +188,48 @@ class Frames:
         positions = s + np.einsum("...ij,...j->...i", tool, d)
         return np.asarray(positions, dtype=np.float64), np.asarray(tool @ turn @ self.tool_rotation.T, dtype=np.float64)
 
+    def axes_of(self, frame: TwistFrame, setpoint_rotation: ArrayLike) -> FloatArray:
+        """(3, 3) the axes of ``frame`` ("base", "work" or "tool": the current tool frame, ``S R_T`` for the
+        pivot-frame setpoint rotation ``S``) in fsp_base: a vector given in them is ``axes @ v`` in fsp_base."""
+        if frame == "base":
+            return np.eye(3)
+        if frame == "work":
+            return np.array(self.work_rotation)
+        if frame == "tool":
+            return np.asarray(np.asarray(setpoint_rotation, dtype=np.float64) @ self.tool_rotation, dtype=np.float64)
+        raise ConfigError(f"a frame must be one of {TWIST_FRAMES}, got {echo(frame)}")
+
+    def pivot_pose_of_target(self, frame: TwistFrame, position: ArrayLike, rotation: ArrayLike,
+                             setpoint_position: ArrayLike, setpoint_rotation: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The pivot-frame pose in fsp_base (or batches) of a tool-frame target given in ``frame``: absolute in
+        fsp_base ("base") or the work frame ("work"), or relative to the pivot-frame setpoint in the current
+        tool frame ("tool")."""
+        if frame == "base":
+            return self.pivot_pose_of_base_target(position, rotation)
+        if frame == "work":
+            return self.pivot_pose_of_work_target(position, rotation)
+        if frame == "tool":
+            return self.pivot_pose_of_tool_offset(setpoint_position, setpoint_rotation, position, rotation)
+        raise ConfigError(f"a target's frame must be one of {TWIST_FRAMES}, got {echo(frame)}")
+
     # -- outputs -----------------------------------------------------------------------------------------
     def tool_pose_in_work(self, positions: ArrayLike, rotations: ArrayLike) -> ToolPoses:
         """Tool-frame poses in the work frame of pivot-frame poses in fsp_base (``(..., 3)``, ``(..., 3, 3)``,
         batched): ``(R_Wᵀ (p - p_W), R_Wᵀ R R_T)``, with their roll, pitch and yaw (:attr:`ToolPoses.rpy`)."""
         p = np.asarray(positions, dtype=np.float64)
         r = np.asarray(rotations, dtype=np.float64)
+        if self.work_is_base and not self.tool_tilted:  # the identity (a control tick's usual case)
+            return ToolPoses(np.array(p), np.array(r))
         in_work = np.einsum("...j,ji->...i", p - self.work_position, self.work_rotation)
         turned = self.work_rotation.T @ r @ self.tool_rotation
         return ToolPoses(np.asarray(in_work, dtype=np.float64), np.asarray(turned, dtype=np.float64))
+
+    def tool_pose_in_base(self, positions: ArrayLike, rotations: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Tool-frame poses in fsp_base of pivot-frame poses in fsp_base (batched): ``(p, R R_T)``; the
+        inverse of :meth:`pivot_pose_of_base_target`."""
+        p = np.array(positions, dtype=np.float64)
+        r = np.asarray(rotations, dtype=np.float64)
+        return p, np.asarray(r @ self.tool_rotation, dtype=np.float64) if self.tool_tilted else np.array(r)
 
     def twist_in_base(
         self, frame: TwistFrame, linear: ArrayLike, angular: ArrayLike, setpoint_rotation: ArrayLike,
@@ -204,6 +248,22 @@ class Frames:
         else:
             raise ConfigError(f"a twist's frame must be one of {TWIST_FRAMES}, got {echo(frame)}")
         return np.asarray(axes @ v, dtype=np.float64), np.asarray(axes @ w, dtype=np.float64)
+
+
+def resolve_tool(tool: object, pivot: object) -> tuple[float, ...]:
+    """``frames.tool`` with ``motion.pivot``, the former name of its origin, kept as an alias: a non-zero
+    ``motion.pivot`` is the tool's origin when ``frames.tool[0:3]`` is zero; both non-zero is a
+    :class:`ConfigError` (one point, two names)."""
+    values = _six("frames.tool", tool, finite=True)
+    arm = pivot_of(pivot)
+    if not np.any(arm):
+        return values
+    if any(values[:3]):
+        raise ConfigError(
+            f"motion.pivot {arm.tolist()} and frames.tool[0:3] {list(values[:3])} are both set: motion.pivot is the "
+            "former name of frames.tool[0:3] (kept as an alias); set frames.tool alone, motion.pivot [0.0, 0.0, 0.0]"
+        )
+    return (*(float(v) for v in arm), *values[3:])
 
 
 @dataclass(frozen=True)
@@ -235,6 +295,41 @@ class SoftLimits:
         """Whether any bound is finite (no finite bound: nothing is ever refused)."""
         return any(math.isfinite(value) for value in (*self.work_min, *self.work_max))
 
+    def widened_to(self, values: ArrayLike) -> SoftLimits:
+        """These limits with each bound that ``values`` (``(6,)``, a tool pose in the work frame:
+        :attr:`ToolPoses.values`) lies beyond moved out to it: what a path that starts there may keep to (it
+        may go back inside, never further out); the limits themselves when ``values`` is inside."""
+        given = np.asarray(values, dtype=np.float64).tolist()
+        low = tuple(min(bound, value) for bound, value in zip(self.work_min, given, strict=True))
+        high = tuple(max(bound, value) for bound, value in zip(self.work_max, given, strict=True))
+        if low == self.work_min and high == self.work_max:
+            return self
+        return SoftLimits(low, high, self.name)
+
+
+def _first_outside(frames: Frames, limits: SoftLimits, positions: ArrayLike,
+                   rotations: ArrayLike) -> tuple[int, str] | None:
+    """The index of the first pivot-frame pose whose tool frame leaves the soft limits, with what is outside
+    ("z 0.006001000 m above limits.work_max 0.006000000 m (by 1e-06 m)"); None when every pose is inside."""
+    poses = frames.tool_pose_in_work(positions, rotations)
+    angles = any(math.isfinite(v) for v in (*limits.work_min[3:], *limits.work_max[3:]))
+    values = np.atleast_2d(poses.values if angles else poses.positions)
+    low = np.asarray(limits.work_min[: values.shape[-1]])
+    high = np.asarray(limits.work_max[: values.shape[-1]])
+    below, above = values < low, values > high
+    outside = below | above
+    rows = np.flatnonzero(np.any(outside, axis=1))
+    if len(rows) == 0:
+        return None
+    index = int(rows[0])
+    axis = int(np.flatnonzero(outside[index])[0])
+    value = float(values[index, axis])
+    side, bound, bound_name = (("below", float(low[axis]), "work_min") if below[index, axis]
+                               else ("above", float(high[axis]), "work_max"))
+    unit = UNITS[axis]
+    return index, (f"{AXES[axis]} {value:.9f} {unit} {side} {limits.name}.{bound_name} {bound:.9f} {unit} "
+                   f"(by {abs(value - bound):.3g} {unit})")
+
 
 def first_violation(
     frames: Frames,
@@ -253,29 +348,24 @@ def first_violation(
     t = np.atleast_1d(np.asarray(times, dtype=np.float64))
     if len(t) == 0:
         return None
-    poses = frames.tool_pose_in_work(positions, rotations)
-    angles = any(math.isfinite(v) for v in (*limits.work_min[3:], *limits.work_max[3:]))
-    values = poses.values if angles else poses.positions
-    low = np.asarray(limits.work_min[: values.shape[-1]])
-    high = np.asarray(limits.work_max[: values.shape[-1]])
-    below, above = values < low, values > high
-    outside = below | above
-    rows = np.flatnonzero(np.any(outside, axis=1))
-    if len(rows) == 0:
+    found = _first_outside(frames, limits, positions, rotations)
+    if found is None:
         return None
-    index = int(rows[0])
-    axis = int(np.flatnonzero(outside[index])[0])
+    index, what = found
     time = float(t[index])
     total = float(t[-1]) if duration is None else float(duration)
-    value = float(values[index, axis])
-    side, bound, bound_name = (("below", float(low[axis]), "work_min") if below[index, axis]
-                               else ("above", float(high[axis]), "work_max"))
-    unit = UNITS[axis]
-    return PathRefusal(
-        time, "soft_limit", None,
-        f"soft limit: {AXES[axis]} {value:.9f} {unit} {side} {limits.name}.{bound_name} {bound:.9f} {unit} "
-        f"(by {abs(value - bound):.3g} {unit}) at t = {time:.3f} s of {total:.3f} s along the move",
-    )
+    return PathRefusal(time, "soft_limit", None,
+                       f"soft limit: {what} at t = {time:.3f} s of {total:.3f} s along the move")
+
+
+def pose_violation(frames: Frames, limits: SoftLimits, position: ArrayLike, rotation: ArrayLike) -> str | None:
+    """Why one pivot-frame pose (``(3,)`` m, ``(3, 3)``, fsp_base) puts the tool frame outside the soft
+    limits ("soft limit: z ... above limits.work_max ..."), or None when it is inside."""
+    if not limits.active:
+        return None
+    found = _first_outside(frames, limits, np.asarray(position, dtype=np.float64)[None],
+                           np.asarray(rotation, dtype=np.float64)[None])
+    return None if found is None else f"soft limit: {found[1]}"
 
 
 @dataclass(frozen=True)
