@@ -22,6 +22,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <!-- ik_node's target_trajectory (MultiDOFJointTrajectory). -->
+  <exec_depend>trajectory_msgs</exec_depend>
   <!-- The controller's MoveTo action and CheckPose service (fsp_interfaces/ in this repository). -->
   <exec_depend>fsp_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

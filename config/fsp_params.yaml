@@ -19,6 +19,7 @@
     planning_share: 0.5         # largest share of a core spent planning (on its own thread) under a fast target stream
     max_catch_up: 5             # control periods a late tick advances the setpoint by at most
     ticks_missed_warn: 1.0      # %, status WARN above this share of the last second's ticks missed
+    supervision_rate: 50.0      # Hz, pose estimates taken for on-target and the following error
     command_deadband: 1.0e-11   # m, a tick publishes when a commanded length moved more than this since the last published one
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point

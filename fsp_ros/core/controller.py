@@ -172,7 +172,7 @@ class Controller:
         self.enabled = True  # disabled: no new moves, the command held
         self.revision = 0  # raised by halt, stop, disable and a change of frames: moves planned before are refused
         self.revision_reason = ""  # why the revision was last raised (the refusal of a move planned before)
-        self.time_lost = 0.0  # s of node clock the moves fell behind by (ticks later than max_catch_up periods)
+        self.time_lost = 0.0  # s the moves fell behind the node clock by: late ticks beyond max_catch_up, refused ticks
         self.halts = 0
         self.following = FollowingErrorMonitor()
         self.on_target_judge = OnTargetJudge()
@@ -656,6 +656,7 @@ class Controller:
             pending = self.pending
             if pending.switch is None and now >= pending.start:  # from rest, at its start (as late ticks catch up)
                 self.trajectory, self.move_clock, self.pending = pending.trajectory, min(now - pending.start, advance), None
+                self.time_lost += now - pending.start - self.move_clock
                 self.state = MotionState.MOVING
             elif pending.switch is not None and self.trajectory is not None and self.move_clock >= pending.switch:
                 # the old move's state at the switch is where the new one starts
@@ -757,6 +758,7 @@ class Controller:
         if isinstance(verdict, Refusal):
             self.tick_refusals += 1
             if self.trajectory is clock[0]:
+                self.time_lost += self.move_clock - clock[1]
                 self.move_clock = clock[1]
             candidate, entry = self.command, self._in_force  # the held command, sent again at hold_rate
         else:

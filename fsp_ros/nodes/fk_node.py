@@ -15,6 +15,8 @@ output; its reason is logged (throttled) and counted in the diagnostics. The sta
 no feedback arrived within ``stale_timeout`` (or the node clock jumped back since). A model file
 that cannot be used, or any failure while the network is prepared, stops the node: status ERROR,
 one line on stderr, exit code 2.
+The estimate is the pose of the tool frame (``frames.tool`` in fsp_platform, shared with ik_node
+and platform_visualizer: its origin and axes; the former ``motion.pivot`` is an alias of its origin).
 The platform model follows ``platform_description`` (``platform_source``, see
 :mod:`fsp_ros.nodes.description`).
 """
@@ -45,16 +47,17 @@ from fsp_ros.core.forward import (
     method_tolerance,
     solve_forward,
 )
+from fsp_ros.core.frames import Frames, resolve_tool
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import pivot_positions
-from fsp_ros.core.platform import Platform, pivot_of
-from fsp_ros.core.rotations import FloatArray
+from fsp_ros.core.platform import Platform
+from fsp_ros.core.rotations import matrix_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPECS, DescriptionFollower
 from fsp_ros.nodes.messages import Rejected, parse_joint_state, pose_message
 from fsp_ros.nodes.node import FspNode, Reception
-from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs, workspace_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, TOOL_SPEC, ParameterSpec, platform_specs, workspace_specs
 from fsp_ros.nodes.runner import run
 
 if TYPE_CHECKING:  # imported in the background thread, off the executor's start-up path
@@ -70,6 +73,7 @@ SAMPLED_DEPTH = 1
 SPECS = (
     *platform_specs(),
     *PLATFORM_SOURCE_SPECS,
+    TOOL_SPEC,
     PIVOT_SPEC,
     *workspace_specs(read_only=True),
     ParameterSpec("frame_id", "fsp_base", "frame of the published pose estimate"),
@@ -125,7 +129,7 @@ class FkConfig:
     tolerance: float  # m, for the solve of the configured method
     max_iterations: int
     stale_timeout: float  # s
-    pivot: FloatArray  # (3,) m in fsp_platform: the estimate is the pose of this point's frame
+    frames: Frames  # its tool frame: the estimate is the tool frame's pose
 
 
 class FkNode(FspNode[FkConfig]):
@@ -249,7 +253,7 @@ class FkNode(FspNode[FkConfig]):
         tolerance = method_tolerance(method, values["tolerance"], values["network_tolerance"])
         return FkConfig(
             platform, method, values["frame_id"], tolerance, values["max_iterations"], values["stale_timeout"],
-            pivot_of(values["motion.pivot"]),
+            Frames(tool=resolve_tool(values["frames.tool"], values["motion.pivot"])),
         )
 
     def on_feedback(self, message: JointState) -> None:
@@ -288,8 +292,10 @@ class FkNode(FspNode[FkConfig]):
         self.solves += len(accepted)
         self.last_iterations = int(solution.iterations[-1])
         self.last_residual = float(solution.residual[-1])
-        positions = pivot_positions(solution.positions, solution.rotations, config.pivot)
-        quaternions = solution.quaternions
+        positions = pivot_positions(solution.positions, solution.rotations, config.frames.pivot)
+        tilted = any(config.frames.tool[3:])  # the tool's axes are not the platform's
+        quaternions = (matrix_to_quaternion(config.frames.tool_pose_in_base(positions, solution.rotations)[1])
+                       if tilted else solution.quaternions)
         for index, (item, _) in enumerate(accepted):
             if not solution.converged[index] or not np.all(np.isfinite(solution.poses[index])):
                 status = FkStatus(int(solution.status[index]))

@@ -1,7 +1,11 @@
 """``ik_node``: the platform's controller, a fixed-rate loop from target poses to leg commands.
 
-Subscribes ``target_pose`` (geometry_msgs/PoseStamped, reliable: a pose of the pivot frame, the
-frame at ``motion.pivot`` in fsp_platform), ``load_wrench`` (geometry_msgs/WrenchStamped, best
+Subscribes ``target_pose`` (geometry_msgs/PoseStamped, reliable: a pose of the tool frame,
+``frames.tool`` in fsp_platform, given in fsp_base (``frame_id``), in the work frame
+(``frames.work_id``: ``frames.work`` in fsp_base) or relative to the setpoint in the tool frame
+(``frames.tool_id``)), ``target_twist`` (geometry_msgs/TwistStamped, reliable: the velocity input,
+held ``twist_timeout`` s), ``target_trajectory`` (trajectory_msgs/MultiDOFJointTrajectory, reliable:
+a timed trajectory of the tool frame, checked whole before it starts), ``load_wrench`` (geometry_msgs/WrenchStamped, best
 effort: the disturbance on top of gravity, fsp_base axes about the platform origin) and
 ``leg_length_feedback`` (sensor_msgs/JointState, best effort: measured geometric lengths, stamped
 with their sampling time). A target starts a move from the current setpoint and velocity along a
@@ -13,9 +17,12 @@ A refused path moves nothing and is counted with its reason. Every tick at ``con
 by at most ``max_catch_up`` periods) and publishes ``leg_lengths`` (JointState, ``position`` =
 commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with the tick time),
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
-``setpoint_pose`` (PoseStamped) when the controller sends a command: when it changed by more than
-``command_deadband``, and at ``hold_rate`` while it holds. ``estimated_wrench`` (WrenchStamped,
-stamped with each feedback's sampling time) is the load the feedback implies.
+``setpoint_pose`` (PoseStamped, the tool frame in fsp_base) with ``work_pose`` (the same in the work
+frame) when the controller sends a command: when it changed by more than ``command_deadband``, and at
+``hold_rate`` while it holds. Every path (a target's move, a twist's, a trajectory) is checked against
+the soft limits ``limits.work_min`` / ``limits.work_max`` of the tool frame in the work frame too.
+``estimated_wrench`` (WrenchStamped, stamped with each feedback's sampling time) is the load the
+feedback implies.
 """
 
 from __future__ import annotations
@@ -29,36 +36,44 @@ from functools import partial
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
-from fsp_ros.core.controller import Controller, Feedback
+from fsp_ros.core.controller import Controller, Feedback, PlannedMove
 from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
+from fsp_ros.core.errors import ConfigError
+from fsp_ros.core.frames import TwistFrame
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform, check_home_condition
-from fsp_ros.core.rotations import matrix_to_quaternion
+from fsp_ros.core.rotations import matrix_to_quaternion, matrix_to_rpy
+from fsp_ros.core.timed_path import MAX_WAYPOINTS
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import DescriptionPublisher
 from fsp_ros.nodes.messages import (
     DEFAULT_QUATERNION_TOLERANCE,
+    FramedPose,
     Pose,
     Rejected,
     joint_state_message,
     leg_array_message,
     parse_joint_state,
     parse_pose,
+    parse_target,
+    parse_trajectory,
+    parse_twist,
     parse_wrench,
     pose_message,
     stamp_seconds,
     wrench_message,
 )
 from fsp_ros.nodes.node import FspNode, Reception, realtime_specs
-from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, TOOL_SPEC, ParameterSpec, platform_specs
 from fsp_ros.nodes.planner import BackgroundPlanner, MoveRequest
 from fsp_ros.nodes.runner import run
 
@@ -76,6 +91,10 @@ SWITCH_INTERVAL = 2e-4
 ESTIMATE_DEPTH = 10
 #: Latched outputs: the newest value for a late joiner.
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: History depth of the reliable target_twist and target_trajectory subscriptions: the newest of those
+#: queued together is planned, the others are coalesced.
+TWIST_DEPTH = 10
+TRAJECTORY_DEPTH = 10
 
 SPECS = (
     *platform_specs(),
@@ -161,7 +180,41 @@ SPECS = (
     ParameterSpec("motion.max_duration", _DEFAULT_LIMITS.max_duration,
                   "longest move (s): a target whose move would take longer is refused before its path is "
                   "checked, which bounds the cost of planning whatever the limits", bounds=(0.01, 3600.0)),
+    TOOL_SPEC,
     PIVOT_SPEC,
+    ParameterSpec(
+        "frames.work", list(_DEFAULT.frames.work),
+        "the work frame in fsp_base [x, y, z, roll, pitch, yaw] (m, rad; R = Rz(yaw) Ry(pitch) Rx(roll)): targets "
+        "in frames.work_id, work_pose and the soft limits are in it; a change is refused while the setpoint moves",
+    ),
+    ParameterSpec("frames.work_id", "fsp_work",
+                  "frame_id of targets, twists and trajectories given in the work frame, and of work_pose"),
+    ParameterSpec("frames.tool_id", "fsp_tool",
+                  "frame_id of targets and trajectories relative to the setpoint (where the move starts) along and "
+                  "about the tool frame's axes there, and of twists in the current tool frame"),
+    ParameterSpec(
+        "limits.work_min", list(_DEFAULT.soft_limits.work_min),
+        "soft limits: lowest [x, y, z, roll, pitch, yaw] (m, rad) of the tool frame in the work frame; every path "
+        "is checked to stay above them; -inf (YAML -.inf): none; a change is refused while the setpoint moves",
+        infinite=True,
+    ),
+    ParameterSpec(
+        "limits.work_max", list(_DEFAULT.soft_limits.work_max),
+        "soft limits: highest [x, y, z, roll, pitch, yaw] (m, rad) of the tool frame in the work frame; every path "
+        "is checked to stay below them; inf (YAML .inf): none; a change is refused while the setpoint moves",
+        infinite=True,
+    ),
+    ParameterSpec(
+        "twist_timeout", _DEFAULT.twist_timeout,
+        "time a target_twist is held (s): with no newer twist its path then decelerates to rest (the dead-man)",
+        bounds=(1e-3, 10.0),
+    ),
+    ParameterSpec(
+        "speed_scale", _DEFAULT.speed_scale,
+        "share (0, 1] of the motion limits' speeds the next move or trajectory uses (accelerations by its "
+        "square; a trajectory's times are stretched by 1/scale); MoveTo's own speed_scale multiplies it",
+        bounds=(0.0, 1.0),
+    ),
     ParameterSpec(
         "feedback_correction", _DEFAULT.correction_mode,
         "integral: an integrator per leg drives the measured length to the setpoint's; off: the model alone",
@@ -228,6 +281,8 @@ class IkConfig:
     platform: Platform
     frame_id: str
     controller: ControllerSettings
+    frames: dict[str, TwistFrame]  # the frame_ids a target may give, and the kind of frame each names
+    work_id: str
     quaternion_tolerance: float
     planning_share: float  # largest share of a core spent planning
     ticks_missed_warn: float  # %, of the last second's ticks
@@ -241,6 +296,13 @@ class IkNode(FspNode[IkConfig]):
         self.controller = Controller(self.config.platform, self.config.controller)
         self.targets = 0
         self.valid_targets = 0  # taken to plan: the newest of them is planned, older ones are superseded
+        self.twists = 0
+        self.twists_scaled = 0  # accepted with a share of the twist only: the whole one would leave a limit
+        self.last_twist_scale = 1.0
+        self.last_twist_zero = True  # the last valid twist was zero (none yet: as if it were)
+        self.trajectories = 0
+        self.trajectories_started = 0
+        self.last_trajectory_start: float | None = None  # node clock (s) the last accepted trajectory starts at
         self.published = 0
         self.clamped = 0
         self.ticks = 0
@@ -260,6 +322,7 @@ class IkNode(FspNode[IkConfig]):
         self.voltage_publisher = self.create_publisher(Float64MultiArray, "pzt_voltage", outputs)
         self.compensation_publisher = self.create_publisher(Float64MultiArray, "pzt_compensation", outputs)
         self.setpoint_publisher = self.create_publisher(PoseStamped, "setpoint_pose", outputs)
+        self.work_pose_publisher = self.create_publisher(PoseStamped, "work_pose", outputs)
         self.estimate_publisher = self.create_publisher(WrenchStamped, "estimated_wrench", 10)
         self.active_target_publisher = self.create_publisher(PoseStamped, "active_target", LATCHED)
         self.on_target_publisher = self.create_publisher(Bool, "on_target", LATCHED)
@@ -267,6 +330,10 @@ class IkNode(FspNode[IkConfig]):
         self.target_subscription = self.create_subscription(
             PoseStamped, "target_pose", self.on_target, QoSProfile(depth=self.get_parameter("target_depth").value)
         )
+        self.twist_subscription = self.create_subscription(
+            TwistStamped, "target_twist", self.on_twist, QoSProfile(depth=TWIST_DEPTH))
+        self.trajectory_subscription = self.create_subscription(
+            MultiDOFJointTrajectory, "target_trajectory", self.on_trajectory, QoSProfile(depth=TRAJECTORY_DEPTH))
         self.create_subscription(WrenchStamped, "load_wrench", self.on_wrench, qos_profile_sensor_data)
         self.create_subscription(JointState, "leg_length_feedback", self.on_feedback, qos_profile_sensor_data)
         self.estimate_subscription = self.create_sampled_subscription(
@@ -286,10 +353,31 @@ class IkNode(FspNode[IkConfig]):
     def build_config(self, values: dict[str, Any]) -> IkConfig:
         platform = Platform.from_parameters(values)
         check_home_condition(platform, values["max_condition_number"])
+        names = {"frame_id": values["frame_id"], "frames.work_id": values["frames.work_id"],
+                 "frames.tool_id": values["frames.tool_id"]}
+        for name, frame in names.items():
+            if not frame:
+                raise ConfigError(f"{name} must be a frame name, got an empty string")
+        if len(set(names.values())) != len(names):
+            raise ConfigError(f"frame_id, frames.work_id and frames.tool_id must differ, got {list(names.values())}")
+        controller = ControllerSettings.from_parameters(values)
+        current = self.controller if hasattr(self, "controller") else None
+        if current is not None and not current.at_rest():
+            old = current.settings
+            changed = [name for name, new, was in (
+                ("frames.work", controller.frames.work, old.frames.work),
+                ("limits.work_min", controller.soft_limits.work_min, old.soft_limits.work_min),
+                ("limits.work_max", controller.soft_limits.work_max, old.soft_limits.work_max),
+            ) if new != was]
+            if changed:
+                raise ConfigError(f"{', '.join(changed)} may change only while the setpoint rests: the platform is "
+                                  "moving (wait for the move's end, or halt)")
         return IkConfig(
             platform=platform,
             frame_id=values["frame_id"],
-            controller=ControllerSettings.from_parameters(values),
+            controller=controller,
+            frames={values["frame_id"]: "base", values["frames.work_id"]: "work", values["frames.tool_id"]: "tool"},
+            work_id=values["frames.work_id"],
             quaternion_tolerance=values["quaternion_tolerance"],
             planning_share=values["planning_share"],
             ticks_missed_warn=values["ticks_missed_warn"],
@@ -351,17 +439,66 @@ class IkNode(FspNode[IkConfig]):
         self.targets += len(batch)
         config = self.config
         for item in batch:
-            pose = parse_pose(item, config.frame_id, config.quaternion_tolerance)
-            if isinstance(pose, Rejected):
-                self.reject("target_pose", pose)
+            target = parse_target(item, config.frames, config.quaternion_tolerance)
+            if isinstance(target, Rejected):
+                self.reject("target_pose", target)
                 continue
             self.valid_targets += 1
-            self.submit_move(pose)
+            self.submit_target(target)
 
     def submit_move(self, pose: Pose, speed_scale: float = 1.0, origin: object = None) -> None:
-        """Hand a target to the planner (a request still waiting is replaced and counted)."""
+        """Hand a target of the pivot frame in fsp_base to the planner (a request still waiting is replaced
+        and counted)."""
         plan = partial(self.controller.plan_move, pose.position, pose.rotation, speed_scale=speed_scale)
         self.planner.submit(MoveRequest(plan, origin))
+
+    def submit_target(self, target: FramedPose, speed_scale: float = 1.0, origin: object = None) -> None:
+        """Hand a target of the tool frame, in the frame it names, to the planner (converted to the pivot
+        frame where its move starts: :meth:`Controller.plan_target`)."""
+        plan = partial(self.controller.plan_target, _kind(target.frame), target.pose.position, target.pose.rotation,
+                       speed_scale=speed_scale)
+        self.planner.submit(MoveRequest(plan, origin))
+
+    def on_twist(self, message: TwistStamped) -> None:
+        """The newest valid twist of this one and those queued behind it goes to the planner; a zero twist
+        while the setpoint rests after a zero one asks for nothing."""
+        batch = [message, *self.take_waiting(self.twist_subscription)]
+        self.twists += len(batch)
+        newest = None
+        for item in batch:
+            twist = parse_twist(item, self.config.frames)
+            if isinstance(twist, Rejected):
+                self.reject("target_twist", twist)
+            else:
+                newest = twist
+        if newest is None:
+            return
+        zero = not (np.any(newest.linear) or np.any(newest.angular))
+        idle = zero and self.last_twist_zero and self.controller.at_rest()
+        self.last_twist_zero = zero
+        if idle:
+            return
+        plan = partial(self.controller.plan_twist, _kind(newest.frame), newest.linear, newest.angular)
+        self.planner.submit(MoveRequest(plan, "target_twist"))
+
+    def on_trajectory(self, message: MultiDOFJointTrajectory) -> None:
+        """The newest valid trajectory of this one and those queued behind it goes to the planner, which
+        builds and checks it whole (:meth:`Controller.plan_trajectory`)."""
+        batch = [message, *self.take_waiting(self.trajectory_subscription)]
+        self.trajectories += len(batch)
+        newest = None
+        for item in batch:
+            waypoints = parse_trajectory(item, self.config.frames, self.config.quaternion_tolerance, MAX_WAYPOINTS)
+            if isinstance(waypoints, Rejected):
+                self.reject("target_trajectory", waypoints)
+            else:
+                newest = waypoints
+        if newest is None:
+            return
+        self.last_twist_zero = True
+        plan = partial(self.controller.plan_trajectory, _kind(newest.frame), newest.times, newest.positions,
+                       newest.rotations, velocities=newest.velocities, angular_velocities=newest.angular_velocities)
+        self.planner.submit(MoveRequest(plan, "target_trajectory"))
 
     def accept_planned(self) -> None:
         """Commit the planner's newest outcome: a move starts at its start, a refusal is counted; a plan
@@ -374,13 +511,25 @@ class IkNode(FspNode[IkConfig]):
             self.planner.retry(request)
             return
         refusal = self.controller.accept(planned)
+        topic = request.origin if request.origin in ("target_twist", "target_trajectory") else "target_pose"
         if refusal is not None:
-            self.reject("target_pose", Rejected(refusal.category, f"path refused: {refusal.reason}"))
+            self.reject(str(topic), Rejected(refusal.category, f"path refused: {refusal.reason}"))
             return
+        if isinstance(planned, PlannedMove) and topic == "target_twist":
+            self.last_twist_scale = planned.scale
+            if planned.scale < 1.0:
+                self.twists_scaled += 1
+                self.warn_throttled("target_twist/scaled", f"target_twist scaled to {planned.scale:.3g} of itself to "
+                                    f"stay within the limits: {planned.limited_by}")
+        elif isinstance(planned, PlannedMove) and topic == "target_trajectory":
+            self.trajectories_started += 1
+            self.last_trajectory_start = planned.start
         self.publish_active_target(*self.controller.hold_target())
 
     def publish_active_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
-        """Where the setpoint is going now (latched, for the visualizer and late joiners)."""
+        """Where the setpoint is going now, as the tool frame in fsp_base (latched, for the visualizer and
+        late joiners)."""
+        position, rotation = self.config.controller.frames.tool_pose_in_base(position, rotation)
         self.publish_checked((self.active_target_publisher,
                               pose_message(self.get_clock().now().to_msg(), self.config.frame_id, position,
                                            matrix_to_quaternion(rotation))))
@@ -446,7 +595,9 @@ class IkNode(FspNode[IkConfig]):
             if isinstance(pose, Rejected):
                 self.reject("estimated_pose", pose)
                 continue
-            self.controller.on_estimate(pose.position, pose.rotation, stamp_seconds(message.header.stamp), now)
+            # the estimate is of the tool frame (fk_node's frames.tool, the same value): the pivot frame's pose
+            position, rotation = self.config.controller.frames.pivot_pose_of_base_target(pose.position, pose.rotation)
+            self.controller.on_estimate(position, rotation, stamp_seconds(message.header.stamp), now)
         if not had_fault and self.controller.following.fault:
             self.planner.discard()
             self.get_logger().error(f"halted: {self.controller.following.fault}")
@@ -502,18 +653,32 @@ class IkNode(FspNode[IkConfig]):
         if command.clamped:  # every clamped command published, a held one each time it is
             self.clamped += 1
             self.warn_throttled("saturation/clamp", f"clamped command published: {command.clamped}", error=True)
+        setpoint, in_work = self.tool_poses(stamp, result.position, result.rotation)
         if not self.publish_checked(
             (self.leg_publisher, joint_state_message(stamp, command.lengths, command.forces)),
             (self.voltage_publisher, leg_array_message(command.voltages)),
             (self.compensation_publisher, leg_array_message(command.compression)),
-            (self.setpoint_publisher,
-             pose_message(stamp, self.config.frame_id, result.position, matrix_to_quaternion(result.rotation))),
+            (self.setpoint_publisher, setpoint),
+            (self.work_pose_publisher, in_work),
         ):
             return
         self.published += 1
         if self.feedback_arrived is not None:
             self.feedback_to_command.append(now - self.feedback_arrived)
             self.feedback_arrived = None
+
+    def tool_poses(self, stamp: Any, position: np.ndarray, rotation: np.ndarray) -> tuple[PoseStamped, PoseStamped]:
+        """setpoint_pose and work_pose of a pivot-frame setpoint: the tool frame in fsp_base and in the work frame."""
+        config = self.config
+        frames = config.controller.frames
+        if frames.work_is_base and not frames.tool_tilted:  # the tool's pose in either is the pivot's (the default)
+            quaternion = matrix_to_quaternion(rotation)
+            return (pose_message(stamp, config.frame_id, position, quaternion),
+                    pose_message(stamp, config.work_id, position, quaternion))
+        tool = frames.tool_pose_in_base(position, rotation)
+        in_work = frames.tool_pose_in_work(position, rotation)
+        return (pose_message(stamp, config.frame_id, tool[0], matrix_to_quaternion(tool[1])),
+                pose_message(stamp, config.work_id, in_work.positions, matrix_to_quaternion(in_work.rotations)))
 
     def node_status(self) -> tuple[Level, str, dict[str, Any]]:
         self.follow_clock()
@@ -527,6 +692,14 @@ class IkNode(FspNode[IkConfig]):
             status_keys.MOVES_STARTED: controller.moves,
             status_keys.MOVES_REFUSED: controller.refused,
             status_keys.TARGETS_COALESCED: self.planner.coalesced,
+            status_keys.TWISTS_RECEIVED: self.twists,
+            status_keys.TWISTS_SCALED: self.twists_scaled,
+            status_keys.LAST_TWIST_SCALE: self.last_twist_scale,
+            status_keys.TRAJECTORIES_RECEIVED: self.trajectories,
+            status_keys.TRAJECTORIES_STARTED: self.trajectories_started,
+            status_keys.SPEED_SCALE: config.speed_scale,
+            status_keys.SOFT_LIMITS: "active" if config.soft_limits.active else "none",
+            status_keys.MOVE_TIME_LOST: controller.time_lost,
             status_keys.LAST_PLANNING_TIME: self.planner.planning_time,
             status_keys.TICKS: self.ticks,
             status_keys.TICKS_MISSED_TOTAL: self.ticks_missed,
@@ -548,6 +721,9 @@ class IkNode(FspNode[IkConfig]):
         }
         if controller.last_refusal:
             values[status_keys.LAST_REFUSED_MOVE] = controller.last_refusal
+        position, rotation, _, _ = controller.setpoint(now)
+        in_work = config.frames.tool_pose_in_work(position, rotation)
+        values[status_keys.TOOL_IN_WORK] = _legs(np.concatenate([in_work.positions, matrix_to_rpy(in_work.rotations)]))
         values[status_keys.CORRECTION] = _legs(controller.correction * 1e9)
         values[status_keys.CORRECTION_HEADROOM] = _legs((config.correction_limit - np.abs(controller.correction)) * 1e9)
         values[status_keys.LAST_FEEDBACK_ERROR] = _legs(controller.last_error * 1e9)
@@ -591,6 +767,15 @@ class IkNode(FspNode[IkConfig]):
                     f"(above ticks_missed_warn {self.config.ticks_missed_warn:g} %)")
             return Level.WARN, late, values
         return Level.OK, controller.state.value, values
+
+
+def _kind(frame: str) -> TwistFrame:
+    """A frame kind as parse_target gives it ("base", "work" or "tool")."""
+    if frame == "work":
+        return "work"
+    if frame == "tool":
+        return "tool"
+    return "base"
 
 
 def _missed_percent(intervals: deque[float], rate: float) -> float:

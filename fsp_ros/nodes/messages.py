@@ -10,7 +10,7 @@ take numpy values and return the message objects the nodes publish.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from operator import attrgetter
@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from fsp_ros.core.errors import MAX_ECHO, echo
 from fsp_ros.core.rotations import FloatArray, quaternion_to_matrix
@@ -132,21 +133,132 @@ def parse_pose(message: PoseStamped, frame_id: str, quaternion_tolerance: float)
     """Position and rotation of a PoseStamped in ``frame_id``; quaternion normalised within tolerance."""
     if message.header.frame_id != frame_id:
         return Rejected("frame_id", f"frame_id is {echo(message.header.frame_id)}, expected {frame_id!r}")
-    point, orientation = message.pose.position, message.pose.orientation
+    return _pose(message.pose.position, message.pose.orientation, quaternion_tolerance)
+
+
+def _pose(point: Any, orientation: Any, quaternion_tolerance: float, what: str = "") -> Pose | Rejected:
+    """A point (x, y, z) and a quaternion (x, y, z, w) of a message as a :class:`Pose` (``what`` prefixes
+    a reason: "point 3: ")."""
     position = (point.x, point.y, point.z)
     quaternion = (orientation.x, orientation.y, orientation.z, orientation.w)
     if not all(map(math.isfinite, position)):
-        return Rejected("non_finite", f"position is not finite: {list(position)}")
+        return Rejected("non_finite", f"{what}position is not finite: {list(position)}")
     if not all(map(math.isfinite, quaternion)):
-        return Rejected("non_finite", f"orientation is not finite: {list(quaternion)}")
+        return Rejected("non_finite", f"{what}orientation is not finite: {list(quaternion)}")
     norm = math.sqrt(sum(value * value for value in quaternion))
     if not abs(norm - 1.0) <= quaternion_tolerance:
         return Rejected(
             "quaternion",
-            f"quaternion norm is {norm:.6g}, not within {quaternion_tolerance:g} of 1",
+            f"{what}quaternion norm is {norm:.6g}, not within {quaternion_tolerance:g} of 1",
         )
     unit = np.array(quaternion) / norm
     return Pose(np.array(position), unit, quaternion_to_matrix(unit))
+
+
+def frame_of(frame_id: str, frames: Mapping[str, str]) -> str | Rejected:
+    """The kind (``frames[frame_id]``: "base", "work" or "tool") of a header's ``frame_id``."""
+    kind = frames.get(frame_id)
+    if kind is None:
+        names = ", ".join(repr(name) for name in frames)
+        return Rejected("frame_id", f"frame_id is {echo(frame_id)}, expected one of {names}")
+    return kind
+
+
+@dataclass(frozen=True)
+class FramedPose:
+    """A target pose and the kind of frame it is given in ("base", "work" or "tool", see
+    :meth:`fsp_ros.core.frames.Frames.pivot_pose_of_target`)."""
+
+    frame: str
+    pose: Pose
+
+
+def parse_target(message: PoseStamped, frames: Mapping[str, str], quaternion_tolerance: float) -> FramedPose | Rejected:
+    """A target PoseStamped in one of ``frames`` (frame_id -> kind); quaternion normalised within tolerance."""
+    kind = frame_of(message.header.frame_id, frames)
+    if isinstance(kind, Rejected):
+        return kind
+    pose = _pose(message.pose.position, message.pose.orientation, quaternion_tolerance)
+    return pose if isinstance(pose, Rejected) else FramedPose(kind, pose)
+
+
+@dataclass(frozen=True)
+class Twist:
+    """A velocity input: the kind of its frame, the velocity (3,) m/s and angular velocity (3,) rad/s."""
+
+    frame: str
+    linear: FloatArray
+    angular: FloatArray
+
+
+def parse_twist(message: TwistStamped, frames: Mapping[str, str]) -> Twist | Rejected:
+    """The finite twist of a TwistStamped in one of ``frames`` (frame_id -> kind)."""
+    kind = frame_of(message.header.frame_id, frames)
+    if isinstance(kind, Rejected):
+        return kind
+    linear, angular = message.twist.linear, message.twist.angular
+    values = (linear.x, linear.y, linear.z, angular.x, angular.y, angular.z)
+    if not all(map(math.isfinite, values)):
+        return Rejected("non_finite", f"twist is not finite: {list(values)}")
+    return Twist(kind, np.array(values[:3]), np.array(values[3:]))
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """A timed trajectory of one frame: the kind of its frame, times from the start ``(N,)`` s, positions
+    ``(N, 3)`` m, rotations ``(N, 3, 3)``, and velocities and angular velocities ``(N, 3)`` when given."""
+
+    frame: str
+    times: FloatArray
+    positions: FloatArray
+    rotations: FloatArray
+    velocities: FloatArray | None
+    angular_velocities: FloatArray | None
+
+
+def parse_trajectory(message: MultiDOFJointTrajectory, frames: Mapping[str, str], quaternion_tolerance: float,
+                     max_points: int) -> Waypoints | Rejected:
+    """The waypoints of a MultiDOFJointTrajectory of one joint in one of ``frames`` (frame_id -> kind): per
+    point one transform, a velocity at every point or at none, ``time_from_start``; accelerations are not
+    used. Judged by its sizes before its values (at most ``max_points`` points); the times themselves are
+    judged with the path (:func:`fsp_ros.core.timed_path.timed_path`)."""
+    kind = frame_of(message.header.frame_id, frames)
+    if isinstance(kind, Rejected):
+        return kind
+    joints = len(message.joint_names)
+    if joints != 1:
+        return Rejected("joints", f"{joints} joint names, expected 1 (the tool frame)")
+    count = len(message.points)
+    if count == 0:
+        return Rejected("size", "no points")
+    if count > max_points:
+        return Rejected("size", f"{count} points, at most {max_points}")
+    points = message.points
+    with_velocities = len(points[0].velocities) == 1
+    for index, point in enumerate(points):
+        if len(point.transforms) != 1:
+            return Rejected("size", f"point {index} has {len(point.transforms)} transforms, expected 1 (one joint)")
+        if len(point.velocities) != (1 if with_velocities else 0):
+            return Rejected("size", f"point {index} has {len(point.velocities)} velocities: give one at every "
+                                    "point or none (none: chosen by three-point differences)")
+    times = np.array([point.time_from_start.sec + point.time_from_start.nanosec * 1e-9 for point in points])
+    positions = np.empty((count, 3))
+    rotations = np.empty((count, 3, 3))
+    for index, point in enumerate(points):
+        transform = point.transforms[0]
+        pose = _pose(transform.translation, transform.rotation, quaternion_tolerance, f"point {index}: ")
+        if isinstance(pose, Rejected):
+            return pose
+        positions[index], rotations[index] = pose.position, pose.rotation
+    velocities = angular = None
+    if with_velocities:
+        values = np.array([[t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
+                           for t in (point.velocities[0] for point in points)])
+        if not np.all(np.isfinite(values)):
+            index = int(np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0])
+            return Rejected("non_finite", f"point {index}: velocity is not finite: {values[index].tolist()}")
+        velocities, angular = values[:, :3], values[:, 3:]
+    return Waypoints(kind, times, positions, rotations, velocities, angular)
 
 
 def parse_joint_state(

@@ -47,6 +47,7 @@ from fsp_ros.core.realtime import MAX_FIFO_PRIORITY, RealtimeRequest
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
 from fsp_ros.nodes.parameters import (
+    INFINITY_NOTE,
     NUMERIC_TEXT_NOTE,
     ParameterSpec,
     accepts_numeric_text,
@@ -134,7 +135,7 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     if spec.choices is not None:
         result.additional_constraints = f"one of: {', '.join(spec.choices)}"
     elif accepts_numeric_text(spec):
-        result.additional_constraints = NUMERIC_TEXT_NOTE
+        result.additional_constraints = NUMERIC_TEXT_NOTE + (f"; {INFINITY_NOTE}" if spec.infinite else "")
     if spec.bounds is not None:
         low, high = spec.bounds
         if isinstance(spec.default, int) and not isinstance(spec.default, bool):

@@ -11,6 +11,11 @@ what ``ros2 param load`` sends for every double whose ``str()`` has an exponent 
 ``parameter_dict_from_yaml_file`` re-reads each value through ``str()`` and PyYAML, which reads
 ``4e-05`` as a string (YAML 1.1; ros2/rclpy issue 1672, open upstream).
 
+A double array that takes infinities (``infinite``, the soft limits) also takes them as the text
+``ros2 param load`` makes of them: rclpy re-reads ``[-inf, 0.01]`` (``str()`` of the list YAML's
+``[-.inf, 0.01]`` gives) through PyYAML as the strings ``'-inf'`` and ``'0.01'``. A parameters
+file, ``-p name:=[-.inf, 0.01]`` and ``ros2 param set`` deliver YAML's ``.inf`` and ``-.inf`` as doubles.
+
 A choice parameter takes the boolean that YAML makes of a word among its choices: ``off`` typed
 unquoted (``-p feedback_correction:=off``, a parameters file, ``ros2 param set``, ``ros2 param
 load``) arrives as ``false`` and is kept as the text ``off``.
@@ -31,6 +36,8 @@ ParameterValue = bool | int | float | str | list[float] | list[int] | list[str]
 
 #: A decimal number as text: digits, an optional point and fraction, an optional exponent.
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+#: Infinity as text: YAML's ``.inf`` and Python's ``inf`` (what ``str()`` of a float infinity gives), signed.
+_INFINITY = re.compile(r"[+-]?\.?inf(?:inity)?", re.IGNORECASE)
 #: Longest numeric text converted (characters; a double needs at most about 25).
 _MAX_NUMBER_TEXT = 64
 #: What the descriptor of a double parameter says about numeric text.
@@ -38,6 +45,9 @@ NUMERIC_TEXT_NOTE = (
     "numeric text such as '4e-05' is accepted and kept as the double (what `ros2 param load` sends "
     "for a double written with an exponent, ros2/rclpy issue 1672)"
 )
+
+#: What the descriptor of a double array that takes infinities says about them.
+INFINITY_NOTE = "infinities are accepted (YAML .inf and -.inf; the text inf that ros2 param load sends)"
 
 #: The words YAML reads as booleans (YAML 1.1 as PyYAML and rcl's parser read them; rcl adds y and n).
 YAML_BOOLEAN_WORDS: dict[bool, tuple[str, ...]] = {
@@ -65,6 +75,7 @@ class ParameterSpec:
     read_only: bool = False
     bounds: tuple[float, float] | None = None  # inclusive numeric range
     choices: tuple[str, ...] | None = None  # accepted strings
+    infinite: bool = False  # a double (array) whose values may be ±inf: numeric text "inf" is taken too
 
     def check(self, value: Any) -> str | None:
         """Why ``value`` is not acceptable for this parameter, or None."""
@@ -89,8 +100,10 @@ def accepts_numeric_text(spec: ParameterSpec) -> bool:
     return isinstance(default, float)
 
 
-def _number(text: str) -> float | None:
+def _number(text: str, infinite: bool = False) -> float | None:
     text = text.strip().strip("'\"")
+    if infinite and _INFINITY.fullmatch(text):
+        return -math.inf if text.startswith("-") else math.inf
     if len(text) > _MAX_NUMBER_TEXT or not _NUMBER.fullmatch(text):
         return None
     number = float(text)
@@ -107,7 +120,7 @@ def numeric_text_value(spec: ParameterSpec, value: Any) -> float | list[float] |
     if not accepts_numeric_text(spec) or isinstance(value, bool):
         return None
     if isinstance(spec.default, float):
-        return _number(value) if isinstance(value, str) else None
+        return _number(value, spec.infinite) if isinstance(value, str) else None
     if isinstance(value, str):
         inner = value.strip()
         if len(inner) > _MAX_NUMBER_TEXT * 1000 or not (inner.startswith("[") and inner.endswith("]")):
@@ -117,7 +130,8 @@ def numeric_text_value(spec: ParameterSpec, value: Any) -> float | list[float] |
         items = list(value)
     else:
         return None
-    numbers = [_number(item) if isinstance(item, str) else _plain_number(item) for item in items]
+    numbers = [_number(item, spec.infinite) if isinstance(item, str) else _plain_number(item, spec.infinite)
+               for item in items]
     return None if not numbers or any(number is None for number in numbers) else [n for n in numbers if n is not None]
 
 
@@ -138,10 +152,10 @@ def coerced_value(spec: ParameterSpec, value: Any) -> str | float | list[float] 
     return choice if choice is not None else numeric_text_value(spec, value)
 
 
-def _plain_number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+def _plain_number(value: Any, infinite: bool = False) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
         return None
-    return float(value)
+    return float(value) if infinite or math.isfinite(value) else None
 
 
 def shared_defaults() -> dict[str, Any]:
@@ -166,11 +180,19 @@ def platform_specs(read_only: bool = False) -> list[ParameterSpec]:
     ]
 
 
-#: The point whose pose targets, setpoints and estimates give, shared by ik_node, fk_node and the visualizer.
+#: The frame whose poses targets, setpoints and estimates give, shared by ik_node, fk_node and the visualizer.
+TOOL_SPEC = ParameterSpec(
+    "frames.tool", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    "the tool frame in fsp_platform [x, y, z, roll, pitch, yaw] (m, rad; R = Rz(yaw) Ry(pitch) Rx(roll)): target "
+    "poses, setpoints and FK estimates are its poses and rotations turn about its origin (one value for every "
+    "node, in the shared /** section)",
+    read_only=True,
+)
+#: The former name of the tool frame's origin, kept as an alias (see :func:`~fsp_ros.core.frames.resolve_tool`).
 PIVOT_SPEC = ParameterSpec(
     "motion.pivot", [0.0, 0.0, 0.0],
-    "the point in fsp_platform [x, y, z] (m) whose pose targets, setpoints and FK estimates give: "
-    "rotations turn about it (one value for every node, in the shared /** section)",
+    "former name of frames.tool[0:3], kept as an alias: [x, y, z] in fsp_platform (m), the tool's origin when "
+    "frames.tool[0:3] is zero; both non-zero is refused (one value for every node, in the shared /** section)",
     read_only=True,
 )
 

@@ -12,7 +12,8 @@ effort (reliable and best-effort publishers both match; ``active_target`` reliab
 local) with a queue of one that no callback serves: each drawing takes the newest of each, so a
 1 kHz input costs nothing in between. The platform model follows
 ``platform_description`` (see :mod:`fsp_ros.nodes.description`); the geometry is
-:mod:`fsp_ros.core.markers`.
+:mod:`fsp_ros.core.markers`. The poses received are of the tool frame (``frames.tool``, shared with
+ik_node and fk_node; ``motion.pivot`` is an alias of its origin).
 """
 
 from __future__ import annotations
@@ -31,16 +32,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from fsp_ros.core.frames import Frames, resolve_tool
 from fsp_ros.core.markers import frame_axes, leg_colours, platform_scene
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.motion import origin_poses
-from fsp_ros.core.platform import Platform, pivot_of
+from fsp_ros.core.platform import Platform
 from fsp_ros.core.rotations import FloatArray
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import PLATFORM_SOURCE_SPECS, DescriptionFollower
 from fsp_ros.nodes.messages import DEFAULT_QUATERNION_TOLERANCE, Rejected, parse_joint_state, parse_pose
 from fsp_ros.nodes.node import FspNode, Reception
-from fsp_ros.nodes.parameters import PIVOT_SPEC, ParameterSpec, platform_specs
+from fsp_ros.nodes.parameters import PIVOT_SPEC, TOOL_SPEC, ParameterSpec, platform_specs
 from fsp_ros.nodes.runner import run
 
 #: Marker namespaces, in the order they are published.
@@ -65,6 +67,7 @@ LEVEL_VALUES = frozenset(level.value for level in Level)
 SPECS = (
     *platform_specs(),
     *PLATFORM_SOURCE_SPECS,
+    TOOL_SPEC,
     PIVOT_SPEC,
     ParameterSpec("frame_id", "fsp_base", "frame of the markers and of the poses they show", read_only=True),
     ParameterSpec("marker_rate", 30.0, "rate of platform_markers (Hz)", read_only=True, bounds=(0.1, 1000.0)),
@@ -90,7 +93,7 @@ class VisualizerConfig:
     axis_length: float  # m
     monitor_node: str
     stale_timeout: float  # s
-    pivot: FloatArray  # (3,) m in fsp_platform: the poses received are of this point's frame
+    frames: Frames  # its tool frame: the poses received are of the tool frame
 
 
 def leg_levels(array: DiagnosticArray, monitor: str) -> dict[int, Level]:
@@ -152,7 +155,7 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
             monitor = f"{namespace}/{monitor}"
         return VisualizerConfig(
             Platform.from_parameters(values), values["frame_id"], values["force_scale"], values["axis_length"],
-            monitor, values["stale_timeout"], pivot_of(values["motion.pivot"]),
+            monitor, values["stale_timeout"], Frames(tool=resolve_tool(values["frames.tool"], values["motion.pivot"])),
         )
 
     # -- input ------------------------------------------------------------------------------------
@@ -202,8 +205,8 @@ class PlatformVisualizer(FspNode[VisualizerConfig]):
         if self.estimate is None:
             position, rotation = platform.home_position, np.eye(3)
         else:
-            rotation = self.estimate[1]
-            position = origin_poses(self.estimate[0][None], rotation[None], config.pivot)[0]
+            pivot, rotation = config.frames.pivot_pose_of_base_target(*self.estimate)
+            position = origin_poses(pivot[None], rotation[None], config.frames.pivot)[0]
         scene = platform_scene(platform, position, rotation, self.forces, config.force_scale)
         stamp = self.get_clock().now().to_msg()
         # First clear what the last array drew, so parts that went away (a force arrow) disappear.

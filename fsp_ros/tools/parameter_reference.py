@@ -2,7 +2,7 @@
 
 Each node module's ``SPECS`` and the node base class's ``COMMON_SPECS`` are the one source of every
 parameter's name, type, default, meaning, bounds and read-only flag; this module only renders them.
-A spec that several nodes declare identically (the shared platform model, ``motion.pivot``,
+A spec that several nodes declare identically (the shared platform model, ``frames.tool``,
 ``platform_source``) is listed once, with the nodes that declare it. ``make docs`` (``python -m
 fsp_ros docs``) writes the file; an integration test fails when the committed file is stale.
 """
@@ -57,6 +57,8 @@ def _default(value: ParameterValue) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return value or '""'
+    if isinstance(value, float) and math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"  # YAML's infinities
     return repr(value)
 
 
@@ -122,7 +124,7 @@ def render(common: Sequence[ParameterSpec], nodes: Mapping[str, Sequence[Paramet
         "",
         "## Declared by several nodes",
         "",
-        "The platform model (geometry, leg stroke, load, PZT), the pivot and the source of the model.",
+        "The platform model (geometry, leg stroke, load, PZT), the tool frame and the source of the model.",
         "fk_node, saturation_monitor and platform_visualizer with `platform_source: topic` take the",
         "platform model from ik_node's `platform_description`.",
         "",
