@@ -29,7 +29,7 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, Transform, TwistStamped, WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -37,10 +37,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from ros_harness import isolated_domain, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from fsp_ros.core.kinematics import leg_lengths, solve_inverse
 from fsp_ros.core.platform import Platform, load_platform
 from fsp_ros.core.rotations import quaternion_to_matrix, rpy_to_matrix, rpy_to_quaternion
+from fsp_ros.core.timed_path import MAX_WAYPOINTS
 from fsp_ros.nodes import status_keys
 from fsp_ros.tools.ros_context import probe_context
 
@@ -646,11 +648,20 @@ def huge_inputs(platform: Platform) -> dict[str, list[Any]]:
     wrench.header.frame_id = "w" * 10_000_000
     layout = Float64MultiArray(data=[1.0] * 6)
     layout.layout.dim = [MultiArrayDimension(label="l" * 1_000_000, size=6, stride=6)] * 3
+    twist = TwistStamped()
+    twist.header.frame_id = "t" * 10_000_000
+    named = MultiDOFJointTrajectory(joint_names=["j" * 1_000_000, "k"])
+    named.header.frame_id = "fsp_base"
+    point = MultiDOFJointTrajectoryPoint(transforms=[Transform()])
+    many_points = MultiDOFJointTrajectory(joint_names=["tool"], points=[point] * (MAX_WAYPOINTS + 1))
+    many_points.header.frame_id = "fsp_base"
     return {
         "joint_state": [many_names, duplicated],
         "target_pose": [pose],
         "load_wrench": [wrench],
         "pzt_voltage": [layout, Float64MultiArray(data=[1.0] * 100_000)],
+        "target_twist": [twist],
+        "target_trajectory": [named, many_points],
     }
 
 
@@ -666,7 +677,8 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
     from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
     factory, topics = {
-        "ik_node": (IkNode, {"target_pose": PoseStamped, "load_wrench": WrenchStamped}),
+        "ik_node": (IkNode, {"target_pose": PoseStamped, "load_wrench": WrenchStamped, "target_twist": TwistStamped,
+                             "target_trajectory": MultiDOFJointTrajectory}),
         "fk_node": (FkNode, {"leg_length_feedback": JointState}),
         "load_simulator": (LoadSimulator, {"leg_lengths": JointState}),
         "saturation_monitor": (SaturationMonitor, {"leg_lengths": JointState, "pzt_voltage": Float64MultiArray}),

@@ -92,6 +92,12 @@ SEMANTIC: dict[str, Callable[[np.random.Generator, Any], list[Any]]] = {
     "profile.shock_force": lambda rng, v: [-float(rng.exponential(100.0))],
     "profile.seed": lambda rng, v: [-int(rng.integers(1, 10**6))],
     "method": lambda rng, v: ["bp"],  # fk_node started with the LM network: BP needs a restart
+    # soft limits: an empty range on an axis (a floor at +inf, a ceiling at -inf)
+    "limits.work_min": lambda rng, v: [[math.inf] * 6, [-math.inf] * 5 + [math.inf]],
+    "limits.work_max": lambda rng, v: [[-math.inf] * 6, [math.inf] * 2 + [-math.inf] + [math.inf] * 3],
+    "frames.work_id": lambda rng, v: ["", "fsp_base", "fsp_tool"],  # empty, or another frame's name
+    "frames.tool_id": lambda rng, v: ["", "fsp_base", "fsp_work"],
+    "speed_scale": lambda rng, v: [0.0],  # (0, 1]
 }
 
 
@@ -130,7 +136,9 @@ def invalid_values(name: str, value: Any, descriptor: ParameterDescriptor, rng: 
         choices = [c.strip() for c in descriptor.additional_constraints[len("one of:"):].split(",")]
         values += [s for s in (random_string(rng), "", value.upper() + "x", f" {value}") if s not in choices]
     if isinstance(value, list) and value and isinstance(value[0], float):
-        values += [[*value, 0.0], value[:-1], [math.nan] * len(value), [*value[:-1], math.inf]]
+        values += [[*value, 0.0], value[:-1], [math.nan] * len(value)]
+        if "infinities are accepted" not in descriptor.additional_constraints:
+            values.append([*value[:-1], math.inf])
     values += SEMANTIC.get(name, lambda rng, v: [])(rng, value)
     return values
 

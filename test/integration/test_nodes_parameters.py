@@ -95,13 +95,15 @@ def test_an_accepted_change_takes_effect(platform) -> None:
         targets = rig.publisher(PoseStamped, "target_pose")
         rig.wait_connected(targets, "leg_lengths")
         targets.publish(target_message(pose, 1.0))
-        assert rig.spin_until(lambda: ik.controller.state.value == "holding")
+        # the home pose is held from the start: wait for the move to the target and its end
+        assert rig.spin_until(lambda: ik.controller.moves == 1 and ik.controller.state.value == "holding")
         # held at the target: the change applies from the next tick, without a new target
         [result] = ik.set_parameters([Parameter("load.mass", value=60.0)])
         assert result.successful
         heavier = platform.replace(mass=60.0)
         expected = solve_inverse(heavier, pose[:3], Rotation.from_euler("xyz", pose[3:]).as_matrix())
-        assert rig.spin_until(lambda: np.allclose(outputs[-1].effort, expected.forces, rtol=1e-12, atol=0))
+        assert rig.spin_until(lambda: bool(outputs) and np.allclose(outputs[-1].effort, expected.forces, rtol=1e-12,
+                                                                     atol=0))
 
 
 @pytest.mark.parametrize(
