@@ -38,6 +38,9 @@ INF = math.inf
 #: y, turned 0.3 rad; a tool 40 mm above the platform origin, tilted 30 mrad about y.
 WORK = [0.003, -0.002, 0.27, 0.02, 0.01, 0.3]
 TOOL = [0.0, 0.0, 0.04, 0.0, 0.03, 0.0]
+#: The nodes under test run in a namespace of their own: a node another test process left running in
+#: the same domain (the root namespace) cannot mix its outputs into theirs.
+NS = "/frames_test"
 
 
 class FramesRig:
@@ -47,15 +50,16 @@ class FramesRig:
         self.rig = rig
         values = dict(diagnostics_period=0.1, motion__max_linear_velocity=SPEED,
                       motion__max_linear_acceleration=ACCELERATION, frames__work=WORK, frames__tool=TOOL)
-        self.node = rig.add(IkNode(context=rig.context, parameter_overrides=overrides(**{**values, **parameters})))
-        self.targets = rig.publisher(PoseStamped, "target_pose")
-        self.twists = rig.publisher(TwistStamped, "target_twist")
-        self.trajectories = rig.publisher(MultiDOFJointTrajectory, "target_trajectory")
+        self.node = rig.add(IkNode(context=rig.context, namespace=NS,
+                                   parameter_overrides=overrides(**{**values, **parameters})))
+        self.targets = rig.publisher(PoseStamped, f"{NS}/target_pose")
+        self.twists = rig.publisher(TwistStamped, f"{NS}/target_twist")
+        self.trajectories = rig.publisher(MultiDOFJointTrajectory, f"{NS}/target_trajectory")
         # each 1 kHz output collected costs the one executor's thread, which also runs the tick
-        self.lengths = rig.collect(JointState, "leg_lengths", 2000) if "leg_lengths" in collect else []
-        self.setpoints = rig.collect(PoseStamped, "setpoint_pose", 2000)
-        self.work_poses = rig.collect(PoseStamped, "work_pose", 2000) if "work_pose" in collect else []
-        rig.wait_connected(self.targets, self.twists, self.trajectories, *collect)
+        self.lengths = rig.collect(JointState, f"{NS}/leg_lengths", 2000) if "leg_lengths" in collect else []
+        self.setpoints = rig.collect(PoseStamped, f"{NS}/setpoint_pose", 2000)
+        self.work_poses = rig.collect(PoseStamped, f"{NS}/work_pose", 2000) if "work_pose" in collect else []
+        rig.wait_connected(self.targets, self.twists, self.trajectories, *(f"{NS}/{topic}" for topic in collect))
 
     def move(self, pose, frame: str, timeout: float = 20.0) -> None:
         """Send a target in ``frame`` and spin until its move is over."""
@@ -66,13 +70,23 @@ class FramesRig:
         self.settle(timeout)
 
     def settle(self, timeout: float = 20.0) -> None:
-        assert self.rig.spin_until(self.node.controller.at_rest, timeout)
-        self.rig.spin_until(lambda: False, timeout=0.05)  # the last setpoints reach the probe
+        """Spin until the setpoint rests and the probe has its setpoint from the move's end on (a loaded
+        probe may still be working through the setpoints queued before)."""
+        controller = self.node.controller
+        assert self.rig.spin_until(controller.at_rest, timeout)
+        assert self.rig.spin_until(lambda: bool(self.setpoints) and stamp_seconds(
+            self.setpoints[-1].header.stamp) >= controller.moved_until, timeout)
+        if self.lengths:
+            assert self.rig.spin_until(lambda: stamp_seconds(self.lengths[-1].header.stamp) >= controller.moved_until,
+                                       timeout)
+        if self.work_poses:
+            assert self.rig.spin_until(
+                lambda: stamp_seconds(self.work_poses[-1].header.stamp) >= controller.moved_until, timeout)
 
     def set_parameter(self, name: str, value: object):
         """The result of setting one of ik_node's parameters over its service."""
         request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-        return self.rig.call(SetParameters, "/ik_node/set_parameters", request).results[0]
+        return self.rig.call(SetParameters, f"{NS}/ik_node/set_parameters", request).results[0]
 
 
 def _pose_of(message: PoseStamped) -> tuple[np.ndarray, Rotation]:
@@ -132,7 +146,7 @@ def test_a_target_past_a_soft_limit_is_refused_with_the_reason_in_the_status_and
         held = list(ops.lengths[-1].position)
         ops.targets.publish(target_message(np.array([0.0, 0.0, 0.005 + 1e-6, 0.0, 0.0, 0.0]), 1.0, "fsp_work"))
         assert rig.spin_until(lambda: ops.node.rejections["soft_limit"] == 1)
-        status = rig.fresh_status("/ik_node", lambda s: status_keys.LAST_REFUSED_MOVE in status_values(s))
+        status = rig.fresh_status(f"{NS}/ik_node", lambda s: status_keys.LAST_REFUSED_MOVE in status_values(s))
         values = status_values(status)
         reason = values[status_keys.LAST_REFUSED_MOVE]
         print(reason)
@@ -199,7 +213,7 @@ def test_a_twist_stream_moves_the_setpoint_and_the_dead_man_stops_it(platform) -
         steps = np.max(np.abs(np.diff([m.position for m in ops.lengths], axis=0)), axis=1)
         dt = np.diff([stamp_seconds(m.header.stamp) for m in ops.lengths])
         assert np.all(steps <= platform.max_leg_velocity * np.minimum(dt, 5e-3) * (1 + 1e-9))
-        assert status_values(rig.fresh_status("/ik_node"))[status_keys.TWISTS_RECEIVED] == str(len(sent))
+        assert status_values(rig.fresh_status(f"{NS}/ik_node"))[status_keys.TWISTS_RECEIVED] == str(len(sent))
 
 
 def _trajectory(times, positions, velocities=None, frame="fsp_work") -> MultiDOFJointTrajectory:
@@ -286,7 +300,7 @@ def test_a_trajectory_leaving_the_stroke_is_refused_whole(platform) -> None:
         positions = platform.home_position + np.outer(times / times[-1], [0.0, 0.0, 0.003])
         ops.trajectories.publish(_trajectory(times, positions, frame="fsp_base"))
         assert rig.spin_until(lambda: ops.node.rejections["stroke"] == 1)
-        status = rig.fresh_status("/ik_node", lambda s: status_keys.LAST_REFUSED_MOVE in status_values(s))
+        status = rig.fresh_status(f"{NS}/ik_node", lambda s: status_keys.LAST_REFUSED_MOVE in status_values(s))
         reason = status_values(status)[status_keys.LAST_REFUSED_MOVE]
         print(reason)
         assert reason.startswith("trajectory refused before waypoint ") and "outside the stroke" in reason
@@ -302,12 +316,13 @@ def test_fk_node_and_the_visualizer_use_the_same_tilted_tool_frame_and_the_pivot
     tool_origin, tool_axes = np.asarray(TOOL[:3]), Rotation.from_euler("xyz", TOOL[3:])
     lengths = leg_lengths(platform, pose[:3], rotation.as_matrix())
     with harness() as rig:
-        fk = rig.add(FkNode(context=rig.context, parameter_overrides=overrides(
+        fk = rig.add(FkNode(context=rig.context, namespace=NS, parameter_overrides=overrides(
             method="newton", model_path=str(fk_model_file), frames__tool=TOOL)))
-        visualizer = rig.add(PlatformVisualizer(context=rig.context, parameter_overrides=overrides(frames__tool=TOOL)))
-        feedback = rig.publisher(JointState, "leg_length_feedback", qos_profile_sensor_data)
-        estimates = rig.collect(PoseStamped, "estimated_pose")
-        rig.wait_connected(feedback, "estimated_pose")
+        visualizer = rig.add(PlatformVisualizer(context=rig.context, namespace=NS,
+                                                parameter_overrides=overrides(frames__tool=TOOL)))
+        feedback = rig.publisher(JointState, f"{NS}/leg_length_feedback", qos_profile_sensor_data)
+        estimates = rig.collect(PoseStamped, f"{NS}/estimated_pose")
+        rig.wait_connected(feedback, f"{NS}/estimated_pose")
         message = JointState(name=list(LEG_NAMES), position=[float(v) for v in lengths])
         message.header.stamp = rig.probe.get_clock().now().to_msg()
         for _ in range(50):
@@ -358,3 +373,16 @@ def test_malformed_twists_and_trajectories_are_counted_and_the_node_goes_on(plat
         assert "times_from_start must increase strictly" in ops.node.controller.last_refusal
         assert ops.node.controller.moves == 0 and ops.node.fatal_error is None
         ops.move([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "fsp_work")  # and it still moves
+
+
+def test_infinite_soft_limits_from_a_parameters_file_and_a_command_line_override(tmp_path) -> None:
+    overlay = tmp_path / "limits.yaml"
+    overlay.write_text("/**/ik_node:\n  ros__parameters:\n    limits:\n"
+                       "      work_min: [-.inf, -.inf, -0.002, -.inf, -.inf, -.inf]\n")
+    with harness() as rig:
+        node = rig.add(IkNode(context=rig.context, cli_args=[
+            "--ros-args", "--params-file", str(overlay), "-p", "limits.work_max:=[0.005, .inf, .inf, .inf, .inf, .inf]"]))
+        limits = node.config.controller.soft_limits
+        assert limits.work_min == (-INF, -INF, -0.002, -INF, -INF, -INF)
+        assert limits.work_max == (0.005, INF, INF, INF, INF, INF)
+        assert limits.active
