@@ -6,7 +6,9 @@ controller's ``plan_*`` methods (which only read the controller) and leaves the 
 to commit (:meth:`~BackgroundPlanner.take`). A target replaced by a newer one
 before it was planned, or a plan replaced before the tick took it, is counted as coalesced. After
 each plan the thread pauses ``1/share - 1`` planning times, so planning takes at most ``share`` of
-a core however fast targets arrive.
+a core however fast targets arrive. The planning lead is that of the last request of the same kind
+(its ``origin`` when that is a topic's name): a trajectory, planned in tens of milliseconds, gets its
+own lead and not the few milliseconds of the twists before it.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ class BackgroundPlanner:
         self.clock = clock  # the node clock, s
         self.share = share  # largest share of a core spent planning
         self.planning_time = 0.02  # s, how long the last plan took
+        self._planning_times: dict[str | None, float] = {}  # s, the last plan of each kind of request
         self.coalesced = 0
         self._lock = threading.Lock()
         self._wake = threading.Event()
@@ -97,9 +100,11 @@ class BackgroundPlanner:
             if request is None:
                 continue
             began = time.monotonic()
-            lead = min(max(PLANNING_LEAD_FACTOR * self.planning_time, MIN_PLANNING_LEAD), MAX_PLANNING_LEAD)
+            kind = request.origin if isinstance(request.origin, str) else None
+            expected = self._planning_times.get(kind, self.planning_time)
+            lead = min(max(PLANNING_LEAD_FACTOR * expected, MIN_PLANNING_LEAD), MAX_PLANNING_LEAD)
             outcome = request.plan(self.clock(), lead)
-            self.planning_time = time.monotonic() - began
+            self.planning_time = self._planning_times[kind] = time.monotonic() - began
             with self._lock:
                 if self._outcome is not None:
                     self.coalesced += 1
