@@ -40,7 +40,9 @@ class Loop:
         """Publish the target once; spin until the move is over, as long as the estimate comes closer
         to the target: late ticks slow a move (one control period per tick at most), and beside busy
         processes this 1.2 s move took longer than the harness's wait."""
+        moves = self.ik.controller.moves
         self.targets.publish(target_message(target, 1.0))
+        assert self.rig.spin_until(lambda: self.ik.controller.moves > moves), "the target was not taken"
         closest = np.inf
         while not self.rig.spin_until(lambda: self.ik.controller.state.value == "holding"):
             distance = self.errors_between(-np.inf, np.inf)[-1:].min(initial=np.inf)
