@@ -19,6 +19,7 @@
     planning_share: 0.5         # largest share of a core spent planning (on its own thread) under a fast target stream
     max_catch_up: 5             # control periods a late tick advances the setpoint by at most
     ticks_missed_warn: 1.0      # %, status WARN above this share of the last second's ticks missed
+    supervision_rate: 50.0      # Hz, pose estimates taken for on-target and the following error
     command_deadband: 1.0e-11   # m, a tick publishes when a commanded length moved more than this since the last published one
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point
@@ -26,6 +27,19 @@
       max_angular_velocity: 0.05       # rad/s
       max_angular_acceleration: 0.5    # rad/s^2
       max_duration: 300.0              # s, a longer move is refused before its path is checked
+    speed_scale: 1.0            # (0, 1]: the next move or trajectory at this share of the speed limits (times stretched)
+    twist_timeout: 0.1          # s a target_twist is held: with no newer one its path decelerates to rest (dead-man)
+    # The work frame in fsp_base, [x, y, z, roll, pitch, yaw] (m, rad; R = Rz(yaw) Ry(pitch) Rx(roll)). The tool
+    # frame (frames.tool) is shared by ik_node, fk_node and platform_visualizer: it is in the /** section below.
+    frames:
+      work: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      work_id: fsp_work         # frame_id of targets given in the work frame, and of work_pose
+      tool_id: fsp_tool         # frame_id of targets relative to the setpoint, in the tool frame
+    # Soft limits of the tool frame in the work frame, [x, y, z, roll, pitch, yaw] (m, rad): every path is
+    # checked to stay within them. .inf / -.inf: no limit (YAML's infinities).
+    limits:
+      work_min: [-.inf, -.inf, -.inf, -.inf, -.inf, -.inf]
+      work_max: [.inf, .inf, .inf, .inf, .inf, .inf]
     feedback_correction: integral      # integral | off
     correction:
       gain: 50.0                # 1/s (the step per feedback sample is min(gain * interval, 1))
@@ -36,7 +50,6 @@
       orientation_window: 1.0e-7  # rad
       dwell: 0.05               # s
       timeout: 5.0              # s after the setpoint came to rest: a MoveTo goal not on target aborts
-    supervision_rate: 50.0      # Hz: estimates taken for on_target and the following error; MoveTo feedback
     following_error:            # an error over a limit for the duration: halt, ERROR, moves refused until clear_fault
       limit: 5.0e-5             # m, estimated pivot against the setpoint in force at its stamp
       leg_limit: 5.0e-5         # m, a measured leg against the setpoint's (used without a recent estimate)
@@ -166,8 +179,13 @@
 
 /**:
   ros__parameters:
-    # The point in fsp_platform (m) whose pose targets, setpoints and FK estimates give; rotations turn
-    # about it. ik_node, fk_node and platform_visualizer read this one value.
+    # The tool frame in fsp_platform, [x, y, z, roll, pitch, yaw] (m, rad): targets, setpoints and FK
+    # estimates are its poses, and rotations turn about its origin. ik_node, fk_node and
+    # platform_visualizer read this one value (read-only: restart the three to change it).
+    frames:
+      tool: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # The former name of frames.tool[0:3], kept as an alias: a non-zero value is the tool's origin when
+    # frames.tool[0:3] is zero; both non-zero is refused at start-up.
     motion:
       pivot: [0.0, 0.0, 0.0]
     geometry:

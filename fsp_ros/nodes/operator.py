@@ -33,7 +33,7 @@ from fsp_ros.core.controller import Controller
 from fsp_ros.core.goal import GoalCode, GoalOutcome, GoalProgress, MoveGoal
 from fsp_ros.core.rotations import matrix_to_quaternion
 from fsp_ros.core.supervision import OnTargetWindow
-from fsp_ros.nodes.messages import Pose, Rejected, pose_message
+from fsp_ros.nodes.messages import FramedPose, Rejected, pose_message
 
 #: Threads of the operator node's executor: goals waiting for their outcome each hold one.
 OPERATOR_THREADS = 4
@@ -76,8 +76,9 @@ class OperatorHost(Protocol):
     def get_namespace(self) -> str: ...
     def get_clock(self) -> Any: ...
     def seconds_now(self) -> float: ...
-    def parse_target(self, message: Any) -> Pose | Rejected: ...
-    def start_goal(self, record: GoalRecord, pose: Pose) -> None: ...
+    def parse_target(self, message: Any) -> FramedPose | Rejected: ...
+    def pivot_pose(self, target: FramedPose, position: Any, rotation: Any) -> tuple[Any, Any]: ...
+    def start_goal(self, record: GoalRecord, target: FramedPose) -> None: ...
 
 
 class OperatorInterface:
@@ -146,10 +147,12 @@ class OperatorInterface:
         """A goal checked as a target and handed to the planner, or ended at once as refused."""
         ik = self.ik
         scale = float(request.speed_scale) if request.speed_scale != 0.0 else 1.0
-        pose = ik.parse_target(request.target)
+        target = ik.parse_target(request.target)
         defaults = ik.config.controller.on_target
-        problem = pose.reason if isinstance(pose, Rejected) else _goal_problem(request, scale)
-        if isinstance(pose, Rejected) or problem:
+        problem = target.reason if isinstance(target, Rejected) else _goal_problem(request, scale)
+        # the goal's target in the pivot frame is known once its move is accepted (a relative target's
+        # depends on where the move starts)
+        if isinstance(target, Rejected) or problem:
             record = GoalRecord(MoveGoal(np.zeros(3), np.eye(3), defaults))
             record.finish(GoalOutcome(GoalCode.REFUSED, problem))
             return record
@@ -158,17 +161,20 @@ class OperatorInterface:
             orientation_window=float(request.orientation_tolerance or defaults.orientation_window),
             dwell=defaults.dwell, timeout=defaults.timeout,
         )
-        record = GoalRecord(MoveGoal(pose.position, pose.rotation, window, scale))
-        ik.start_goal(record, pose)
+        record = GoalRecord(MoveGoal(np.zeros(3), np.eye(3), window, scale))
+        ik.start_goal(record, target)
         return record
 
     def feedback_message(self, progress: GoalProgress) -> MoveTo.Feedback:
+        """The feedback's poses are the tool frame's in fsp_base, as setpoint_pose and estimated_pose."""
         stamp, frame = self.ik.get_clock().now().to_msg(), self.ik.config.frame_id
+        tool_pose = self.ik.config.controller.frames.tool_pose_in_base
         message = MoveTo.Feedback()
-        position, rotation = progress.setpoint
+        position, rotation = tool_pose(*progress.setpoint)
         message.setpoint = pose_message(stamp, frame, position, matrix_to_quaternion(rotation))
         if progress.estimate is not None:
-            message.estimate = pose_message(stamp, frame, progress.estimate[0], matrix_to_quaternion(progress.estimate[1]))
+            position, rotation = tool_pose(*progress.estimate)
+            message.estimate = pose_message(stamp, frame, position, matrix_to_quaternion(rotation))
             message.estimate_valid = True
         message.distance_remaining = progress.distance_remaining
         message.angle_remaining = progress.angle_remaining
@@ -183,16 +189,19 @@ class OperatorInterface:
         response.failing_leg, response.duration = 0, 0.0
         if not 1 <= len(request.poses) <= MAX_CHECK_POSES:
             return _check_refused(response, "input", f"give 1 to {MAX_CHECK_POSES} poses, got {len(request.poses)}")
-        poses: list[Pose] = []
+        now = ik.seconds_now()
+        # each pose in the pivot frame in fsp_base; a relative one (fsp_tool) from the one before it
+        previous = ik.controller.setpoint(now)[:2]
+        poses: list[tuple[np.ndarray, np.ndarray]] = []
         for index, message in enumerate([request.start, *request.poses] if request.use_start else request.poses):
-            pose = ik.parse_target(message)
-            if isinstance(pose, Rejected):
+            target = ik.parse_target(message)
+            if isinstance(target, Rejected):
                 name = "start" if request.use_start and index == 0 else f"pose {index - int(request.use_start)}"
-                return _check_refused(response, "input", f"{name}: {pose.reason}")
-            poses.append(pose)
-        start = (poses[0].position, poses[0].rotation) if request.use_start else None
-        targets = [(pose.position, pose.rotation) for pose in poses[int(request.use_start):]]
-        check = ik.controller.check_poses(targets, ik.seconds_now(), start)
+                return _check_refused(response, "input", f"{name}: {target.reason}")
+            previous = ik.pivot_pose(target, *previous)
+            poses.append(previous)
+        start = poses[0] if request.use_start else None
+        check = ik.controller.check_poses(poses[int(request.use_start):], now, start)
         response.duration = check.duration
         if check.refusal is not None:
             refusal = check.refusal

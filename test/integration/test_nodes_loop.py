@@ -42,6 +42,7 @@ class Loop:
         processes this 1.2 s move took longer than the harness's wait."""
         moves = self.ik.controller.moves
         self.targets.publish(target_message(target, 1.0))
+        assert self.rig.spin_until(lambda: self.ik.controller.moves > moves), "the target was not taken"
         closest = np.inf
         while not self.rig.spin_until(lambda: self.ik.controller.moves > moves and self.ik.controller.at_rest()):
             distance = self.errors_between(-np.inf, np.inf)[-1:].min(initial=np.inf)
