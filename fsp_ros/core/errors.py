@@ -1,5 +1,7 @@
 """Exceptions raised by the ROS-free core. Each message names the field and the bad value."""
 
+from collections.abc import Sized
+
 
 class FspError(Exception):
     """Base class of every error raised by fsp_ros."""
@@ -23,6 +25,17 @@ class LegLengthError(FspError, ValueError):
 
 class ModelFileError(FspError, ValueError):
     """A saved forward-kinematics model is missing, corrupt, unsafe or for another platform."""
+
+
+def length_of(value: object) -> int | None:
+    """``len(value)`` of a sized value, None for anything else (a scalar, a 0-d array, an iterator):
+    the shape check of a value before it is converted."""
+    if not isinstance(value, Sized):
+        return None
+    try:
+        return len(value)
+    except TypeError:  # a 0-d array
+        return None
 
 
 #: Longest text of a value echoed in a message (characters), however long the value is.

@@ -29,7 +29,6 @@ angle in general.
 from __future__ import annotations
 
 import math
-from collections.abc import Sized
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -37,7 +36,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fsp_ros.core.errors import ConfigError, echo
+from fsp_ros.core.errors import ConfigError, echo, length_of
 from fsp_ros.core.motion import PathRefusal
 from fsp_ros.core.platform import pivot_of
 from fsp_ros.core.rotations import FloatArray, matrix_to_rpy, rpy_to_matrix
@@ -52,21 +51,11 @@ TWIST_FRAMES = ("base", "work", "tool")
 _IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def _length(value: object) -> int | None:
-    """``len(value)`` of a sized value, None for anything else (a scalar, a 0-d array)."""
-    if not isinstance(value, Sized):
-        return None
-    try:
-        return len(value)
-    except TypeError:  # a 0-d array
-        return None
-
-
 def _six(name: str, value: object, *, finite: bool) -> tuple[float, ...]:
     """``value`` as six floats; :class:`ConfigError` naming ``name`` when it is not six numbers (finite ones when
     ``finite``, else any but NaN)."""
     what = "6 finite numbers" if finite else "6 numbers (±inf for none)"
-    if isinstance(value, str | bytes) or _length(value) != 6:
+    if isinstance(value, str | bytes) or length_of(value) != 6:
         raise ConfigError(f"{name} must be [x, y, z, roll, pitch, yaw] (m, rad): {what}, got {echo(value)}")
     items = list(value)  # type: ignore[call-overload]
     numbers: list[float] = []

@@ -36,14 +36,13 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Sized
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fsp_ros.core.errors import TrajectoryError, echo
+from fsp_ros.core.errors import TrajectoryError, echo, length_of
 from fsp_ros.core.motion import MAX_CHECK_SAMPLES, MotionLimits, PathRefusal, Samples
 from fsp_ros.core.profile import clip
 from fsp_ros.core.rotations import FloatArray, rotation_exp
@@ -305,21 +304,11 @@ class TimedPath:
 
 
 # -- building and validating ------------------------------------------------------------------------------
-def _length(value: object) -> int | None:
-    """``len(value)`` of a sized value, None for anything else (a scalar, a 0-d array, an iterator)."""
-    if not isinstance(value, Sized):
-        return None
-    try:
-        return len(value)
-    except TypeError:  # a 0-d array
-        return None
-
-
 def as_finite_array(name: str, value: object, tail: tuple[int, ...], count: int | None = None) -> FloatArray:
     """``value`` as a finite float array of shape ``(count,) + tail`` (``tail`` alone when count is None);
     :class:`TrajectoryError` otherwise. The length is looked at before anything is converted."""
     expected = tail if count is None else (count, *tail)
-    length = _length(value)
+    length = length_of(value)
     if count is not None and length is not None and length != count:
         raise TrajectoryError(f"{name} must have {count} items (one per waypoint), got {length}")
     try:
@@ -384,7 +373,7 @@ def timed_path(
     :data:`MAX_WAYPOINTS` waypoints, a duration beyond the limit, a rotation that is not one, a
     segment turning more than :data:`MAX_SEGMENT_TURN`, a last velocity that is not zero.
     """
-    count = _length(times_from_start)
+    count = length_of(times_from_start)
     if isinstance(times_from_start, str | bytes) or count is None:
         raise TrajectoryError(f"times_from_start must be a sequence of times (s), got {echo(times_from_start)}")
     if count == 0:
