@@ -51,9 +51,9 @@
       dwell: 0.05               # s
       timeout: 5.0              # s after the setpoint came to rest: a MoveTo goal not on target aborts
     following_error:            # an error over a limit for the duration: halt, ERROR, moves refused until clear_fault
-      limit: 5.0e-5             # m, estimated pivot against the setpoint in force at its stamp
-      leg_limit: 5.0e-5         # m, a measured leg against the setpoint's (used without a recent estimate)
-      duration: 0.05            # s
+      limit: 1.0e-3             # m, estimated pivot against the setpoint in force at its stamp
+      leg_limit: 1.0e-3         # m, a measured leg against the setpoint's (used without a recent estimate)
+      duration: 0.1             # s
     feedback_timeout: 0.1       # s without leg_length_feedback -> correction frozen, WARN
     feedback_stamp_tolerance: 0.05  # s a feedback stamp may lie ahead of the node clock; later ones are rejected
     load_source: topic          # topic (load_wrench) | estimated (from the feedback) | nominal

@@ -44,9 +44,9 @@ class OnTargetWindow:
 class FollowingErrorLimits:
     """The fault: an error over ``limit`` (m, pivot) or ``leg_limit`` (m, a leg) for ``duration`` s."""
 
-    limit: float = 5e-5
-    leg_limit: float = 5e-5
-    duration: float = 0.05
+    limit: float = 1e-3
+    leg_limit: float = 1e-3
+    duration: float = 0.1
 
     def __post_init__(self) -> None:
         _check("limit", self.limit, 1e-12)

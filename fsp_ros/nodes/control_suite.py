@@ -61,7 +61,7 @@ def usage() -> str:
         f"Every node also has {', '.join(spec.name for spec in COMMON_SPECS)}; the first node's executor spins them all.",
         "",
         "Exit codes: 0 after SIGINT / SIGTERM; 2 when a node cannot start (bad parameters or files) or",
-        "stops on a fatal error, with the reason on one line.",
+        "stops on a fatal error, with the reason on one line; 130 after a SIGINT while it was still importing.",
     ])
 
 

@@ -236,7 +236,7 @@ def usage(factory: NodeFactory) -> str:
         about,
         "",
         "Exit codes: 0 after SIGINT / SIGTERM; 2 when it cannot start (bad parameters or files) or stops on",
-        "a fatal error, with the reason on one line.",
+        "a fatal error, with the reason on one line; 130 after a SIGINT while it was still importing.",
         "",
         "parameters (name = default: meaning; `ros2 param describe` gives ranges and choices):",
     ]

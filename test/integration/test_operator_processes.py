@@ -189,7 +189,8 @@ def test_a_target_published_once_is_used_every_time_with_the_visualizer_running(
 def test_a_sagging_plant_trips_the_following_error_fault_until_it_is_cleared(operator, platform) -> None:
     """Last in this module: it leaves the plant as it found it, but runs it into the fault first."""
     rig = operator.rig
-    rig.set_parameter("load_simulator", "plant.stiffness_scale", [0.01] * 6)  # the stacks give way 100×
+    # the stacks give way 10^5 times: the platform sags 3.8 mm, past following_error.limit (1 mm)
+    rig.set_parameter("load_simulator", "plant.stiffness_scale", [1e-5] * 6)
     status = rig.fresh_status("/ik_node", lambda s: "fault" in s.message, timeout=60.0)
     assert status.level == b"\x02" and "following error" in status.message
     result = operator.result(operator.send(_home(platform) + [0.001, 0.0, 0.0, 0.0, 0.0, 0.0]), timeout=30.0)
