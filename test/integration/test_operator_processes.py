@@ -11,6 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from fsp_interfaces.action import MoveTo
 from fsp_interfaces.srv import CheckPose
 from geometry_msgs.msg import PoseStamped
@@ -21,7 +22,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fsp_ros.core.motion import MotionLimits
-from fsp_ros.core.platform import default_config_path, node_parameters
+from fsp_ros.core.platform import default_config_path
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.tools.processes import NodeProcesses
@@ -72,7 +73,7 @@ def operator(colcon_install, fk_model_file, tmp_path_factory) -> Iterator[Operat
             yield ops
         finally:
             rig.close()
-    assert set(nodes.exit_codes.values()) == {0}, nodes.log_tails()
+    assert set(nodes.exit_codes.values()) == {0}, (nodes.exit_codes, nodes.log_tails())
 
 
 def _home(platform) -> np.ndarray:
@@ -189,14 +190,21 @@ def test_a_target_published_once_is_used_every_time_with_the_visualizer_running(
 def test_a_sagging_plant_trips_the_following_error_fault_until_it_is_cleared(operator, platform) -> None:
     """Last in this module: it leaves the plant as it found it, but runs it into the fault first."""
     rig = operator.rig
-    # the stacks give way 10^5 times: the platform sags 3.8 mm, past following_error.limit (1 mm)
-    rig.set_parameter("load_simulator", "plant.stiffness_scale", [1e-5] * 6)
+    # the stacks give way 100 times: the platform sags by 99 times the model's 38 nm compression, 3.8 um,
+    # past a following_error limit of 2 um (the shipped 1 mm leaves room for a moving platform's lag)
+    for name in ("following_error.limit", "following_error.leg_limit"):
+        rig.set_parameter("ik_node", name, 2e-6)
+    rig.set_parameter("load_simulator", "plant.stiffness_scale", [0.01] * 6)
     status = rig.fresh_status("/ik_node", lambda s: "fault" in s.message, timeout=60.0)
     assert status.level == b"\x02" and "following error" in status.message
     result = operator.result(operator.send(_home(platform) + [0.001, 0.0, 0.0, 0.0, 0.0, 0.0]), timeout=30.0)
     assert result.code == MoveTo.Result.REFUSED and "clear_fault" in result.reason
     rig.set_parameter("load_simulator", "plant.stiffness_scale", [1.0] * 6)
+    for name in ("following_error.limit", "following_error.leg_limit"):
+        rig.set_parameter("ik_node", name, 1e-3)
     assert rig.call(Trigger, "/clear_fault", Trigger.Request()).success
+    # the correction took up the sag up to correction.limit meanwhile: it unwinds on the feedback first
+    rig.fresh_status("/ik_node", lambda s: s.level == b"\x00", timeout=60.0)
     result = operator.result(operator.send(_home(platform)))
     assert result.code == MoveTo.Result.SUCCEEDED, result.reason
     values = status_values(rig.fresh_status("/ik_node", lambda s: "fault" not in s.message))
@@ -207,7 +215,7 @@ def test_a_sagging_plant_trips_the_following_error_fault_until_it_is_cleared(ope
 def test_on_the_realistic_plant_a_goal_succeeds_within_three_times_the_sensor_noise(
         colcon_install, fk_model_file, tmp_path, platform) -> None:
     realistic = default_config_path(colcon_install).with_name("realistic_plant.yaml")
-    noise = float(node_parameters(realistic, "/**/load_simulator")["noise_std"])
+    noise = float(yaml.safe_load(realistic.read_text())["/**/load_simulator"]["ros__parameters"]["noise_std"])
     with ros_context() as (context, domain), NodeProcesses(colcon_install, domain, tmp_path / "logs") as nodes:
         nodes.start_control_loop("processes", ["-p", f"model_path:={fk_model_file}", "--params-file", str(realistic)])
         rig = Harness(context)
@@ -224,4 +232,4 @@ def test_on_the_realistic_plant_a_goal_succeeds_within_three_times_the_sensor_no
             assert 0.0 <= result.position_error <= window
         finally:
             rig.close()
-    assert set(nodes.exit_codes.values()) == {0}, nodes.log_tails()
+    assert set(nodes.exit_codes.values()) == {0}, (nodes.exit_codes, nodes.log_tails())
