@@ -174,6 +174,7 @@ class Controller:
         self.revision_reason = ""  # why the revision was last raised (the refusal of a move planned before)
         self.time_lost = 0.0  # s the moves fell behind the node clock by: late ticks beyond max_catch_up, refused ticks
         self.halts = 0
+        self.halted_at: float | None = None  # node clock of the last halt, s
         self.following = FollowingErrorMonitor()
         self.on_target_judge = OnTargetJudge()
         self.estimate_time: float | None = None  # node clock of the latest pose estimate, s
@@ -524,6 +525,7 @@ class Controller:
         (a move accepted but not started is dropped; moves planned before are refused)."""
         self._new_revision("planned before a halt or stop took over: send the target again")
         self.halts += 1
+        self.halted_at = now
         self.pending = None
         if self.trajectory is None:
             self._rest()

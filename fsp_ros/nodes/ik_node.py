@@ -815,6 +815,8 @@ class IkNode(FspNode[IkConfig]):
         values[status_keys.ON_TARGET] = controller.on_target()
         values[status_keys.ENABLED] = controller.enabled
         values[status_keys.HALTS] = controller.halts
+        if controller.halted_at is not None:
+            values[status_keys.LAST_HALT_TIME] = f"{controller.halted_at:.6f}"  # a stamp: every digit
         values[status_keys.FOLLOWING_ERROR_FAULTS] = controller.following.trips
         latest = controller.on_target_judge.latest
         if latest is not None:

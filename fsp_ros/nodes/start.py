@@ -17,6 +17,8 @@ from fsp_ros.nodes import EXECUTABLES
 
 #: Exit code of a process interrupted while it started (128 + SIGINT, as a shell reports it).
 INTERRUPTED = 130
+#: Exit code of a process that cannot start (as :func:`fsp_ros.nodes.runner.run` gives it).
+CANNOT_START = 2
 
 
 def start(name: str) -> int:
@@ -26,6 +28,10 @@ def start(name: str) -> int:
     previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupts.append(signum))
     try:
         main = getattr(importlib.import_module(module), function)
+    except ModuleNotFoundError as error:  # most often the interface package's install, not on the paths
+        print(f"error: cannot start {name}: no module named {error.name!r}; source the install's setup.bash "
+              "(it puts fsp_interfaces beside fsp_ros)", file=sys.stderr)
+        return CANNOT_START
     finally:
         signal.signal(signal.SIGINT, previous)
     try:

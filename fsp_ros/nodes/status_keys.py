@@ -68,6 +68,7 @@ LOAD_WRENCH_AGE = "load_wrench_age_s"
 ON_TARGET = "on_target"
 ENABLED = "enabled"
 HALTS = "halts"  # halt calls, disables and following-error trips
+LAST_HALT_TIME = "last_halt_time_s"  # node clock
 FOLLOWING_ERROR = "following_error_m"  # of the latest error sample
 FOLLOWING_ERROR_SOURCE = "following_error_source"  # pose estimate, or the leg it was largest on
 FOLLOWING_ERROR_FAULTS = "following_error_faults"

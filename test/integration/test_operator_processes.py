@@ -151,24 +151,27 @@ def test_check_pose_answers_as_the_move_does_and_moves_nothing(operator, platfor
 def test_halt_stops_within_the_stopping_distance(operator, platform) -> None:
     rig = operator.rig
     setpoints = rig.collect(PoseStamped, "setpoint_pose", 10000)
+    assert rig.spin_until(lambda: bool(setpoints))  # matched before the move (the hold comes at hold_rate)
     handle = operator.send(_home(platform) + [-0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
     start = rig.now()
     rig.spin_until(lambda: rig.now() > start + 1.0, timeout=10.0)
-    called = rig.now()
     assert rig.call(Trigger, "/halt", Trigger.Request()).success
     result = operator.result(handle)
     assert result.code == MoveTo.Result.CANCELLED and "halt" in result.reason
-    rig.spin_until(lambda: rig.now() > called + 0.5, timeout=10.0)
+    halted_at = float(operator.status()[status_keys.LAST_HALT_TIME])  # when ik_node took the call
+    final = stamp_seconds(setpoints[-1].header.stamp)
+    assert rig.spin_until(lambda: stamp_seconds(setpoints[-1].header.stamp) > final + 0.3, timeout=30.0)  # all in
     times = np.array([stamp_seconds(m.header.stamp) for m in setpoints])
     x = np.array([m.pose.position.x for m in setpoints])
-    before = x[times <= called]
-    speed = abs(before[-1] - before[-2]) / max(times[times <= called][-1] - times[times <= called][-2], 1e-3)
-    bound = LIMITS.max_linear_velocity**2 / (2 * LIMITS.max_linear_acceleration) + speed / CONTROL_RATE
-    # the call reaches ik_node a little after `called`: the travel at full speed in that time is added
+    before = x[times <= halted_at]
+    # from the last setpoint before the call: at most the speed limit for the time until the call, then
+    # v² / (2a) (its stop's margin, 1 %) and one tick's travel
+    speed, gap = LIMITS.max_linear_velocity, halted_at - times[times <= halted_at][-1]
+    bound = 1.01 * speed**2 / (2 * LIMITS.max_linear_acceleration) + speed * (gap + 1.0 / CONTROL_RATE)
     travelled = before[-1] - x[-1]
-    print(f"halt: {travelled * 1e6:.1f} um after the call at {speed * 1e3:.2f} mm/s, bound {bound * 1e6:.1f} um "
-          f"+ the call's latency")
-    assert 0.0 <= travelled <= bound + speed * 0.05  # 50 ms for the service call on a loaded machine
+    print(f"halt: {travelled * 1e6:.1f} um after the last setpoint {gap * 1e3:.1f} ms before the call, "
+          f"bound {bound * 1e6:.1f} um")
+    assert 0.0 <= travelled <= bound
 
 
 def test_a_target_published_once_is_used_every_time_with_the_visualizer_running(operator, platform) -> None:

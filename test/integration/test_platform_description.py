@@ -11,14 +11,15 @@ from rclpy.qos import qos_profile_sensor_data
 from ros_harness import harness, level, overrides, stamp, status_values
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 
 from fsp_ros.core.description import Description, model_digest
+from fsp_ros.core.kinematics import solve_inverse
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import QOS, TOPIC
 from fsp_ros.nodes.fk_node import FkNode
 from fsp_ros.nodes.ik_node import IkNode
-from fsp_ros.nodes.messages import joint_state_message, leg_array_message
+from fsp_ros.nodes.messages import joint_state_message
 from fsp_ros.nodes.saturation_monitor import SaturationMonitor
 
 OK, WARN = 0, 1
@@ -107,23 +108,21 @@ def test_a_geometry_change_on_ik_node_changes_the_estimates_of_fk_node(platform)
 
 def test_a_voltage_limit_change_on_ik_node_changes_the_monitor_levels(platform) -> None:
     with harness() as rig:
-        loop = Loop(rig, monitor_parameters={"stale_timeout": 60.0})  # inputs sent once must not go STALE
-        voltages = rig.publisher(Float64MultiArray, "pzt_voltage")
-        legs = rig.publisher(JointState, "leg_lengths")
-        rig.wait_connected(voltages, legs)
-        home = _lengths(platform.base_hinges, platform.platform_hinges, np.array([0, 0, platform.home_height, 0, 0, 0]))
+        loop = Loop(rig)
+        # ik_node holds home from the start: its own commands, at hold_rate, are what the monitor judges
+        held = solve_inverse(platform, platform.home_position, np.eye(3)).voltages.reshape(6)
+        assert np.all(held < 0.9 * platform.max_voltage)
 
         def leg_levels() -> list[int]:
-            voltages.publish(leg_array_message(np.full(6, 120.0)))
-            legs.publish(joint_state_message(stamp(1.0), home, np.full(6, 50.0)))
             updates = rig.diagnostic_updates
             assert rig.spin_until(lambda: rig.diagnostic_updates >= updates + 3)
             return [level(rig.fresh_status(f"/saturation_monitor: leg_{i}")) for i in range(1, 7)]
 
-        assert leg_levels() == [OK] * 6  # 120 V of 150 V
-        digest = loop.change_ik(pzt__max_voltage=125.0)  # 120 V is now 96 % of the range: WARN at 90 %
+        assert leg_levels() == [OK] * 6
+        # the held voltages are then 96 % of the range: WARN from 90 %
+        digest = loop.change_ik(pzt__max_voltage=float(np.max(held)) / 0.96)
         assert rig.spin_until(lambda: loop.follows(digest))
-        assert leg_levels() == [WARN] * 6
+        assert rig.spin_until(lambda: leg_levels() == [WARN] * 6)
 
 
 def test_a_node_on_its_own_parameters_warns_while_its_model_differs(platform) -> None:

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -106,9 +107,11 @@ def test_command_line_overrides_beat_the_parameters_file(platform, colcon_instal
     ids=["invalid_value", "integer_for_a_double"],
 )
 def test_executables_run_without_a_sourced_environment(colcon_install, override: str, reason: str) -> None:
-    """Only the install's Python path: a bad parameter ends the node with exit code 2 and a reason."""
-    site = colcon_install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
-    environment = {"PATH": os.environ.get("PATH", ""), "PYTHONPATH": str(site), "HOME": os.environ.get("HOME", "/tmp"),
+    """Only the two packages' Python paths and the interface package's libraries (what sourcing
+    would add for them): a bad parameter ends the node with exit code 2 and a reason."""
+    interfaces = colcon_install.parent / "fsp_interfaces"
+    environment = {"PATH": os.environ.get("PATH", ""), "HOME": os.environ.get("HOME", "/tmp"),
+                   "PYTHONPATH": f"{_site(colcon_install)}:{_site(interfaces)}", "LD_LIBRARY_PATH": str(interfaces / "lib"),
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     result = subprocess.run(
         [str(colcon_install / "lib" / "fsp_ros" / "ik_node"), "--ros-args",
@@ -118,6 +121,21 @@ def test_executables_run_without_a_sourced_environment(colcon_install, override:
     assert result.returncode == 2, result.stderr
     assert reason in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_an_executable_without_the_interface_package_says_so_in_one_line(colcon_install) -> None:
+    environment = {"PATH": os.environ.get("PATH", ""), "HOME": os.environ.get("HOME", "/tmp"),
+                   "PYTHONPATH": str(_site(colcon_install)), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    result = subprocess.run([str(colcon_install / "lib" / "fsp_ros" / "ik_node")], env=environment,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert "fsp_interfaces" in result.stderr and "setup.bash" in result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def _site(prefix: Path) -> Path:
+    """The Python packages of an install prefix."""
+    return prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
 
 
 #: Runs argv[1:] without CAP_SYS_NICE (dropped from the bounding set: gone after exec, even for root;
