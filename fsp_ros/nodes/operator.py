@@ -30,6 +30,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from fsp_ros.core.controller import Controller
+from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.goal import GoalCode, GoalOutcome, GoalProgress, MoveGoal
 from fsp_ros.core.rotations import matrix_to_quaternion
 from fsp_ros.core.supervision import OnTargetWindow
@@ -152,15 +153,20 @@ class OperatorInterface:
         problem = target.reason if isinstance(target, Rejected) else _goal_problem(request, scale)
         # the goal's target in the pivot frame is known once its move is accepted (a relative target's
         # depends on where the move starts)
+        window = defaults
+        if not (isinstance(target, Rejected) or problem):
+            try:
+                window = OnTargetWindow(
+                    position_window=float(request.position_tolerance or defaults.position_window),
+                    orientation_window=float(request.orientation_tolerance or defaults.orientation_window),
+                    dwell=defaults.dwell, timeout=defaults.timeout,
+                )
+            except ConfigError as error:  # a tolerance too small to mean anything
+                problem = str(error)
         if isinstance(target, Rejected) or problem:
             record = GoalRecord(MoveGoal(np.zeros(3), np.eye(3), defaults))
             record.finish(GoalOutcome(GoalCode.REFUSED, problem))
             return record
-        window = OnTargetWindow(
-            position_window=float(request.position_tolerance or defaults.position_window),
-            orientation_window=float(request.orientation_tolerance or defaults.orientation_window),
-            dwell=defaults.dwell, timeout=defaults.timeout,
-        )
         record = GoalRecord(MoveGoal(np.zeros(3), np.eye(3), window, scale))
         ik.start_goal(record, target)
         return record
