@@ -17,6 +17,7 @@ from fsp_interfaces.srv import CheckPose
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.action.client import ClientGoalHandle
+from rclpy.duration import Duration
 from ros_harness import Harness, ros_context, status_values, target_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -182,7 +183,9 @@ def test_a_target_published_once_is_used_every_time_with_the_visualizer_running(
         assert rig.spin_until(lambda: publisher.get_subscription_count() > 0, timeout=30.0)  # as --once waits
         offset = 1e-4 * (attempt % 2)
         publisher.publish(target_message(_home(platform) + [offset, 0.0, 0.0, 0.0, 0.0, 0.0], 0.0))
-        rig.spin_until(lambda: False, timeout=0.1)  # the CLI's default --keep-alive
+        # acknowledged by its one subscriber before the publisher goes (ros2 topic pub keeps it 0.1 s,
+        # which a loaded machine can outlast: 19 of 20 arrived once here)
+        assert publisher.wait_for_all_acked(Duration(seconds=10.0))
         node.destroy_node()
     counts: list[int] = []
     assert rig.spin_until(lambda: counts.append(int(operator.status()[status_keys.TARGETS_RECEIVED])) or
