@@ -164,6 +164,8 @@ def test_controller_runs_each_layout_quiet_and_the_split_one_beside_busy_process
             assert 0.0 <= row["ticks missed % (moving)"] <= 100.0, row
             assert 0.0 < row["interval p50 (ms)"] <= row["interval p99 (ms)"], row
             assert row["planned (s)"] >= shortest * 0.99 and row["move (s)"] >= shortest * 0.99, row
+            # the move arrived: nothing halted it
+            assert str(row["ik_node after the move"]).startswith("motion_state holding, halts 0, "), row
             assert math.isclose(row["move / planned"], row["move (s)"] / row["planned (s)"], rel_tol=1e-9), row
             per_process = {}
             for item in str(row["CPU % per process, rest | moving"]).split(", "):

@@ -136,6 +136,9 @@ MOVE_ANGLE = np.deg2rad(3.0)
 ARRIVED = 1e-9
 #: ik_node's status period in the benchmark (s): the ticks before and at the end of the move.
 STATUS_PERIOD = 0.2
+#: ik_node's status keys that say how the move ended (arrived, or halted by a fault)
+END_STATE = (status_keys.MOTION_STATE, status_keys.HALTS, status_keys.FOLLOWING_ERROR_FAULTS,
+             status_keys.FOLLOWING_ERROR, status_keys.FOLLOWING_ERROR_SOURCE)
 #: Commands kept waiting for the probe (a move of a few seconds at 1 kHz).
 COMMAND_QUEUE = 30000
 #: Background loads: label -> busy processes.
@@ -282,10 +285,12 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
                 probe.take_commands()  # only the move's (and the hold's after it) stay
                 cpu_before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
                 began = time.monotonic()
+                probe.last_moving = {}  # the home target above may have left one: only this move's count
                 probe.send(MOVE_POSITION, rpy_to_quaternion(np.array([0.0, 0.0, MOVE_ANGLE])))
                 assert probe.spin_until(lambda: bool(probe.last_moving), 30.0), probe.ik_status
                 probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) != "moving", planned * 20.0)
                 moving_seconds = time.monotonic() - began
+                after_move = dict(probe.ik_status)
                 cpu_moving = _cpu_percent(pids, cpu_before, moving_seconds)
                 last_moving = probe.last_moving
                 time.sleep(0.5)
@@ -312,6 +317,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
         "CPU % moving": sum(cpu_moving.values()),
         "CPU % per process, rest | moving": per_process,
         "ik_node scheduling": before.get(status_keys.REALTIME_SCHEDULING, "not reported"),
+        "ik_node after the move": ", ".join(f"{key} {after_move.get(key, '?')}" for key in END_STATE),
         "load average (1 min)": load_average,
     }
 
