@@ -18,6 +18,7 @@ import ctypes
 import errno
 import os
 import resource
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +80,7 @@ class RealtimeOutcome:
     cpu: int | None  # the CPU the thread is pinned to; None: any
     memory_locked: bool
     refusals: tuple[str, ...]
+    helpers: int = 0  # helper threads running SCHED_FIFO one priority below the thread
 
     def summary(self) -> str:
         """One line for the log and the status: what is in force, then what was refused."""
@@ -89,6 +91,8 @@ class RealtimeOutcome:
             granted.append(f"pinned to CPU {self.cpu}")
         if self.memory_locked:
             granted.append("memory locked")
+        if self.helpers:
+            granted.append(f"{self.helpers} helper thread{'s' if self.helpers > 1 else ''} at priority {self.priority - 1}")
         text = ", ".join(granted)
         if self.refusals:
             text += "; not granted: " + " ".join(self.refusals)
@@ -141,21 +145,34 @@ def process_limits() -> ProcessLimits:
     )
 
 
-def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None) -> RealtimeOutcome:
+def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None,
+                   helpers: Sequence[int] = ()) -> RealtimeOutcome:
     """Apply what :func:`plan_realtime` allows to the calling thread (and lock the process's memory).
 
+    ``helpers`` are the kernel thread ids of the process's other threads that run Python code: once
+    the calling thread runs ``SCHED_FIFO`` at *p*, they run at *p* - 1 (at least 1). A normal thread
+    holding the interpreter lock could otherwise be preempted by any other process while the control
+    thread waits for that lock (a priority inversion: ticks late by tens of milliseconds beside load).
     A call the kernel still refuses (a container without the capability, a cgroup without a
     real-time budget) adds its reason; the thread keeps what it had.
     """
     plan = plan_realtime(request, process_limits() if limits is None else limits)
     refusals = list(plan.refusals)
     priority = 0
+    raised = 0
     if plan.priority:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(plan.priority))
             priority = plan.priority
         except OSError as error:
             refusals.append(f"SCHED_FIFO priority {plan.priority}: refused by the kernel, {_reason(error)}.")
+    if priority:
+        for thread_id in helpers:
+            try:
+                os.sched_setscheduler(thread_id, os.SCHED_FIFO, os.sched_param(max(priority - 1, 1)))
+                raised += 1
+            except OSError as error:
+                refusals.append(f"helper thread {thread_id}: SCHED_FIFO refused by the kernel, {_reason(error)}.")
     cpu = None
     if plan.cpu is not None:
         try:
@@ -171,7 +188,7 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
         else:
             code = ctypes.get_errno()
             refusals.append(f"memory locking: mlockall failed, {os.strerror(code)} ({errno.errorcode.get(code, code)}).")
-    return RealtimeOutcome(request, priority, cpu, locked, tuple(refusals))
+    return RealtimeOutcome(request, priority, cpu, locked, tuple(refusals), raised)
 
 
 def _effective_capabilities() -> int:

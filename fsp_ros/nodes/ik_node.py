@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -399,6 +400,10 @@ class IkNode(FspNode[IkConfig]):
             self.controller.configure(config.platform, config.controller)
             self.planner.share = config.planning_share
 
+    def helper_threads(self) -> list[threading.Thread]:
+        """The planner's thread (which plans beside the tick under a target stream) and the operator's."""
+        return [self.planner.thread, self.operator.thread]
+
     def destroy_node(self) -> None:
         """Stop the operator's and the planner's threads before the node goes."""
         operator = getattr(self, "operator", None)
@@ -471,7 +476,11 @@ class IkNode(FspNode[IkConfig]):
 
     def submit(self, request: MoveRequest) -> None:
         """Hand a request to the planner: one still waiting is replaced (counted; a goal's is preempted)."""
-        replaced = self.planner.submit(request)
+        self.preempt(self.planner.submit(request))
+
+    @staticmethod
+    def preempt(replaced: MoveRequest | None) -> None:
+        """A request the planner coalesced into a newer one: a goal's ends preempted."""
         if replaced is not None and isinstance(replaced.origin, GoalRecord):
             replaced.origin.finish(GoalOutcome(GoalCode.PREEMPTED, "a newer target or goal arrived before it was planned"))
 
@@ -540,7 +549,7 @@ class IkNode(FspNode[IkConfig]):
             return
         request, planned = outcome
         if not self.controller.current(planned):
-            self.planner.retry(request)
+            self.preempt(self.planner.retry(request))
             return
         record = request.origin if isinstance(request.origin, GoalRecord) else None
         if record is not None and record.cancel_requested:

@@ -53,8 +53,8 @@ class BackgroundPlanner:
         self._stop = threading.Event()
         self._waiting: MoveRequest | None = None
         self._outcome: tuple[MoveRequest, PlannedMove | PathRefusal] | None = None
-        self._thread = threading.Thread(target=self._run, name="ik_planner", daemon=True)
-        self._thread.start()
+        self.thread = threading.Thread(target=self._run, name="ik_planner", daemon=True)
+        self.thread.start()
 
     def submit(self, request: MoveRequest) -> MoveRequest | None:
         """Plan ``request`` next; a request still waiting is replaced (coalesced) and returned."""
@@ -65,13 +65,16 @@ class BackgroundPlanner:
         self._wake.set()
         return replaced
 
-    def retry(self, request: MoveRequest) -> None:
+    def retry(self, request: MoveRequest) -> MoveRequest | None:
         """Plan ``request`` again (its plan started from a move that is no longer current), unless a
-        newer one waits."""
+        newer one waits: then ``request`` is coalesced into it (counted) and returned."""
         with self._lock:
-            if self._waiting is None:
-                self._waiting = request
+            if self._waiting is not None:
+                self.coalesced += 1
+                return request
+            self._waiting = request
         self._wake.set()
+        return None
 
     def discard(self) -> MoveRequest | None:
         """Forget the request waiting (halt, stop): it is returned, not counted as coalesced."""
@@ -89,7 +92,7 @@ class BackgroundPlanner:
         """End the thread (after the plan in progress)."""
         self._stop.set()
         self._wake.set()
-        self._thread.join(timeout=10.0)
+        self.thread.join(timeout=10.0)
 
     def _run(self) -> None:
         while not self._stop.is_set():

@@ -133,13 +133,15 @@ def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | No
 
 
 def schedule_realtime(nodes: Sequence[Node]) -> RealtimeOutcome | None:
-    """Apply the first node's ``realtime.*`` request to the calling thread (the one that will spin);
-    one log line says what is in force (a warning if any part was refused), and each node's status
-    carries it. None when the first node has no such parameters."""
+    """Apply the first node's ``realtime.*`` request to the calling thread (the one that will spin),
+    and one priority below it to the nodes' helper threads (:meth:`FspNode.helper_threads`); one log
+    line says what is in force (a warning if any part was refused), and each node's status carries
+    it. None when the first node has no such parameters."""
     first = nodes[0]
     if not isinstance(first, FspNode):
         return None
-    outcome = apply_realtime(first.realtime_request())
+    helpers = [thread.native_id for node in nodes if isinstance(node, FspNode) for thread in node.helper_threads()]
+    outcome = apply_realtime(first.realtime_request(), helpers=[thread_id for thread_id in helpers if thread_id])
     summary = bounded(outcome.summary(), MAX_TEXT)
     for node in nodes:
         if isinstance(node, FspNode):

@@ -181,6 +181,12 @@ def test_the_shipped_real_time_priority_is_set_where_allowed_and_said_where_not(
             if allowed:
                 assert (policy, priority) == (os.SCHED_FIFO, SHIPPED_PRIORITY), summary
                 assert summary.startswith(f"SCHED_FIFO priority {SHIPPED_PRIORITY}, pinned to CPU {cpu}"), summary
+                # the planner's and the operator's threads run one below (the operator's workers inherit it)
+                assert f"2 helper threads at priority {SHIPPED_PRIORITY - 1}" in summary, summary
+                below = [task for task in Path(f"/proc/{process.pid}/task").iterdir()
+                         if os.sched_getscheduler(int(task.name)) == os.SCHED_FIFO
+                         and os.sched_getparam(int(task.name)).sched_priority == SHIPPED_PRIORITY - 1]
+                assert len(below) >= 2, summary
             else:
                 assert (policy, priority) == (os.SCHED_OTHER, 0), summary
                 assert summary.startswith(f"normal scheduling, pinned to CPU {cpu}"), summary

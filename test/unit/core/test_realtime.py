@@ -26,16 +26,23 @@ REPOSITORY = Path(__file__).resolve().parents[3]
 #: prctl(2) option that removes a capability from the bounding set (linux/prctl.h).
 PR_CAPBSET_DROP = 24
 #: Applies a request on the child's main thread and prints what the kernel then reports for it.
+#: A helper thread of the child (waiting) is passed as one to run one priority below.
 CHILD = """
-import json, os, sys
+import json, os, sys, threading
 from fsp_ros.core.realtime import ProcessLimits, RealtimeRequest, apply_realtime, process_limits
 request = RealtimeRequest(int(sys.argv[1]), int(sys.argv[2]))
 limits = process_limits()
 if sys.argv[3] == "claim_privilege":  # as if the checks passed: the kernel decides
     limits = ProcessLimits(99, None, True, True, limits.cpus)
-outcome = apply_realtime(request, limits)
+stop = threading.Event()
+helper = threading.Thread(target=stop.wait)
+helper.start()
+outcome = apply_realtime(request, limits, helpers=[helper.native_id])
+helper_scheduling = [os.sched_getscheduler(helper.native_id), os.sched_getparam(helper.native_id).sched_priority]
+stop.set()
 status = open("/proc/self/status").read()
 print(json.dumps({
+    "helper": helper_scheduling, "helpers": outcome.helpers,
     "policy": os.sched_getscheduler(0), "priority": os.sched_getparam(0).sched_priority,
     "cpus": sorted(os.sched_getaffinity(0)), "locked_kib": int(status.split("VmLck:")[1].split()[0]),
     "summary": outcome.summary(), "refusals": list(outcome.refusals),
@@ -122,8 +129,12 @@ def test_a_process_allowed_to_gets_sched_fifo_its_cpu_and_locked_memory() -> Non
     if limits.sys_nice or limits.rtprio >= 40:
         assert (child["policy"], child["priority"]) == (os.SCHED_FIFO, 40), child
         assert child["granted"][0] == 40 and "SCHED_FIFO priority 40" in child["summary"]
+        # the helper thread runs one below, so that it is never preempted holding the interpreter lock
+        assert child["helper"] == [os.SCHED_FIFO, 39] and child["helpers"] == 1, child
+        assert "1 helper thread at priority 39" in child["summary"], child
     else:
         assert (child["policy"], child["priority"]) == (os.SCHED_OTHER, 0), child
+        assert child["helper"] == [os.SCHED_OTHER, 0] and child["helpers"] == 0, child
         assert "RLIMIT_RTPRIO" in child["refusals"][0]
     assert child["cpus"] == [cpu] and child["granted"][1] == cpu
     assert child["granted"][2] == (limits.ipc_lock or limits.memlock is None)
@@ -134,6 +145,7 @@ def test_without_cap_sys_nice_and_rtprio_0_the_thread_keeps_normal_scheduling_an
     child = _child(50, -1, unprivileged=True)
     assert (child["policy"], child["priority"]) == (os.SCHED_OTHER, 0), child
     assert child["granted"][0] == 0
+    assert child["helper"] == [os.SCHED_OTHER, 0] and child["helpers"] == 0, child
     assert "RLIMIT_RTPRIO is 0" in child["refusals"][0], child
     assert child["summary"].startswith("normal scheduling")
     assert "not granted: SCHED_FIFO priority 50: RLIMIT_RTPRIO is 0" in child["summary"]
