@@ -18,6 +18,8 @@ START = 120.0  # s; four Python processes starting on a loaded 2-core machine
 NODES = ("ik_node", "load_simulator", "fk_node", "saturation_monitor")
 TARGET = np.array([0.002, -0.001, 0.271, 0.004, -0.003, 0.006])
 WINDOW = 1.0  # s of estimates judged per mode
+#: ik_node's status values printed (those whose key holds one of these words)
+REPORTED = ("estimated", "correction", "halts", "following_error", "motion_state")
 
 
 
@@ -64,7 +66,7 @@ def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_inst
           f"{rms * 1e9:.3f} nm (median {np.median(held) * 1e9:.3f}, max {np.max(held) * 1e9:.3f} nm, "
           f"{held.size} estimates); off misses by {np.median(missed) * 1e9:.1f} nm (median, {missed.size} estimates)")
     print("ik_node's status with the correction off:", {v.key: v.value for v in status.values
-                                                         if "estimated" in v.key or "correction" in v.key})
+                                                         if any(word in v.key for word in REPORTED)})
     assert held.size > 100 and missed.size > 100
     assert rms < 3 * noise
     assert np.median(missed) > 5e-9 and np.median(missed) > 4 * rms
