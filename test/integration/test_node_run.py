@@ -6,11 +6,14 @@ the signals themselves are sent to node processes in ``test_faults.py``.
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 import rclpy
@@ -67,18 +70,38 @@ def test_spin_stops_when_the_context_shuts_down(executor: str) -> None:
     assert returned and stopped_after < SPIN_PERIOD + STOP_SLACK, f"stopped after {stopped_after:.2f} s"
 
 
-@pytest.mark.parametrize("delay", [0.2, 0.4])
-def test_a_ctrl_c_while_a_node_starts_ends_it_quietly(colcon_install, tmp_path, delay: float) -> None:
-    """SIGINT while the executable imports (rclpy, numpy: most of its first second): one line and
-    exit code 130, or, on a fast machine that got further, a clean exit; never a traceback. (In the
-    first ~0.1 s the interpreter runs setuptools' entry-point script, before any of the package's
-    code: a SIGINT there is Python's own KeyboardInterrupt.)"""
+#: Runs argv[1:] in its place (the same PID) with SIGINT's default disposition (an inherited "ignore"
+#: would survive the exec).
+SIGINT_DEFAULT = "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); os.execv(sys.argv[1], sys.argv[1:])"
+
+
+def _wait_until_mapped(process: subprocess.Popen[str], library: str, timeout: float = 60.0) -> bool:
+    """Wait until ``process`` has mapped a shared object whose path holds ``library`` (it imports it)."""
+    deadline = time.monotonic() + timeout
+    maps = Path(f"/proc/{process.pid}/maps")
+    while time.monotonic() < deadline and process.poll() is None:
+        with contextlib.suppress(OSError):
+            if library in maps.read_text():
+                return True
+        time.sleep(0.002)
+    return False
+
+
+@pytest.mark.parametrize("library", ["_multiarray_umath", "_rclpy_pybind11"])
+def test_a_ctrl_c_while_a_node_starts_ends_it_quietly(colcon_install, tmp_path, library: str) -> None:
+    """SIGINT while the executable imports (numpy's, then rclpy's extension just loaded): one line and
+    exit code 130, or, where the imports were over before the signal came, a clean exit; never a
+    traceback. The signal follows the import, not a time: on a loaded machine the interpreter's own
+    start (setuptools' entry-point script, before any of the package's code, where a SIGINT is
+    Python's KeyboardInterrupt) can take longer than a fixed delay."""
     executable = colcon_install / "lib" / "fsp_ros" / "ik_node"
     with isolated_domain() as domain:
-        process = subprocess.Popen([str(executable)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        # SIGINT as a terminal delivers it: not ignored, even where this test's parent ignores it
+        process = subprocess.Popen([sys.executable, "-c", SIGINT_DEFAULT, str(executable)], stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True,
                                    env=node_environment(colcon_install, domain, tmp_path / "ros_home"))
         try:
-            time.sleep(delay)
+            assert _wait_until_mapped(process, library), f"{library} never loaded: {process.poll()}"
             process.send_signal(signal.SIGINT)
             output, _ = process.communicate(timeout=60.0)
         finally:

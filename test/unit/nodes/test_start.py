@@ -28,6 +28,7 @@ def test_a_ctrl_c_while_importing_is_noted_then_exit_code_130_and_one_line(monke
         return real_import(name)
 
     monkeypatch.setattr(start.importlib, "import_module", interrupted_import)
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN where the parent ignored SIGINT
     assert start.ik_node() == start.INTERRUPTED == 130
     assert capsys.readouterr().err.strip() == "ik_node: interrupted while starting"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler put back
+    assert signal.getsignal(signal.SIGINT) is before  # the handler put back
