@@ -451,17 +451,25 @@ class IkNode(FspNode[IkConfig]):
                 self.feedback_arrived = now
 
     def on_target(self, message: PoseStamped) -> None:
-        """Hand the newest valid target of this one and those queued behind it to the planner (older
-        valid ones are coalesced); nothing is planned on the executor's thread."""
+        """Hand the newest valid target of this one and those queued behind it to the planner, once (older
+        valid ones are counted as coalesced); nothing is planned on the executor's thread."""
         batch = [message, *self.take_waiting(self.target_subscription)]
         self.targets += len(batch)
+        newest: FramedPose | None = None
+        superseded = 0
         for item in batch:
             target = self.parse_target(item)
             if isinstance(target, Rejected):
                 self.reject("target_pose", target)
                 continue
             self.valid_targets += 1
-            self.submit_target(target)
+            superseded += newest is not None
+            newest = target
+        if newest is not None:
+            # one hand-over a batch: each wakes the planner's thread, which then contends with this one
+            # for the interpreter
+            self.planner.coalesce(superseded)
+            self.submit_target(newest)
 
     def parse_target(self, message: PoseStamped) -> FramedPose | Rejected:
         """A target pose of the tool frame, in the frame its ``frame_id`` names (target_pose, a MoveTo

@@ -65,6 +65,11 @@ class BackgroundPlanner:
         self._wake.set()
         return replaced
 
+    def coalesce(self, count: int) -> None:
+        """Count ``count`` requests superseded before they were handed over (older ones of a batch)."""
+        with self._lock:
+            self.coalesced += count
+
     def retry(self, request: MoveRequest) -> MoveRequest | None:
         """Plan ``request`` again (its plan started from a move that is no longer current), unless a
         newer one waits: then ``request`` is coalesced into it (counted) and returned."""
