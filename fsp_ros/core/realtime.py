@@ -152,7 +152,7 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
     ``helpers`` are the kernel thread ids of the process's other threads that run Python code: once
     the calling thread runs ``SCHED_FIFO`` at *p*, they run at *p* - 1 (at least 1). A normal thread
     holding the interpreter lock could otherwise be preempted by any other process while the control
-    thread waits for that lock (a priority inversion: ticks late by tens of milliseconds beside load).
+    thread waits for that lock (a priority inversion).
     A call the kernel still refuses (a container without the capability, a cgroup without a
     real-time budget) adds its reason; the thread keeps what it had.
     """

@@ -180,6 +180,22 @@ def test_controller_runs_each_layout_quiet_and_the_split_one_beside_busy_process
                 "SCHED_FIFO priority 50" if allowed else "normal scheduling"), row
 
 
+def test_interpreter_lock_times_each_helper_case_quiet_and_loaded(quick_bench: tuple[dict, str]) -> None:
+    rows = rows_of(quick_bench[0], "interpreter_lock")
+    limits = process_limits()
+    allowed = limits.sys_nice or limits.rtprio >= 50
+    for helper in ("no helper (peer)", "helper at normal scheduling", "helper one priority below"):
+        for load in ("quiet", "2 busy CPU processes"):
+            (row,) = matching(rows, "case", f"{helper}, {load}")
+            assert row["periods"] > 0, row
+            assert 0.0 <= row["late p50 (ms)"] <= row["late p99 (ms)"] <= row["late max (ms)"], row
+            # each period does 6 slices of 40 us of Python: at least that long
+            assert 0.24 <= row["work p50 (ms)"] <= row["work p99 (ms)"], row
+            assert str(row["control thread"]).startswith("SCHED_FIFO 50" if allowed else "normal scheduling"), row
+            if helper.endswith("below") and allowed:
+                assert str(row["control thread"]).endswith("helper SCHED_FIFO 49"), row
+
+
 def test_one_pose_times_each_fast_path_beside_its_batched_reference(quick_bench: tuple[dict, str]) -> None:
     rows = rows_of(quick_bench[0], "one_pose")
     for case in ("solve_inverse (", "judge (", "solve_inverse + judge", "solve_forward", "Plant.settle, every mismatch off",

@@ -371,3 +371,39 @@ def test_a_refused_tick_sends_the_held_command_again_at_the_hold_rate_and_record
     assert [command for _, command in sent] == [held] * len(sent) and len(sent) >= 2
     np.testing.assert_allclose(np.diff([time for time, _ in sent]), 0.1, atol=1e-9)
     assert controller.history.count == count and controller.command is held
+
+
+def test_a_streamed_circle_is_followed_at_a_bounded_delay(platform) -> None:
+    """A 0.5 mm circle at 0.5 Hz streamed as targets at 100 Hz (each planned from the setpoint's state,
+    5 ms planning lead): after the first second the setpoint runs the circle a fixed delay behind.
+    What the limits allow a follower that can stop at each target it was given: the target's age
+    (5 ms on average) plus the stopping distance v²/2a (24.6 µm at 1.57 mm/s and 0.05 m/s²), about
+    32 µm; the planner, which plans each target as a point to stop at, lags about twice that."""
+    controller = Controller(platform, _settings(correction_mode="off"))
+    home = np.array([0.0, 0.0, platform.home_height])
+    radius, frequency = 0.0005, 0.5  # m, Hz
+
+    def circle(t: np.ndarray) -> np.ndarray:
+        phase = 2.0 * np.pi * frequency * np.asarray(t)[..., None]
+        return home + radius * np.concatenate([np.cos(phase) - 1.0, np.sin(phase), np.zeros_like(phase)], axis=-1)
+
+    times = np.arange(0.0, 4.0, 1e-3)
+    setpoints = []
+    for k, now in enumerate(times):
+        if k % 10 == 0:
+            assert controller.request(circle(now), np.eye(3), now, 0.005) is None
+        controller.tick(now)
+        setpoints.append(controller.setpoint(now)[0])
+    judged = times >= 1.0
+    reached = np.array(setpoints)[judged]
+    distance = np.linalg.norm(reached - circle(times[judged]), axis=1)
+    delays = np.arange(0.0, 0.1, 0.001)
+    residuals = [np.linalg.norm(reached - circle(times[judged] - delay), axis=1).max() for delay in delays]
+    delay = delays[int(np.argmin(residuals))]
+    print(f"streamed circle: {distance.mean() * 1e6:.1f} µm behind the stream on average, "
+          f"{delay * 1e3:.0f} ms delay, then within {min(residuals) * 1e6:.2f} µm of the circle")
+    speed = 2.0 * np.pi * frequency * radius
+    limits = MotionLimits()
+    bound = speed * 0.005 + speed**2 / (2.0 * limits.max_linear_acceleration)  # what a stop-capable follower needs
+    assert bound < distance.mean() < 3.0 * bound, (distance.mean(), bound)
+    assert min(residuals) < 5e-6 and delay < 0.06, (min(residuals), delay)
