@@ -198,10 +198,14 @@ def solve_inverse_batch(
         if extra.shape[-1:] != (6,):
             raise PoseError(f"disturbance must be (..., 6) [Fx, Fy, Fz, Mx, My, Mz], got {extra.shape}")
         wrench = wrench + extra
-    forces = axial_forces(jacobian, wrench)
+    return _solution(platform, lengths, units, jacobian, wrench, axial_forces(jacobian, wrench), compensate)
+
+
+def _solution(platform: Platform, lengths: FloatArray, units: FloatArray, jacobian: FloatArray, wrench: FloatArray,
+              forces: FloatArray, compensate: bool) -> InverseSolution:
+    """The solution of the geometry and statics: each leg's PZT compression (m) and voltage (V) from its
+    axial force (N), and the commanded lengths (m), compensated or geometric."""
     compression = forces / platform.stiffness
-    voltages = compression / platform.stroke_per_volt
-    commanded = lengths + compression if compensate else lengths
     return InverseSolution(
         lengths=lengths,
         unit_vectors=units,
@@ -209,8 +213,8 @@ def solve_inverse_batch(
         external_wrench=wrench,
         forces=forces,
         compression=compression,
-        voltages=voltages,
-        commanded_lengths=commanded,
+        voltages=compression / platform.stroke_per_volt,
+        commanded_lengths=lengths + compression if compensate else lengths,
     )
 
 
@@ -283,18 +287,7 @@ def _solve_inverse_one(
     lengths, units, wrench = np.array(lengths_list), np.array(units_list), np.array(wrench_list)
     if batched:
         lengths, units, jacobian, wrench, forces = lengths[None], units[None], jacobian[None], wrench[None], forces[None]
-    compression = forces / platform.stiffness
-    voltages = compression / platform.stroke_per_volt
-    return InverseSolution(
-        lengths=lengths,
-        unit_vectors=units,
-        jacobian=jacobian,
-        external_wrench=wrench,
-        forces=forces,
-        compression=compression,
-        voltages=voltages,
-        commanded_lengths=lengths + compression if compensate else lengths,
-    )
+    return _solution(platform, lengths, units, jacobian, wrench, forces, compensate)
 
 
 def check_limits(platform: Platform, solution: InverseSolution) -> LimitReport:
