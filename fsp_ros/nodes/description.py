@@ -129,6 +129,8 @@ class DescriptionPublisher:
 
     def others(self) -> list[str | None]:
         """The publishers of the topic besides this one (one of this node's name beyond the first counts)."""
+        if self.node.count_publishers(self.publisher.topic_name) <= 1:  # this one alone: no names to look up
+            return []
         return others_than(publisher_names(self.node, self.publisher.topic_name), self.node.get_fully_qualified_name())
 
     def status(self, level: Level, message: str, values: dict[str, Any]) -> tuple[Level, str, dict[str, Any]]:

@@ -37,7 +37,6 @@ import math
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -60,6 +59,7 @@ from fsp_ros.core.goal import GoalCode, GoalOutcome, goal_outcome, goal_progress
 from fsp_ros.core.monitor import Level
 from fsp_ros.core.platform import Platform, check_home_condition
 from fsp_ros.core.rotations import matrix_to_quaternion, matrix_to_rpy
+from fsp_ros.core.sample_window import SampleWindow, missed_percent
 from fsp_ros.core.timed_path import MAX_WAYPOINTS
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.description import DescriptionPublisher
@@ -96,8 +96,10 @@ TIMING_WINDOW = 2000
 #: The GIL switch interval of the process (s): a tick waiting for the interpreter gets it from the
 #: planner's thread within this time (Python's default, 5 ms, is five control periods).
 SWITCH_INTERVAL = 2e-4
-#: Pose estimates kept for the supervision timer (at fk_node's 250 Hz: 40 ms at a 50 Hz timer).
-ESTIMATE_DEPTH = 10
+#: Pose estimates kept for the supervision timer: the newest. Each one taken costs the executor's
+#: thread ~0.12 ms (taking, converting and judging it); at fk_node's 250 Hz, all five of a 50 Hz
+#: supervision tick took 0.6 ms, enough to delay the control tick behind it.
+ESTIMATE_DEPTH = 1
 #: Latched outputs: the newest value for a late joiner.
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: History depth of the reliable target_twist and target_trajectory subscriptions: the newest of those
@@ -321,9 +323,9 @@ class IkNode(FspNode[IkConfig]):
         sys.setswitchinterval(SWITCH_INTERVAL)
         self.planner = BackgroundPlanner(self.seconds_now, self.config.planning_share)
         self.last_tick_time: float | None = None  # node clock, s
-        self.tick_intervals: deque[float] = deque(maxlen=TIMING_WINDOW)  # s between ticks
-        self.tick_computes: deque[float] = deque(maxlen=TIMING_WINDOW)  # s of work per tick
-        self.feedback_to_command: deque[float] = deque(maxlen=TIMING_WINDOW)  # s
+        self.tick_intervals = SampleWindow(TIMING_WINDOW)  # s between ticks
+        self.tick_computes = SampleWindow(TIMING_WINDOW)  # s of work per tick
+        self.feedback_to_command = SampleWindow(TIMING_WINDOW)  # s
         self.feedback_arrived: float | None = None  # node clock of feedback no command has followed yet
         self.ticks_missed = 0
         outputs = QoSProfile(depth=OUTPUT_DEPTH)
@@ -773,7 +775,8 @@ class IkNode(FspNode[IkConfig]):
         self.follow_clock()
         controller, now = self.controller, self.seconds_now()
         config = self.config.controller
-        missed_percent = _missed_percent(self.tick_intervals, config.control_rate)
+        rate = config.control_rate
+        missed = missed_percent(self.tick_intervals.values(max(1, round(rate))), rate)  # the last second's
         values: dict[str, Any] = {
             status_keys.MOTION_STATE: controller.state.value,
             status_keys.TARGETS_RECEIVED: self.targets,
@@ -792,7 +795,7 @@ class IkNode(FspNode[IkConfig]):
             status_keys.LAST_PLANNING_TIME: self.planner.planning_time,
             status_keys.TICKS: self.ticks,
             status_keys.TICKS_MISSED_TOTAL: self.ticks_missed,
-            status_keys.TICKS_MISSED_PERCENT: missed_percent,
+            status_keys.TICKS_MISSED_PERCENT: missed,
             status_keys.COMMANDS_RATE_LIMITED: controller.rate_limited,
             **_timing(status_keys.TICK_INTERVAL_P50, status_keys.TICK_INTERVAL_P99, self.tick_intervals, 1e3),
             **_timing(status_keys.TICK_COMPUTE_P50, status_keys.TICK_COMPUTE_P99, self.tick_computes, 1e6),
@@ -854,8 +857,8 @@ class IkNode(FspNode[IkConfig]):
             return Level.WARN, f"no recent usable leg_length_feedback: correction frozen{cause}", values
         if config.load_source == "topic" and age is not None and age > config.wrench_timeout:
             return Level.WARN, "load_wrench stale: commanding for the nominal load", values
-        if missed_percent > self.config.ticks_missed_warn:
-            late = (f"the control loop is late: {missed_percent:.2g} % of the last second's ticks missed "
+        if missed > self.config.ticks_missed_warn:
+            late = (f"the control loop is late: {missed:.2g} % of the last second's ticks missed "
                     f"(above ticks_missed_warn {self.config.ticks_missed_warn:g} %)")
             return Level.WARN, late, values
         return Level.OK, controller.state.value, values
@@ -870,20 +873,13 @@ def _kind(frame: str) -> TwistFrame:
     return "base"
 
 
-def _missed_percent(intervals: deque[float], rate: float) -> float:
-    """Percentage of the ticks due over the last second of ``intervals`` (s between ticks) that were missed."""
-    recent = list(intervals)[-max(1, round(rate)):]
-    due = [max(1, round(interval * rate)) for interval in recent]
-    return 100.0 * sum(count - 1 for count in due) / sum(due) if due else 0.0
-
-
-def _timing(p50: str, p99: str, samples: deque[float], scale: float) -> dict[str, float]:
+def _timing(p50: str, p99: str, samples: SampleWindow, scale: float) -> dict[str, float]:
     """p50 and p99 of the recent ``samples`` (s) times ``scale`` under the keys ``p50`` and ``p99``;
     empty without samples."""
-    if not samples:
+    if not len(samples):
         return {}
-    values = np.asarray(samples) * scale
-    return {p50: float(np.percentile(values, 50)), p99: float(np.percentile(values, 99))}
+    median, high = samples.percentiles(50.0, 99.0)
+    return {p50: median * scale, p99: high * scale}
 
 
 def _legs(values: np.ndarray) -> str:
