@@ -22,6 +22,10 @@ class SampleWindow:
     def __len__(self) -> int:
         return min(self._count, self._ring.size)
 
+    def clear(self) -> None:
+        """Forget every sample."""
+        self._count = 0
+
     def append(self, value: float) -> None:
         self._ring[self._count % self._ring.size] = value
         self._count += 1

@@ -744,14 +744,18 @@ class IkNode(FspNode[IkConfig]):
         if command.clamped:  # every clamped command published, a held one each time it is
             self.clamped += 1
             self.warn_throttled("saturation/clamp", f"clamped command published: {command.clamped}", error=True)
-        setpoint, in_work = self.tool_poses(stamp, result.position, result.rotation)
-        if not self.publish_checked(
-            (self.leg_publisher, joint_state_message(stamp, command.lengths, command.forces)),
-            (self.voltage_publisher, leg_array_message(command.voltages)),
-            (self.compensation_publisher, leg_array_message(command.compression)),
-            (self.setpoint_publisher, setpoint),
-            (self.work_pose_publisher, in_work),
-        ):
+        outputs = [(self.leg_publisher, joint_state_message(stamp, command.lengths, command.forces)),
+                   (self.voltage_publisher, leg_array_message(command.voltages))]
+        # The other outputs are for people and recorders: a topic nobody subscribes to costs the tick nothing
+        # (a volatile message without a reader goes nowhere; a reader that joins gets the next tick's).
+        if self.compensation_publisher.get_subscription_count():
+            outputs.append((self.compensation_publisher, leg_array_message(command.compression)))
+        poses = [publisher for publisher in (self.setpoint_publisher, self.work_pose_publisher)
+                 if publisher.get_subscription_count()]
+        if poses:
+            setpoint, in_work = self.tool_poses(stamp, result.position, result.rotation)
+            outputs += [(publisher, setpoint if publisher is self.setpoint_publisher else in_work) for publisher in poses]
+        if not self.publish_checked(*outputs):
             return
         self.published += 1
         if self.feedback_arrived is not None:

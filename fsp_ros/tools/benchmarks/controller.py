@@ -118,11 +118,11 @@ def in_process_rows(seconds: float) -> list[dict[str, object]]:
         ik.tick_computes.clear()
         while ik.controller.state.value == "moving" and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
-        rows.append(_row("ik_node moving, one process", np.array(ik.tick_intervals), np.array(ik.tick_computes)))
+        rows.append(_row("ik_node moving, one process", ik.tick_intervals.values(), ik.tick_computes.values()))
         ik.tick_intervals.clear()
         ik.tick_computes.clear()
         _spin(executor, seconds)
-        rows.append(_row("ik_node holding, one process", np.array(ik.tick_intervals), np.array(ik.tick_computes)))
+        rows.append(_row("ik_node holding, one process", ik.tick_intervals.values(), ik.tick_computes.values()))
         executor.remove_node(ik)
         ik.destroy_node()
         executor.shutdown()

@@ -21,6 +21,10 @@ def test_a_window_holds_the_newest_samples_in_order() -> None:
     np.testing.assert_array_equal(window.values(2), [11.0, 12.0])
     np.testing.assert_array_equal(window.values(50), [8.0, 9.0, 10.0, 11.0, 12.0])
     assert window.values(0).size == 0
+    window.clear()
+    assert len(window) == 0 and window.values().size == 0
+    window.append(5.0)
+    np.testing.assert_array_equal(window.values(), [5.0])
 
 
 @pytest.mark.parametrize("count", [1, 2, 7, 2000, 3333])
