@@ -6,10 +6,11 @@ nothing (the peer: rclpy's own timer cost and jitter, quiet and loaded) and ik_n
 moving (its tick's compute time from its own counters). Then the installed nodes with the shipped
 parameters (ik_node's ``realtime.priority`` among them) in each layout of
 :data:`~fsp_ros.tools.processes.LAYOUTS`, without and with a background load of two busy processes
-that the benchmark starts and stops by PID: a 10 mm + 3 degree move from home. ik_node's status
-before and at the end of the move gives the ticks missed and the tick interval p50 / p99; the
-commands (taken from a queue past the executor, so the probe pays no callback per command) give the
-move's duration, over the duration the core planner gives for it. CPU time of each process over the
+that the benchmark starts and stops by PID: a 10 mm + 3 degree move from home. The commands (taken
+from a queue past the executor, so the probe pays no callback per command; each tick of a move
+publishes one, stamped with its tick's time) give the tick intervals while moving, the ticks missed,
+and the move's duration over the duration the core planner gives for it; ik_node's status (at its
+shipped period) how the move ended. CPU time of each process over the
 move and over a window at rest (holding), in % of one core.
 """
 
@@ -134,8 +135,6 @@ MOVE_POSITION = np.array([0.010, 0.0, HOME_Z])
 MOVE_ANGLE = np.deg2rad(3.0)
 #: A commanded length within this of its final value has arrived (m).
 ARRIVED = 1e-9
-#: ik_node's status period in the benchmark (s): the ticks before and at the end of the move.
-STATUS_PERIOD = 0.2
 #: ik_node's status keys that say how the move ended (arrived, or halted by a fault)
 END_STATE = (status_keys.MOTION_STATE, status_keys.HALTS, status_keys.FOLLOWING_ERROR_FAULTS,
              status_keys.FOLLOWING_ERROR, status_keys.FOLLOWING_ERROR_SOURCE)
@@ -234,15 +233,36 @@ def planned_duration() -> float:
 
 def move_duration(commands: list[JointState]) -> float:
     """Seconds from the last command before the lengths changed to the first at their final values."""
+    window = _move_stamps(commands)
+    if window is None:
+        return float("nan")
+    times, first = window
+    start = times[first - 1] if first > 0 and times[first] - times[first - 1] <= 2.0 / RATE else times[first] - 1.0 / RATE
+    return float(times[-1] - start)
+
+
+def move_intervals(commands: list[JointState]) -> np.ndarray:
+    """Seconds between consecutive ticks while the move lasted, from the commands' stamps (each tick of a
+    move publishes one, stamped with the tick's time): from the last command before the lengths changed
+    to the first at their final values."""
+    window = _move_stamps(commands)
+    if window is None:
+        return np.zeros(0)
+    times, first = window
+    return np.diff(times[max(first - 1, 0):])
+
+
+def _move_stamps(commands: list[JointState]) -> tuple[np.ndarray, int] | None:
+    """The commands' stamps (s) up to the first at the final lengths, and the index of the first that
+    changed; None when the lengths never changed."""
     times = np.array([stamp_seconds(command.header.stamp) for command in commands])
     lengths = np.array([command.position for command in commands])
     changed = np.flatnonzero(np.any(np.abs(lengths - lengths[0]) > ARRIVED, axis=1))
     arrived = np.flatnonzero(np.all(np.abs(lengths - lengths[-1]) <= ARRIVED, axis=1))
     if changed.size == 0:
-        return float("nan")
+        return None
     first = int(changed[0])
-    start = times[first - 1] if first > 0 and times[first] - times[first - 1] <= 2.0 / RATE else times[first] - 1.0 / RATE
-    return float(times[arrived[arrived >= first][0]] - start)
+    return times[:int(arrived[arrived >= first][0]) + 1], first
 
 
 def busy_processes(count: int) -> list[subprocess.Popen[bytes]]:
@@ -265,7 +285,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
     planned = planned_duration()
     load_average = os.getloadavg()[0]  # what else ran on this machine, before the benchmark's own load
     arguments = ["-p", "method:=hybrid", "-p", f"model_path:={model}"]
-    ik_arguments = ["-p", f"diagnostics_period:={STATUS_PERIOD}", *VARIANTS[variant]]
+    ik_arguments = VARIANTS[variant]
     logs = log_directory / f"{layout}_{LOADS[load]}_{len(VARIANTS[variant])}"
     with domain_id() as domain, NodeProcesses(prefix, domain, logs) as nodes:
         pids = nodes.start_control_loop(layout, arguments, {"ik_node": ik_arguments}, visualizer=True)
@@ -292,7 +312,6 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
                 moving_seconds = time.monotonic() - began
                 after_move = dict(probe.ik_status)
                 cpu_moving = _cpu_percent(pids, cpu_before, moving_seconds)
-                last_moving = probe.last_moving
                 time.sleep(0.5)
                 commands = probe.take_commands()
                 cpu_before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
@@ -301,15 +320,15 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
             finally:
                 stop_processes(background)
             probe.close()
-    ticks = float(last_moving[status_keys.TICKS]) - float(before[status_keys.TICKS])
-    missed = float(last_moving[status_keys.TICKS_MISSED_TOTAL]) - float(before[status_keys.TICKS_MISSED_TOTAL])
+    intervals = move_intervals(commands)
+    missed = float(np.sum(np.maximum(np.rint(intervals * RATE) - 1.0, 0.0)))
     duration = move_duration(commands)
     per_process = ", ".join(f"{name} {cpu_rest[name]:.0f} | {cpu_moving[name]:.0f}" for name in pids)
     return {
         "case": f"{LAYOUT_NAMES[layout]}, {load}{variant}",
-        "ticks missed % (moving)": missed / max(ticks + missed, 1.0) * 100.0,
-        "interval p50 (ms)": float(last_moving[status_keys.TICK_INTERVAL_P50]),
-        "interval p99 (ms)": float(last_moving[status_keys.TICK_INTERVAL_P99]),
+        "ticks missed % (moving)": missed / max(intervals.size + missed, 1.0) * 100.0,
+        "interval p50 (ms)": float(np.percentile(intervals, 50)) * 1e3,
+        "interval p99 (ms)": float(np.percentile(intervals, 99)) * 1e3,
         "move / planned": duration / planned,
         "move (s)": duration,
         "planned (s)": planned,
