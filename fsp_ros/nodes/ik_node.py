@@ -96,6 +96,9 @@ TIMING_WINDOW = 2000
 #: The GIL switch interval of the process (s): a tick waiting for the interpreter gets it from the
 #: planner's thread within this time (Python's default, 5 ms, is five control periods).
 SWITCH_INTERVAL = 2e-4
+#: Most targets one tick takes, after its command is out (at a 1 kHz tick, a stream of up to 16 kHz is
+#: taken as it comes; each costs ~0.1 ms to take, check and count).
+TARGETS_PER_TICK = 16
 #: Pose estimates kept for the supervision timer: the newest. Each one taken costs the executor's
 #: thread ~0.12 ms (taking, converting and judging it); at fk_node's 250 Hz, all five of a 50 Hz
 #: supervision tick took 0.6 ms, enough to delay the control tick behind it.
@@ -338,9 +341,10 @@ class IkNode(FspNode[IkConfig]):
         self.active_target_publisher = self.create_publisher(PoseStamped, "active_target", LATCHED)
         self.on_target_publisher = self.create_publisher(Bool, "on_target", LATCHED)
         self.on_target_published: bool | None = None
-        self.target_subscription = self.create_subscription(
-            PoseStamped, "target_pose", self.on_target, QoSProfile(depth=self.get_parameter("target_depth").value)
-        )
+        # Targets wait in a queue no callback serves: the tick takes them after its command is out, so a
+        # stream of any rate puts nothing in the executor's queue ahead of the tick's timer.
+        self.target_subscription = self.create_sampled_subscription(
+            PoseStamped, "target_pose", QoSProfile(depth=self.get_parameter("target_depth").value))
         self.twist_subscription = self.create_subscription(
             TwistStamped, "target_twist", self.on_twist, QoSProfile(depth=TWIST_DEPTH))
         self.trajectory_subscription = self.create_subscription(
@@ -452,10 +456,16 @@ class IkNode(FspNode[IkConfig]):
             if self.feedback_arrived is None:
                 self.feedback_arrived = now
 
-    def on_target(self, message: PoseStamped) -> None:
-        """Hand the newest valid target of this one and those queued behind it to the planner, once (older
-        valid ones are counted as coalesced); nothing is planned on the executor's thread."""
-        batch = [message, *self.take_waiting(self.target_subscription)]
+    def take_targets(self) -> None:
+        """The targets queued since the last tick, up to :data:`TARGETS_PER_TICK` (the rest wait for the
+        next tick), go to :meth:`on_targets`."""
+        batch = self.take_waiting(self.target_subscription, TARGETS_PER_TICK)
+        if batch:
+            self.on_targets(batch)
+
+    def on_targets(self, batch: list[PoseStamped]) -> None:
+        """Hand the newest valid target of ``batch`` (oldest first) to the planner, once (older valid ones
+        are counted as coalesced); nothing is planned on the executor's thread."""
         self.targets += len(batch)
         newest: FramedPose | None = None
         superseded = 0
@@ -694,7 +704,8 @@ class IkNode(FspNode[IkConfig]):
 
     # -- the loop ---------------------------------------------------------------------------------
     def on_tick(self) -> None:
-        """One control tick: the command now, published when the controller sends it."""
+        """One control tick: the command now, published when the controller sends it; then the targets
+        that arrived since the last tick."""
         began = time.perf_counter()
         stamp = self.get_clock().now().to_msg()
         now = stamp_seconds(stamp)  # as the feedback's stamp will be read: the history matches it exactly
@@ -707,6 +718,7 @@ class IkNode(FspNode[IkConfig]):
         self.accept_planned()
         try:
             self.tick(now, stamp)
+            self.take_targets()
         finally:
             self.tick_computes.append(time.perf_counter() - began)
 

@@ -238,6 +238,12 @@ def malformed_leg_array(message: Float64MultiArray) -> bool:
 # --- the rig ------------------------------------------------------------------------------------------
 
 
+def input_subscription(node: Any, topic: str) -> Any:
+    """The node's subscription of ``topic``: one its executor serves, or one it samples itself."""
+    sampled = node._sampler.subscriptions if node._sampler is not None else []
+    return next(sub for sub in [*node.subscriptions, *sampled] if sub.topic_name.lstrip("/") == topic)
+
+
 @dataclass
 class Delivery:
     """Per-topic record of what a node's callback was given and what it did with it."""
@@ -269,20 +275,34 @@ class Rig:
         self.recorder.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, deep)
         self.deliveries: dict[str, Delivery] = {}
         self.publishers: dict[str, Any] = {}
+        self.sampled: set[Any] = set()  # watched subscriptions the node takes from itself
 
-    def watch(self, topic: str, malformed: Callable[[Any], bool], used: Callable[[], Any]) -> Delivery:
-        """Wrap the node's callback of ``topic``: judge each message and what the node did with it.
+    def watch(self, topic: str, malformed: Callable[[Any], bool], used: Callable[[], Any],
+              batch_handler: str = "") -> Delivery:
+        """Wrap the node's callback of ``topic`` (or, for a topic the node samples, its method
+        ``batch_handler`` that takes a list of them): judge each message and what the node did with it.
 
         ``used()`` is a count of outputs (int) or a token that changes when the node takes the
         message in (the object holding the latest value).
         """
-        subscription = next(sub for sub in self.node.subscriptions if sub.topic_name.lstrip("/") == topic)
-        # The nodes take queued messages past the callback to handle them as a batch; the judge
-        # needs one message per call, so each fuzzed message is handled on its own here.
-        self.node.take_waiting = lambda subscription, limit=0: []
-        original = subscription.callback
-        delivery = self.deliveries.setdefault(topic, Delivery())
+        subscription = input_subscription(self.node, topic)
         node = self.node
+        # The nodes take queued messages past the callback to handle them as a batch; the judge
+        # needs one message per call, so each fuzzed message is handled on its own here (a sampled
+        # topic's messages are taken as the node takes them, then handed over one by one).
+        taken = self.sampled
+        if batch_handler:
+            taken.add(subscription)
+        take = type(node).take_waiting
+        node.take_waiting = lambda waiting, limit=0: take(node, waiting, limit) if waiting in taken else []
+        delivery = self.deliveries.setdefault(topic, Delivery())
+        if batch_handler:
+            handle_batch = getattr(node, batch_handler)
+
+            def original(message: Any) -> None:
+                handle_batch([message])
+        else:
+            original = subscription.callback
 
         def judged(message: Any) -> None:
             rejected_before, used_before = sum(node.rejections.values()), used()
@@ -300,7 +320,14 @@ class Rig:
                     f"{topic} message {message!r}: malformed={bad}, rejections +{rejected}, outputs +{outputs}"
                 )
 
-        subscription.callback = judged
+        if batch_handler:
+            def judged_batch(batch: list[Any]) -> None:
+                for message in batch:
+                    judged(message)
+
+            setattr(node, batch_handler, judged_batch)
+        else:
+            subscription.callback = judged
         publisher_qos = QoSProfile(depth=BATCH * 2)
         publisher_qos.reliability = subscription.qos_profile.reliability
         self.publishers[topic] = self.driver.create_publisher(subscription.msg_type, topic, publisher_qos)
@@ -429,7 +456,7 @@ def test_ik_node_survives_fuzzed_targets_and_wrenches(shipped: Platform) -> None
         node = rig.node
         # a valid target is taken for the planner (which starts its move or refuses its path off the
         # executor's thread): the ticks publish the commands
-        rig.watch("target_pose", malformed_pose, lambda: node.valid_targets)
+        rig.watch("target_pose", malformed_pose, lambda: node.valid_targets, batch_handler="on_targets")
         rig.watch("load_wrench", malformed_wrench, lambda: node.controller.disturbance)
         rig.wait_matched()
         fuzz = Generator(shipped, seed=1)
@@ -573,7 +600,7 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
             wrong_frame = PoseStamped()
             wrong_frame.header.frame_id = "base"
             wrong_frame.pose.orientation.w = 1.0
-            node.on_target(wrong_frame)
+            node.on_targets([wrong_frame])
             assert sum(node.rejections.values()) == 1
             saturating = PoseStamped()
             saturating.header.frame_id = FRAME
@@ -581,7 +608,7 @@ def test_ik_node_clamps_after_a_rejection_without_raising(shipped: Platform) -> 
             saturating.pose.orientation.w = 1.0
             # far beyond F_max per leg
             node.controller.set_disturbance(np.array([0.0, 0.0, -1500.0, 0.0, 0.0, 0.0]), node.seconds_now())
-            node.on_target(saturating)
+            node.on_targets([saturating])
             deadline = time.monotonic() + 5.0
             while node.published == 0 and time.monotonic() < deadline:
                 node.on_tick()  # the move starts after its planning lead
@@ -695,7 +722,7 @@ def test_huge_messages_are_refused_with_bounded_text(node_name: str, shipped: Pl
         publishers = {}
         for topic, message_type in topics.items():
             qos = QoSProfile(depth=10)
-            subscription = next(s for s in node.subscriptions if s.topic_name.lstrip("/") == topic)
+            subscription = input_subscription(node, topic)
             qos.reliability = subscription.qos_profile.reliability
             publishers[topic] = rig.driver.create_publisher(message_type, topic, qos)
         assert spin_until(rig.executor, lambda: all(p.get_subscription_count() for p in publishers.values()), 10.0)
