@@ -16,6 +16,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+
+# numpy imports numpy.ma the first time np.unique (the path check) or np.percentile runs: ~30 ms with
+# the interpreter lock held. Imported here, before any node spins, it cannot stall a control tick.
+import numpy.ma
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
