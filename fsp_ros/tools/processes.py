@@ -108,8 +108,10 @@ class NodeProcess:
     """One installed executable running in its own process (the PID is the nodes' Python).
 
     ``arguments`` follow ``--ros-args``, ``options`` come before it; ``environment`` adds to
-    :func:`node_environment`. Its stdout and stderr go to ``<name>.log`` in ``workdir``, appended
-    across restarts.
+    :func:`node_environment`. ``launcher`` is a command prefix that runs the executable, e.g.
+    ``["ip", "netns", "exec", "<namespace>"]``; it must exec the executable in its own process, so
+    that the PID stays the node's. Its stdout and stderr go to ``<name>.log`` in ``workdir``,
+    appended across restarts.
     """
 
     name: str
@@ -122,6 +124,7 @@ class NodeProcess:
     process: subprocess.Popen[bytes] | None = None
     starts: int = 0
     options: list[str] = field(default_factory=list)
+    launcher: list[str] = field(default_factory=list)
 
     def start(self) -> NodeProcess:
         """Start (or restart) the node."""
@@ -130,7 +133,7 @@ class NodeProcess:
         prefix = self.prefix or find_install_prefix()
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.starts += 1
-        command = [str(prefix / "lib" / PACKAGE / self.name), *self.options]
+        command = [*self.launcher, str(prefix / "lib" / PACKAGE / self.name), *self.options]
         if self.arguments:
             command += ["--ros-args", *self.arguments]
         environment = node_environment(

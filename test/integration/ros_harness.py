@@ -267,7 +267,13 @@ def node_arguments(node: str, workdir: Path, **parameters: object) -> list[str]:
     An overlay file, not ``-p``: values in the shipped file's ``/**/<node>`` section are more
     specific than a ``-p`` override and would win over it.
     """
-    result = ["--params-file", str(shipped_parameters_file())]
+    return overlaid_arguments(shipped_parameters_file(), node, workdir, parameters)
+
+
+def overlaid_arguments(parameters_file: Path, node: str, workdir: Path, parameters: dict[str, object]) -> list[str]:
+    """``--params-file parameters_file``, then an overlay file with ``parameters`` for ``node``
+    (see :func:`node_arguments`; this one for an install other than the source tree's)."""
+    result = ["--params-file", str(parameters_file)]
     if parameters:
         overlay = workdir / f"{node}_overrides.yaml"
         lines = [f"/**/{node}:", "  ros__parameters:"]

@@ -33,6 +33,8 @@ def test_ament_index_and_share_files(install: Path) -> None:
     assert (share / "fsp_ros" / "package.xml").is_file()
     assert (share / "fsp_ros" / "config" / "fsp_params.yaml").is_file()
     assert (share / "fsp_ros" / "config" / "fsp_platform.rviz").is_file()
+    for profile in ("fastdds_loopback_udp.xml", "fastdds_two_hosts.xml"):  # the Fast DDS profiles
+        assert (share / "fsp_ros" / "config" / profile).is_file(), profile
     assert (install / "setup.bash").is_file()
 
 
