@@ -10,6 +10,14 @@ in ``ROS_STATIC_PEERS``. A probe process in each namespace (``two_hosts_probe.py
 statuses and topics that reach that host. load_simulator runs a sine load, so ik_node's command
 keeps changing.
 
+No process starts before both ends of the veth pair are operationally up (``operstate`` UP, the
+interface flag IFF_RUNNING): ``ip link set up`` returns before that, on the far end here up to
+about 1 s before. Fast DDS lists the interfaces once, when a participant is created, and skips
+those not running; a participant created in that window announces 127.0.0.1 only (and takes the
+host id Fast DDS uses when it finds no address, 127.1), so the other host can never reach it: the
+far host's probe, the quickest process to start, then heard the far nodes and never the
+controller's.
+
 Once both hosts hear every node, the controller's end of the link is taken down for
 :data:`OUTAGE` s (``ip link set ... down``, then ``up``): the controller's own interface goes,
 the far host sees no carrier. Judged by the publishers' stamps (one clock: one machine):
@@ -92,6 +100,8 @@ RECOVERY_WINDOW = RECOVERY_REQUIRED + 1.0
 TICKS_MISSED_WARN = 100.0
 #: s: the longest wait for five node processes and two probes to start and hear each other.
 STARTUP_TIMEOUT = 90.0
+#: s: the longest wait for both ends of the veth pair to be operationally up after ``ip link set up``.
+LINK_UP_TIMEOUT = 10.0
 #: ik_node's shipped hold_rate (Hz): it commands at least this often, even an unchanged command.
 HOLD_RATE = 10.0
 CONTROL_RATE = ControllerSettings().control_rate  # Hz, the shipped control_rate
@@ -112,9 +122,27 @@ class Host:
         return ["ip", "netns", "exec", self.namespace]
 
 
-def ip(*arguments: str) -> None:
-    """Run ``ip`` with ``arguments``; raises CalledProcessError with its stderr when it fails."""
-    subprocess.run(["ip", *arguments], capture_output=True, text=True, timeout=10.0, check=True)
+def ip(*arguments: str) -> str:
+    """Run ``ip`` with ``arguments``, its output; raises CalledProcessError with its stderr when it fails."""
+    return subprocess.run(["ip", *arguments], capture_output=True, text=True, timeout=10.0, check=True).stdout
+
+
+def operational_state(host: Host) -> str:
+    """The kernel's operational state of the host's end of the veth pair: UP, DOWN, LOWERLAYERDOWN, ..."""
+    return str(json.loads(ip("-n", host.namespace, "-json", "link", "show", "dev", host.interface))[0]["operstate"])
+
+
+def wait_until_running(hosts: tuple[Host, ...], timeout: float = LINK_UP_TIMEOUT) -> float:
+    """Wait until every host's end of the link is operationally up; s waited. A Fast DDS participant
+    created before that announces 127.0.0.1 only (see the module's docstring)."""
+    start = time.monotonic()
+    while True:
+        states = {host.interface: operational_state(host) for host in hosts}
+        if all(state == "UP" for state in states.values()):
+            return time.monotonic() - start
+        if time.monotonic() - start > timeout:
+            raise AssertionError(f"the veth pair is not operationally up {timeout} s after `ip link set up`: {states}")
+        time.sleep(0.02)
 
 
 @pytest.fixture
@@ -141,6 +169,7 @@ def two_hosts() -> Iterator[tuple[Host, Host]]:
             ip("-n", host.namespace, "link", "set", "lo", "up")
             ip("-n", host.namespace, "address", "add", f"{host.address}/{PREFIX_LENGTH}", "dev", host.interface)
             ip("-n", host.namespace, "link", "set", host.interface, "up")
+        wait_until_running((controller, far))
         yield controller, far
     finally:
         for namespace in reversed(created):  # the veth pair goes with its namespaces
@@ -349,7 +378,8 @@ def test_the_controller_holds_and_the_far_host_recovers_from_a_link_outage(
             time.sleep(OUTAGE)
             ip("-n", controller.namespace, "link", "set", controller.interface, "up")
             up = time.time()
-            time.sleep(AFTER)
+            running_again = wait_until_running((controller, far))
+            time.sleep(max(0.0, AFTER - (time.time() - up)))
             summaries = [probe.finish() for probe in probes]
             end = time.time()
             exited_early = [node.name for node in nodes if not node.running()]
@@ -442,6 +472,7 @@ def test_the_controller_holds_and_the_far_host_recovers_from_a_link_outage(
         "first OK after up (s)": {name: None if s is None else round(s, 3) for name, s in recovery.items()},
         "heard again after up (s)": {what: None if s is None else round(s, 3) for what, s in heard_again.items()},
         "legs drawn STALE (arrays)": len(drawn_stale),
+        "link operationally up after `ip link set up` (s)": round(running_again, 3),
         "observed (s)": round(end - steady, 1), "test wall time (s)": round(time.monotonic() - started, 1),
     }
     print(f"two hosts, link down {OUTAGE} s: {json.dumps(facts, default=str)}")
