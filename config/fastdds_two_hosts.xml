@@ -22,6 +22,9 @@
     hands samples over in order: after a link outage it holds the new ones until the writer's
     next heartbeat lets it repair or skip the gap, so with the default a reliable topic
     (leg_lengths and pzt_voltage to the monitor) stays silent up to 3 s after the link is back.
+  - Start every process once the network is up: Fast DDS lists the interfaces when a participant
+    is created and leaves out those not running yet; a process started before announces
+    127.0.0.1 only, and the other host never reaches it until it is restarted.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
