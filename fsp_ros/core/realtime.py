@@ -80,7 +80,7 @@ class RealtimeOutcome:
     cpu: int | None  # the CPU the thread is pinned to; None: any
     memory_locked: bool
     refusals: tuple[str, ...]
-    helpers: int = 0  # helper threads running SCHED_FIFO one priority below the thread
+    helpers: int = 0  # the process's other threads, running SCHED_FIFO one priority below the thread
 
     def summary(self) -> str:
         """One line for the log and the status: what is in force, then what was refused."""
@@ -92,7 +92,7 @@ class RealtimeOutcome:
         if self.memory_locked:
             granted.append("memory locked")
         if self.helpers:
-            granted.append(f"{self.helpers} helper thread{'s' if self.helpers > 1 else ''} at priority {self.priority - 1}")
+            granted.append(f"{self.helpers} other thread{'s' if self.helpers > 1 else ''} at priority {self.priority - 1}")
         text = ", ".join(granted)
         if self.refusals:
             text += "; not granted: " + " ".join(self.refusals)
@@ -149,10 +149,11 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
                    helpers: Sequence[int] = ()) -> RealtimeOutcome:
     """Apply what :func:`plan_realtime` allows to the calling thread (and lock the process's memory).
 
-    ``helpers`` are the kernel thread ids of the process's other threads that run Python code: once
-    the calling thread runs ``SCHED_FIFO`` at *p*, they run at *p* - 1 (at least 1). A normal thread
-    holding the interpreter lock could otherwise be preempted by any other process while the control
-    thread waits for that lock (a priority inversion).
+    ``helpers`` are the kernel thread ids of the process's other threads: once the calling thread runs
+    ``SCHED_FIFO`` at *p*, they run at *p* - 1 (at least 1). A normal thread holding the interpreter
+    lock, or one that receives the control thread's input or sends its output (the DDS threads), could
+    otherwise be preempted by any other process while the control thread waits for it (a priority
+    inversion).
     A call the kernel still refuses (a container without the capability, a cgroup without a
     real-time budget) adds its reason; the thread keeps what it had.
     """
@@ -172,7 +173,7 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
                 os.sched_setscheduler(thread_id, os.SCHED_FIFO, os.sched_param(max(priority - 1, 1)))
                 raised += 1
             except OSError as error:
-                refusals.append(f"helper thread {thread_id}: SCHED_FIFO refused by the kernel, {_reason(error)}.")
+                refusals.append(f"thread {thread_id}: SCHED_FIFO refused by the kernel, {_reason(error)}.")
     cpu = None
     if plan.cpu is not None:
         try:

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import math
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from functools import partial
@@ -405,10 +404,6 @@ class IkNode(FspNode[IkConfig]):
         if hasattr(self, "controller"):
             self.controller.configure(config.platform, config.controller)
             self.planner.share = config.planning_share
-
-    def helper_threads(self) -> list[threading.Thread]:
-        """The planner's thread (which plans beside the tick under a target stream) and the operator's."""
-        return [self.planner.thread, self.operator.thread]
 
     def destroy_node(self) -> None:
         """Stop the operator's and the planner's threads before the node goes."""

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
@@ -209,11 +208,6 @@ class FspNode(Node, Generic[Config]):
         """The real-time scheduling this node's ``realtime.*`` parameters ask for."""
         return RealtimeRequest(int(self.get_parameter("realtime.priority").value),
                                int(self.get_parameter("realtime.cpu").value))
-
-    def helper_threads(self) -> list[threading.Thread]:
-        """The node's own threads that run Python code beside the spinning thread: where that one runs
-        real-time, they run one priority below it (:func:`~fsp_ros.core.realtime.apply_realtime`)."""
-        return []
 
     def parameter_values(self) -> dict[str, Any]:
         """Current value of every declared parameter (flat dotted names)."""

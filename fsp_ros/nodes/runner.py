@@ -8,6 +8,7 @@ with the executor their ``executor`` parameter names, on a thread given the real
 
 from __future__ import annotations
 
+import gc
 import re
 import signal
 import sys
@@ -119,6 +120,7 @@ def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | No
         first = nodes[0]
         executor = first.get_parameter("executor").value if first.has_parameter("executor") else EXECUTORS[0]
         schedule_realtime(nodes)
+        settle_memory()
         spin(nodes, executor, stop)
     except RuntimeError:
         # fail() shuts the context down from the network thread; a wait or a publish in flight
@@ -138,14 +140,14 @@ def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | No
 
 def schedule_realtime(nodes: Sequence[Node]) -> RealtimeOutcome | None:
     """Apply the first node's ``realtime.*`` request to the calling thread (the one that will spin),
-    and one priority below it to the nodes' helper threads (:meth:`FspNode.helper_threads`); one log
-    line says what is in force (a warning if any part was refused), and each node's status carries
-    it. None when the first node has no such parameters."""
+    and one priority below it to every other thread the process has by then (the nodes' own, rclpy's
+    and the DDS threads that receive and send); threads started later inherit their starter's. One
+    log line says what is in force (a warning if any part was refused), and each node's status
+    carries it. None when the first node has no such parameters."""
     first = nodes[0]
     if not isinstance(first, FspNode):
         return None
-    helpers = [thread.native_id for node in nodes if isinstance(node, FspNode) for thread in node.helper_threads()]
-    outcome = apply_realtime(first.realtime_request(), helpers=[thread_id for thread_id in helpers if thread_id])
+    outcome = apply_realtime(first.realtime_request(), helpers=_other_threads())
     summary = bounded(outcome.summary(), MAX_TEXT)
     for node in nodes:
         if isinstance(node, FspNode):
@@ -155,6 +157,23 @@ def schedule_realtime(nodes: Sequence[Node]) -> RealtimeOutcome | None:
     elif outcome.request.wanted:
         first.get_logger().info(f"real-time scheduling: {summary}")
     return outcome
+
+
+def settle_memory() -> None:
+    """Collect once, then exempt every object that exists now from the interpreter's collections: the
+    nodes, the libraries and the model live as long as the process, and a full collection that scanned
+    them all took 38 ms on the control thread. What the running nodes allocate is still collected."""
+    gc.collect()
+    gc.freeze()
+
+
+def _other_threads() -> list[int]:
+    """Kernel thread ids of this process's threads besides the calling one (none where /proc is missing)."""
+    try:
+        threads = [int(entry.name) for entry in Path("/proc/self/task").iterdir()]
+    except OSError:
+        return []
+    return [thread for thread in threads if thread != threading.get_native_id()]
 
 
 def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[str]) -> str | None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -181,12 +182,18 @@ def test_the_shipped_real_time_priority_is_set_where_allowed_and_said_where_not(
             if allowed:
                 assert (policy, priority) == (os.SCHED_FIFO, SHIPPED_PRIORITY), summary
                 assert summary.startswith(f"SCHED_FIFO priority {SHIPPED_PRIORITY}, pinned to CPU {cpu}"), summary
-                # the planner's and the operator's threads run one below (the operator's workers inherit it)
-                assert f"2 helper threads at priority {SHIPPED_PRIORITY - 1}" in summary, summary
-                below = [task for task in Path(f"/proc/{process.pid}/task").iterdir()
-                         if os.sched_getscheduler(int(task.name)) == os.SCHED_FIFO
-                         and os.sched_getparam(int(task.name)).sched_priority == SHIPPED_PRIORITY - 1]
-                assert len(below) >= 2, summary
+                # every other thread (the planner's, the operator's, rclpy's and the DDS threads) runs one
+                # below; a thread started later inherits its starter's priority
+                said = re.search(rf"(\d+) other threads at priority {SHIPPED_PRIORITY - 1}", summary)
+                assert said is not None, summary
+                tasks = [int(task.name) for task in Path(f"/proc/{process.pid}/task").iterdir()]
+                scheduling = {task: (os.sched_getscheduler(task), os.sched_getparam(task).sched_priority)
+                              for task in tasks}
+                below = [task for task, policy_priority in scheduling.items()
+                         if policy_priority == (os.SCHED_FIFO, SHIPPED_PRIORITY - 1)]
+                assert len(below) >= int(said.group(1)) >= 5, (summary, scheduling)
+                assert set(scheduling.values()) <= {(os.SCHED_FIFO, SHIPPED_PRIORITY),
+                                                    (os.SCHED_FIFO, SHIPPED_PRIORITY - 1)}, scheduling
             else:
                 assert (policy, priority) == (os.SCHED_OTHER, 0), summary
                 assert summary.startswith(f"normal scheduling, pinned to CPU {cpu}"), summary

@@ -144,7 +144,7 @@ COMMAND_QUEUE = 30000
 LOADS = {"quiet": 0, "2 busy CPU processes": 2}
 #: ik_node's real-time settings tried beside the shipped ones: case suffix -> its ROS arguments.
 VARIANTS = {"": [], ", ik_node realtime.priority 0": ["-p", "realtime.priority:=0"],
-            ", ik_node pinned to CPU 1": ["-p", "realtime.cpu:=1"]}
+            ", ik_node on any CPU": ["-p", "realtime.cpu:=-1"]}
 #: Layout -> how its rows name it.
 LAYOUT_NAMES = {"processes": "4 processes + the visualizer's", "suite": "1 control_suite process",
                 "split": "split: ik_node + control_suite"}

@@ -26,7 +26,7 @@ REPOSITORY = Path(__file__).resolve().parents[3]
 #: prctl(2) option that removes a capability from the bounding set (linux/prctl.h).
 PR_CAPBSET_DROP = 24
 #: Applies a request on the child's main thread and prints what the kernel then reports for it.
-#: A helper thread of the child (waiting) is passed as one to run one priority below.
+#: A second thread of the child (waiting) is passed as one to run one priority below.
 CHILD = """
 import json, os, sys, threading
 from fsp_ros.core.realtime import ProcessLimits, RealtimeRequest, apply_realtime, process_limits
@@ -131,7 +131,7 @@ def test_a_process_allowed_to_gets_sched_fifo_its_cpu_and_locked_memory() -> Non
         assert child["granted"][0] == 40 and "SCHED_FIFO priority 40" in child["summary"]
         # the helper thread runs one below, so that it is never preempted holding the interpreter lock
         assert child["helper"] == [os.SCHED_FIFO, 39] and child["helpers"] == 1, child
-        assert "1 helper thread at priority 39" in child["summary"], child
+        assert "1 other thread at priority 39" in child["summary"], child
     else:
         assert (child["policy"], child["priority"]) == (os.SCHED_OTHER, 0), child
         assert child["helper"] == [os.SCHED_OTHER, 0] and child["helpers"] == 0, child

@@ -1,6 +1,7 @@
-"""Nothing is imported while the nodes run: a first use that imports a module (numpy imports
-``numpy.ma`` on the first ``np.unique``, ~30 ms with the interpreter lock held) would stall the
-control tick. Checked in a fresh interpreter, as a node process starts."""
+"""What the process runner settles before the nodes spin, each checked in a fresh interpreter as a
+node process starts: nothing is imported while they run (numpy imports ``numpy.ma`` on the first
+``np.unique``, ~30 ms with the interpreter lock held, which would stall the control tick), and the
+objects that live as long as the process are exempt from the interpreter's collections."""
 
 from __future__ import annotations
 
@@ -46,3 +47,32 @@ def test_a_move_planned_and_ticked_imports_nothing_once_the_runner_is_loaded() -
 def test_the_check_sees_the_lazy_import_the_runner_prevents() -> None:
     # without the runner's early import, the same run imports numpy.ma: the check above can fail
     assert "numpy.ma" in _imported_while_running("fsp_ros.core.motion")
+
+
+SETTLE = """
+import gc, weakref
+from fsp_ros.nodes.runner import settle_memory
+
+class Cycle:
+    def __init__(self):
+        self.me = self
+
+before = Cycle()
+kept = weakref.ref(before)
+settle_memory()
+frozen = gc.get_freeze_count()
+after = Cycle()
+freed = weakref.ref(after)
+del before, after
+gc.collect()
+print(frozen, kept() is not None, freed() is None)
+"""
+
+
+def test_what_exists_before_the_spin_is_exempt_from_collections_and_what_comes_after_is_not() -> None:
+    result = subprocess.run([sys.executable, "-c", SETTLE], capture_output=True, text=True, timeout=120, check=True)
+    frozen, kept, freed = result.stdout.split()
+    # the modules, the nodes and the model are frozen (thousands of objects): a cycle made before the
+    # freeze is never collected, one made after is
+    assert int(frozen) > 1000, result.stdout
+    assert (kept, freed) == ("True", "True"), result.stdout
