@@ -31,11 +31,13 @@ from fsp_ros.tools.processes import SHIPPED_LAYOUT, NodeProcesses
 
 STREAM_RATE = 3000.0  # Hz
 STREAM = 3.0  # s
-#: s between consecutive commands while the stream lasts. The aim is 20 ms; the control thread still
-#: stalls 15-85 ms a few times in 3 s here (quiet two-core machine), while it takes a backlog of
-#: targets and the planner's thread contends for the interpreter. Before the targets were taken in
+#: s between consecutive commands while the stream lasts: the issue's aim. Measured 2.7-5.1 ms (the
+#: largest gap of each of six runs on the quiet two-core machine) and 3.6-6.8 ms (two runs) beside two busy
+#: processes. Before the tick took the targets itself and the runner froze the objects that live as
+#: long as the process, a stream stalled the commands 15-85 ms a few times in 3 s (a backlog of
+#: target callbacks ahead of the tick, a full collection of 38 ms); before the targets were taken in
 #: batches a 1 kHz stream left gaps of 0.73 s, a 4 kHz one no command at all.
-MAX_GAP = 0.250
+MAX_GAP = 0.020
 START = 120.0  # s; the nodes starting on a loaded two-core machine
 HELD = 1.5  # s of the hold after the stream that are judged
 TARGET_DEPTH = 1000  # ik_node's shipped target_depth (a reliable writer keeps what is not acknowledged)
