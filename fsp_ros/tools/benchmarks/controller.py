@@ -236,9 +236,8 @@ def move_duration(commands: list[JointState]) -> float:
     window = _move_stamps(commands)
     if window is None:
         return float("nan")
-    times, first = window
-    start = times[first - 1] if first > 0 and times[first] - times[first - 1] <= 2.0 / RATE else times[first] - 1.0 / RATE
-    return float(times[-1] - start)
+    times, begin, first = window
+    return float(times[-1] - (times[begin] if begin < first else times[first] - 1.0 / RATE))
 
 
 def move_intervals(commands: list[JointState]) -> np.ndarray:
@@ -248,13 +247,15 @@ def move_intervals(commands: list[JointState]) -> np.ndarray:
     window = _move_stamps(commands)
     if window is None:
         return np.zeros(0)
-    times, first = window
-    return np.diff(times[max(first - 1, 0):])
+    times, begin, _ = window
+    return np.diff(times[begin:])
 
 
-def _move_stamps(commands: list[JointState]) -> tuple[np.ndarray, int] | None:
-    """The commands' stamps (s) up to the first at the final lengths, and the index of the first that
-    changed; None when the lengths never changed."""
+def _move_stamps(commands: list[JointState]) -> tuple[np.ndarray, int, int] | None:
+    """The commands' stamps (s) up to the first at the final lengths, the index of the move's start
+    and that of the first command that changed; None when the lengths never changed. The move starts
+    at the command before the first change when that one is a tick before it, else at the first change
+    (the command before is then the hold's, sent at hold_rate while the move was being planned)."""
     times = np.array([stamp_seconds(command.header.stamp) for command in commands])
     lengths = np.array([command.position for command in commands])
     changed = np.flatnonzero(np.any(np.abs(lengths - lengths[0]) > ARRIVED, axis=1))
@@ -262,7 +263,8 @@ def _move_stamps(commands: list[JointState]) -> tuple[np.ndarray, int] | None:
     if changed.size == 0:
         return None
     first = int(changed[0])
-    return times[:int(arrived[arrived >= first][0]) + 1], first
+    begin = first - 1 if first > 0 and times[first] - times[first - 1] <= 2.0 / RATE else first
+    return times[:int(arrived[arrived >= first][0]) + 1], begin, first
 
 
 def busy_processes(count: int) -> list[subprocess.Popen[bytes]]:
