@@ -71,7 +71,7 @@
     # process may (root, or a user with an rtprio limit: doc/realtime.md); else a warning and normal
     # scheduling. 0: normal scheduling. cpu: pin that thread to one CPU, -1: any. Pinned, it missed
     # fewer ticks on the two-core reference machine (doc/realtime.md); a machine without a CPU 1
-    # warns and runs unpinned.
+    # says so and runs unpinned.
     realtime:
       priority: 50
       cpu: 1

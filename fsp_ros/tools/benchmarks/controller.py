@@ -43,8 +43,9 @@ from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.nodes import CONTROL_LOOP, status_keys
 from fsp_ros.nodes.ik_node import IkNode
-from fsp_ros.nodes.messages import pose_message, stamp_seconds
+from fsp_ros.nodes.messages import pose_message
 from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
+from fsp_ros.tools.recorded_moves import move_duration, move_intervals
 from fsp_ros.tools.ros_context import probe_context
 
 TITLE = ("Controller: one tick vs a bare rclpy timer; the 1 kHz loop and a 10 mm + 3 deg move in each layout, "
@@ -133,8 +134,6 @@ def in_process_rows(seconds: float) -> list[dict[str, object]]:
 #: The benchmark's move: 10 mm along x and 3 degrees about z from home.
 MOVE_POSITION = np.array([0.010, 0.0, HOME_Z])
 MOVE_ANGLE = np.deg2rad(3.0)
-#: A commanded length within this of its final value has arrived (m).
-ARRIVED = 1e-9
 #: ik_node's status keys that say how the move ended (arrived, or halted by a fault)
 END_STATE = (status_keys.MOTION_STATE, status_keys.HALTS, status_keys.FOLLOWING_ERROR_FAULTS,
              status_keys.FOLLOWING_ERROR, status_keys.FOLLOWING_ERROR_SOURCE)
@@ -229,42 +228,6 @@ def planned_duration() -> float:
     trajectory = plan(platform, limits, values["motion.pivot"], platform.home_position, np.eye(3),
                       MOVE_POSITION, rotation)
     return float(trajectory.duration)
-
-
-def move_duration(commands: list[JointState]) -> float:
-    """Seconds from the last command before the lengths changed to the first at their final values."""
-    window = _move_stamps(commands)
-    if window is None:
-        return float("nan")
-    times, begin, first = window
-    return float(times[-1] - (times[begin] if begin < first else times[first] - 1.0 / RATE))
-
-
-def move_intervals(commands: list[JointState]) -> np.ndarray:
-    """Seconds between consecutive ticks while the move lasted, from the commands' stamps (each tick of a
-    move publishes one, stamped with the tick's time): from the last command before the lengths changed
-    to the first at their final values."""
-    window = _move_stamps(commands)
-    if window is None:
-        return np.zeros(0)
-    times, begin, _ = window
-    return np.diff(times[begin:])
-
-
-def _move_stamps(commands: list[JointState]) -> tuple[np.ndarray, int, int] | None:
-    """The commands' stamps (s) up to the first at the final lengths, the index of the move's start
-    and that of the first command that changed; None when the lengths never changed. The move starts
-    at the command before the first change when that one is a tick before it, else at the first change
-    (the command before is then the hold's, sent at hold_rate while the move was being planned)."""
-    times = np.array([stamp_seconds(command.header.stamp) for command in commands])
-    lengths = np.array([command.position for command in commands])
-    changed = np.flatnonzero(np.any(np.abs(lengths - lengths[0]) > ARRIVED, axis=1))
-    arrived = np.flatnonzero(np.all(np.abs(lengths - lengths[-1]) <= ARRIVED, axis=1))
-    if changed.size == 0:
-        return None
-    first = int(changed[0])
-    begin = first - 1 if first > 0 and times[first] - times[first - 1] <= 2.0 / RATE else first
-    return times[:int(arrived[arrived >= first][0]) + 1], begin, first
 
 
 def busy_processes(count: int) -> list[subprocess.Popen[bytes]]:

@@ -1,4 +1,4 @@
-"""The controller benchmark's reading of a move from its commands: the tick intervals while it moved
+"""A move read back from its commands (what the controller benchmark reports): the tick intervals while it moved
 and its duration, with or without the hold's command (sent at hold_rate) before its first tick."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
-from fsp_ros.tools.benchmarks.controller import RATE, move_duration, move_intervals
+from fsp_ros.tools.recorded_moves import RATE, move_duration, move_intervals
 
 
 def _command(seconds: float, length: float) -> JointState:
