@@ -47,8 +47,8 @@ PLANNING_MARGIN = 0.99
 MAX_CHECK_SAMPLES = 100000
 #: Interval (s) of the poses :func:`check_path` judges between the end points and the legs' extrema.
 CHECK_INTERVAL = 0.01
-#: Share of the acceleration limits the profile gets while a blend decays (the blend gets the rest).
-PROFILE_ACCELERATION_SHARE = 0.5
+#: Largest share of the acceleration limits a decaying blend takes from the profile.
+MAX_BLEND_ACCELERATION_SHARE = 0.5
 #: Fractions of the speed caps tried, fastest first, for a profile that runs with a blend.
 BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 #: Samples :func:`peak_usage` takes along a trajectory.
@@ -233,11 +233,11 @@ def plan(
     along = 0.0 if norm == 0.0 else (weights_linear * float(displacement @ v0) + weights_angular * float(theta @ w0)) / norm
     blend_linear, blend_angular = v0 - along * displacement, w0 - along * theta
     blending = bool(np.any(blend_linear) or np.any(blend_angular))
-    acceleration_share = PROFILE_ACCELERATION_SHARE if blending else 1.0
-    # the blend's |h''| peaks at 4/τ: τ gives it the rest of each acceleration limit
+    blend_share = _blend_acceleration_share(v0, w0, blend_linear, blend_angular) if blending else 0.0
+    # the blend's |h''| peaks at 4/τ: τ keeps it within its share of each acceleration limit
     blend_time = 4.0 * max(
-        float(np.linalg.norm(blend_linear)) / (limits.max_linear_acceleration * (1.0 - acceleration_share) or 1.0),
-        float(np.linalg.norm(blend_angular)) / (limits.max_angular_acceleration * (1.0 - acceleration_share) or 1.0),
+        float(np.linalg.norm(blend_linear)) / (limits.max_linear_acceleration * blend_share),
+        float(np.linalg.norm(blend_angular)) / (limits.max_angular_acceleration * blend_share),
     ) if blending else 0.0
     # the leg rate along the path is s' dℓ/ds; dℓ/ds from the path's leg lengths
     grid = np.linspace(0.0, 1.0, PLANNING_SAMPLES)
@@ -263,7 +263,7 @@ def plan(
         else:
             profile = time_optimal_profile(
                 1.0, along, PLANNING_MARGIN * speed_room * min(caps_speed),
-                PLANNING_MARGIN * acceleration_share * min(caps_acceleration),
+                PLANNING_MARGIN * (1.0 - blend_share) * min(caps_acceleration),
             )
         return Trajectory(p0, r0, displacement, theta, profile, blend_linear, blend_angular, blend_time)
 
@@ -276,6 +276,23 @@ def plan(
         if peak_usage(platform, limits, arm, trajectory) <= 1.0:
             break
     return trajectory
+
+
+def _blend_acceleration_share(linear_velocity: FloatArray, angular_velocity: FloatArray,
+                              blend_linear: FloatArray, blend_angular: FloatArray) -> float:
+    """The share of the acceleration limits a blend gets: the fraction of the velocity that leaves the
+    new path, at most :data:`MAX_BLEND_ACCELERATION_SHARE`.
+
+    A target that turns the motion a little (a stream's next point) leaves the profile nearly all of
+    the acceleration, so the setpoint can stop late and follow closely; the blend then lasts
+    ``τ ≤ 4 |v| / a``, as long as a full stop from ``v`` at a quarter of the limit. A sharp turn
+    shares the limits half and half."""
+    share = 0.0
+    for blend, velocity in ((blend_linear, linear_velocity), (blend_angular, angular_velocity)):
+        leaving, whole = float(np.linalg.norm(blend)), float(np.linalg.norm(velocity))
+        if leaving > 0.0:  # a blend with no velocity of its axis (the other axis's along-path part) takes the most
+            share = max(share, leaving / whole if leaving < whole else 1.0)
+    return min(MAX_BLEND_ACCELERATION_SHARE, share)
 
 
 def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, trajectory: Path) -> float:

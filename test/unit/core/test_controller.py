@@ -376,9 +376,10 @@ def test_a_refused_tick_sends_the_held_command_again_at_the_hold_rate_and_record
 def test_a_streamed_circle_is_followed_at_a_bounded_delay(platform) -> None:
     """A 0.5 mm circle at 0.5 Hz streamed as targets at 100 Hz (each planned from the setpoint's state,
     5 ms planning lead): after the first second the setpoint runs the circle a fixed delay behind.
-    What the limits allow a follower that can stop at each target it was given: the target's age
-    (5 ms on average) plus the stopping distance v²/2a (24.6 µm at 1.57 mm/s and 0.05 m/s²), about
-    32 µm; the planner, which plans each target as a point to stop at, lags about twice that."""
+    What the limits allow a follower that never passes a target it was given: until a target's move
+    starts, 10 ms + 5 ms after the one before it, the setpoint must still be able to stop at the one
+    before; so it runs at least v (10 + 5 ms) + v²/2a behind the stream (23.6 + 24.6 = 48.2 µm at
+    1.57 mm/s and 0.05 m/s²). The planner keeps within a few per cent of that."""
     controller = Controller(platform, _settings(correction_mode="off"))
     home = np.array([0.0, 0.0, platform.home_height])
     radius, frequency = 0.0005, 0.5  # m, Hz
@@ -404,6 +405,6 @@ def test_a_streamed_circle_is_followed_at_a_bounded_delay(platform) -> None:
           f"{delay * 1e3:.0f} ms delay, then within {min(residuals) * 1e6:.2f} µm of the circle")
     speed = 2.0 * np.pi * frequency * radius
     limits = MotionLimits()
-    bound = speed * 0.005 + speed**2 / (2.0 * limits.max_linear_acceleration)  # what a stop-capable follower needs
-    assert bound < distance.mean() < 3.0 * bound, (distance.mean(), bound)
+    bound = speed * (0.010 + 0.005) + speed**2 / (2.0 * limits.max_linear_acceleration)  # a stop-capable follower's
+    assert 0.9 * bound < distance.mean() < 1.05 * bound, (distance.mean(), bound)
     assert min(residuals) < 5e-6 and delay < 0.06, (min(residuals), delay)

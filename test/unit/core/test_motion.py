@@ -95,6 +95,25 @@ def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platfo
     assert peaks["leg rate"] <= platform.max_leg_velocity * 1.001
 
 
+def test_a_target_that_turns_the_motion_a_little_is_stopped_at_with_nearly_the_whole_deceleration(platform) -> None:
+    """Moving at 1.57 mm/s (a streamed circle's speed) to a target 5° off the motion, 15 % beyond the
+    distance the full deceleration needs (v²/2a): the setpoint stops on it without passing it. With the
+    limits shared half and half between profile and blend it would need twice that distance."""
+    speed = 0.00157  # m/s
+    start, heading = platform.home_position, np.array([1.0, 0.0, 0.0])
+    distance = 1.15 * speed**2 / (2.0 * LIMITS.max_linear_acceleration)
+    direction = Rotation.from_euler("z", 5, degrees=True).apply(heading)
+    target = start + distance * direction
+    move = plan(platform, LIMITS, ZERO, start, np.eye(3), target, np.eye(3), speed * heading, ZERO)
+    samples = move.sample(np.linspace(0.0, move.duration, 40001))
+    progress = (samples.positions - start) @ direction
+    assert progress.max() <= distance * (1.0 + 1e-12), (progress.max(), distance)
+    np.testing.assert_allclose(samples.positions[-1], target, atol=1e-15)
+    peaks = _finite_difference_limits(samples, platform)
+    assert peaks["linear speed"] <= LIMITS.max_linear_velocity
+    assert peaks["linear acceleration"] <= LIMITS.max_linear_acceleration * 1.001
+
+
 def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_closed_forms(platform) -> None:
     # a replanned move carries a blend: both axes (path and blend) and the profile's knots are cached
     start = platform.home_position
