@@ -200,14 +200,20 @@ def test_a_twist_stream_moves_the_setpoint_and_the_dead_man_stops_it(platform) -
         moving = np.flatnonzero(np.any(np.abs(np.diff(positions, axis=0)) > 0.0, axis=1))
         began, stopped = stamps[moving[0] + 1], stamps[moving[-1] + 1]
         ramp = speed / (PLANNING_MARGIN * ACCELERATION)
-        expected = speed * (sent[-1] - sent[0] + timeout)
+        # each twist drives until the next one or the dead-man; on a loaded machine the probe's sends can
+        # come further apart than the timeout, and the setpoint then stops and starts again
+        gaps = np.diff(sent)
+        expected = speed * (float(np.sum(np.minimum(gaps, timeout))) + timeout)
+        restarts = int(np.sum(gaps > timeout))
         lost = ops.node.controller.time_lost - lost_before
         print(f"twist 1 mm/s in fsp_tool sent {len(sent)} times every 50 ms: moved {np.linalg.norm(travelled) * 1e6:.1f} um "
               f"(expected {expected * 1e6:.1f} um), at rest {(stopped - sent[-1]) * 1e3:.1f} ms after the last twist; "
-              f"{ops.node.planner.coalesced} coalesced, {lost * 1e3:.1f} ms lost to late ticks")
+              f"{ops.node.planner.coalesced} coalesced, {lost * 1e3:.1f} ms lost to late ticks, "
+              f"{restarts} gaps beyond the dead-man")
         np.testing.assert_allclose(travelled / np.linalg.norm(travelled), axis, atol=1e-9)  # along the tool's x
-        # the sends' jitter on the probe's timer and the planning leads move the ends by a few ms each
-        assert abs(np.linalg.norm(travelled) - expected) <= speed * (ramp + 0.03 + lost)
+        # the sends' jitter on the probe's timer and the planning leads move the ends by a few ms each; a
+        # stop and a start again each take a ramp
+        assert abs(np.linalg.norm(travelled) - expected) <= speed * (ramp * (1 + 2 * restarts) + 0.03 + lost)
         assert stopped - sent[-1] <= timeout + ramp + 0.3  # the dead-man, a lead, a loaded machine's lateness
         assert began >= sent[0]
         steps = np.max(np.abs(np.diff([m.position for m in ops.lengths], axis=0)), axis=1)
