@@ -21,6 +21,7 @@
     ticks_missed_warn: 1.0      # %, status WARN above this share of the last second's ticks missed
     supervision_rate: 50.0      # Hz, pose estimates taken for on-target and the following error
     command_deadband: 1.0e-11   # m, a tick publishes when a commanded length moved more than this since the last published one
+    pose_rate: 100.0            # Hz, setpoint_pose and work_pose while moving (0: with every command)
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point
       max_linear_acceleration: 0.05    # m/s^2

@@ -19,10 +19,12 @@ commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with 
 ``pzt_voltage`` and ``pzt_compensation`` (std_msgs/Float64MultiArray, V and m per leg) and
 ``setpoint_pose`` (PoseStamped, the tool frame in fsp_base) with ``work_pose`` (the same in the work
 frame) when the controller sends a command: when it changed by more than ``command_deadband``, and at
-``hold_rate`` while it holds (from the first tick: the home pose). Every path (a target's move, a
+``hold_rate`` while it holds (from the first tick: the home pose). While a move runs, the two poses
+go out at ``pose_rate`` at most, and with the first command once the motion starts or stops. Every path (a target's move, a
 twist's, a trajectory) is checked against the soft limits ``limits.work_min`` / ``limits.work_max`` of
 the tool frame in the work frame too. ``estimated_wrench`` (WrenchStamped, stamped with each
-feedback's sampling time) is the load the feedback implies.
+feedback's sampling time) is the load the feedback implies. The outputs for people and recorders
+(``pzt_compensation``, the poses, ``estimated_wrench``) are built only while someone subscribes.
 
 For the operator (doc/operator.md): the services ``halt``, ``stop``, ``home``, ``clear_fault``
 (std_srvs/Trigger) and ``enable`` (std_srvs/SetBool); ``estimated_pose`` taken at
@@ -50,7 +52,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from fsp_ros.core.command import SATURATION_POLICIES, Refusal
-from fsp_ros.core.controller import Controller, Feedback, PlannedMove
+from fsp_ros.core.controller import Controller, Feedback, MotionState, PlannedMove
 from fsp_ros.core.controller_settings import CORRECTIONS, LOAD_SOURCES, ControllerSettings
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.frames import TwistFrame
@@ -177,6 +179,12 @@ SPECS = (
         bounds=(0.1, 10000.0),
     ),
     ParameterSpec(
+        "pose_rate", 100.0,
+        "while the setpoint moves, setpoint_pose and work_pose are published at most at this rate, and with "
+        "the first command once the motion starts or stops (Hz); 0 publishes them with every command",
+        bounds=(0.0, 10000.0),
+    ),
+    ParameterSpec(
         "command_deadband", _DEFAULT.command_deadband,
         "a tick publishes when a commanded length changed by more than this since the last published command (m); "
         "feedback is compared with the published commands only",
@@ -299,6 +307,7 @@ class IkConfig:
     quaternion_tolerance: float
     planning_share: float  # largest share of a core spent planning
     ticks_missed_warn: float  # %, of the last second's ticks
+    pose_rate: float  # Hz, of setpoint_pose and work_pose while moving; 0: with every command
 
 
 class IkNode(FspNode[IkConfig]):
@@ -325,6 +334,7 @@ class IkNode(FspNode[IkConfig]):
         sys.setswitchinterval(SWITCH_INTERVAL)
         self.planner = BackgroundPlanner(self.seconds_now, self.config.planning_share)
         self.last_tick_time: float | None = None  # node clock, s
+        self.last_poses: tuple[float, MotionState] | None = None  # node clock (s) and motion of the last poses sent
         self.tick_intervals = SampleWindow(TIMING_WINDOW)  # s between ticks
         self.tick_computes = SampleWindow(TIMING_WINDOW)  # s of work per tick
         self.feedback_to_command = SampleWindow(TIMING_WINDOW)  # s
@@ -397,6 +407,7 @@ class IkNode(FspNode[IkConfig]):
             quaternion_tolerance=values["quaternion_tolerance"],
             planning_share=values["planning_share"],
             ticks_missed_warn=values["ticks_missed_warn"],
+            pose_rate=values["pose_rate"],
         )
 
     def apply_config(self, config: IkConfig) -> None:
@@ -444,7 +455,8 @@ class IkNode(FspNode[IkConfig]):
             self.last_feedback_problem = ""
             self.feedbacks += 1
             estimate = self.controller.estimate
-            if estimate is not None:  # the load this feedback implies, stamped with its sampling time
+            # the load this feedback implies, stamped with its sampling time, for whoever reads it
+            if estimate is not None and self.estimate_publisher.get_subscription_count():
                 self.publish_checked(
                     (self.estimate_publisher, wrench_message(message.header.stamp, self.config.frame_id, estimate.wrench))
                 )
@@ -758,7 +770,7 @@ class IkNode(FspNode[IkConfig]):
         if self.compensation_publisher.get_subscription_count():
             outputs.append((self.compensation_publisher, leg_array_message(command.compression)))
         poses = [publisher for publisher in (self.setpoint_publisher, self.work_pose_publisher)
-                 if publisher.get_subscription_count()]
+                 if publisher.get_subscription_count()] if self.poses_due(now) else []
         if poses:
             setpoint, in_work = self.tool_poses(stamp, result.position, result.rotation)
             outputs += [(publisher, setpoint if publisher is self.setpoint_publisher else in_work) for publisher in poses]
@@ -768,6 +780,18 @@ class IkNode(FspNode[IkConfig]):
         if self.feedback_arrived is not None:
             self.feedback_to_command.append(now - self.feedback_arrived)
             self.feedback_arrived = None
+
+    def poses_due(self, now: float) -> bool:
+        """Whether this tick's command takes setpoint_pose and work_pose along: at ``pose_rate`` while the
+        setpoint moves (a viewer or a recorder needs no pose per tick), with the first command once the
+        motion starts or stops, and with every command while it holds (they come at ``hold_rate``)."""
+        state, rate = self.controller.state, self.config.pose_rate
+        last = self.last_poses
+        due = (rate == 0.0 or state is not MotionState.MOVING or last is None or last[1] is not state
+               or now - last[0] >= 1.0 / rate - 0.5 / self.config.controller.control_rate)
+        if due:
+            self.last_poses = (now, state)
+        return due
 
     def tool_poses(self, stamp: Any, position: np.ndarray, rotation: np.ndarray) -> tuple[PoseStamped, PoseStamped]:
         """setpoint_pose and work_pose of a pivot-frame setpoint: the tool frame in fsp_base and in the work frame."""

@@ -99,6 +99,34 @@ def test_a_target_starts_a_limited_move_that_ends_on_the_core_command(platform) 
         np.testing.assert_allclose([p.x, p.y, p.z], TARGET[:3], atol=1e-15)
 
 
+@pytest.mark.parametrize("pose_rate", [100.0, 0.0])
+def test_setpoint_pose_comes_at_pose_rate_while_moving_each_with_its_command(platform, pose_rate) -> None:
+    with harness() as rig:
+        ik = IkRig(rig, pose_rate=pose_rate)
+        before_lengths, before_setpoints = len(ik.lengths), len(ik.setpoints)
+        ik.move(TARGET)
+        commands = {stamp_seconds(m.header.stamp): np.array(m.position) for m in ik.lengths[before_lengths:]}
+        setpoints = ik.setpoints[before_setpoints:]
+        stamps = np.array([stamp_seconds(m.header.stamp) for m in setpoints])
+        # each setpoint goes out with a command, and the IK of its pose (scipy's rotation) is that command,
+        # or, after a late tick whose step the leg speed limit shortened, within one tick's leg travel of it
+        for message, when in zip(setpoints, stamps, strict=True):
+            p, q = message.pose.position, message.pose.orientation
+            rotation = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+            lengths = solve_inverse(platform, np.array([p.x, p.y, p.z]), rotation).commanded_lengths
+            np.testing.assert_allclose(lengths, commands[when], rtol=0, atol=platform.max_leg_velocity * 1e-3)
+        moving = len(commands) - 1  # the commands of the move, the hold before it aside
+        if pose_rate:
+            # never closer than 1/rate less half a period, but for the one that comes with the stop
+            assert np.min(np.diff(stamps)[:-1]) >= 1.0 / pose_rate - 0.5e-3 - 1e-9
+            assert len(setpoints) >= 0.5 * moving * pose_rate / 1000.0  # and they keep coming while it moves
+        else:
+            assert len(setpoints) == len(commands)
+        p = setpoints[-1].pose.position  # the first command at rest takes the final pose along
+        np.testing.assert_allclose([p.x, p.y, p.z], TARGET[:3], atol=1e-15)
+        print(f"pose_rate {pose_rate:g}: {len(setpoints)} setpoints with {len(commands)} commands")
+
+
 def test_an_unchanged_command_is_published_at_the_hold_rate_and_is_not_stale() -> None:
     with harness() as rig:
         ik = IkRig(rig, hold_rate=20.0)

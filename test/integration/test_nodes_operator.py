@@ -30,7 +30,7 @@ class OperatorRig:
         self.rig = rig
         self.node = rig.add(IkNode(context=rig.context, parameter_overrides=overrides(
             diagnostics_period=0.1, motion__max_linear_velocity=SPEED, motion__max_linear_acceleration=ACCELERATION,
-            **parameters)))
+            pose_rate=0.0, **parameters)))  # a setpoint with every command: the tests judge each tick's
         self.targets = rig.publisher(PoseStamped, "target_pose")
         self.feedback = rig.publisher(JointState, "leg_length_feedback", qos_profile_sensor_data)
         self.lengths = rig.collect(JointState, "leg_lengths", 1000)
