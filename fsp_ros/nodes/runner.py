@@ -147,7 +147,7 @@ def schedule_realtime(nodes: Sequence[Node]) -> RealtimeOutcome | None:
     first = nodes[0]
     if not isinstance(first, FspNode):
         return None
-    outcome = apply_realtime(first.realtime_request(), helpers=_other_threads())
+    outcome = apply_realtime(first.realtime_request(), helpers=other_threads())
     summary = bounded(outcome.summary(), MAX_TEXT)
     for node in nodes:
         if isinstance(node, FspNode):
@@ -167,7 +167,7 @@ def settle_memory() -> None:
     gc.freeze()
 
 
-def _other_threads() -> list[int]:
+def other_threads() -> list[int]:
     """Kernel thread ids of this process's threads besides the calling one (none where /proc is missing)."""
     try:
         threads = [int(entry.name) for entry in Path("/proc/self/task").iterdir()]

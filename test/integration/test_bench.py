@@ -143,15 +143,24 @@ def test_ros_pipeline_counts_the_targets_ik_node_received_in_a_stream_and_a_swee
 def test_controller_runs_each_layout_quiet_and_the_split_one_beside_busy_processes(quick_bench: tuple[dict, str]) -> None:
     rows = rows_of(quick_bench[0], "controller")
     bare = matching(rows, "case", "bare rclpy node")
-    assert len(bare) == 2 and len(matching(bare, "case", "2 busy CPU processes")) == 1, rows
+    assert len(bare) == 4 and len(matching(bare, "case", "2 busy CPU processes")) == 2, rows
     for row in bare:
         assert math.isclose(row["ticks missed %"], row["ticks missed"] / (row["ticks"] + row["ticks missed"]) * 100.0)
+    limits_here = process_limits()
+    allowed = limits_here.sys_nice or limits_here.rtprio >= 50
+    realtime_peers = matching(bare, "case", "own process with ik_node's real-time settings")
+    assert len(realtime_peers) == 2, rows
+    for row in realtime_peers:  # the peer got what ik_node gets: the shipped priority 50 (and CPU 1 where there is one)
+        assert row["scheduling"].startswith("SCHED_FIFO priority 50" if allowed else "normal scheduling"), row
+    cpus = os.cpu_count()
+    for row in [*bare, *matching(rows, "case", "split")]:  # the host's steal, per CPU, as a share of time
+        shares = row["host steal % per CPU"].split(", ")
+        assert [share.rsplit(" ", 1)[0] for share in shares] == [f"CPU {cpu}" for cpu in range(cpus)], row
+        assert all(0.0 <= float(share.rsplit(" ", 1)[1]) <= 100.0 for share in shares), row
     limits = MotionLimits()
     # the move's shortest duration the limits allow: 10 mm at the linear limits, 3 degrees at the angular one
     shortest = max(0.010 / limits.max_linear_velocity + limits.max_linear_velocity / limits.max_linear_acceleration,
                    math.radians(3.0) / limits.max_angular_velocity)
-    limits_here = process_limits()
-    allowed = limits_here.sys_nice or limits_here.rtprio >= 50
     processes = {
         "4 processes + the visualizer's": {*CONTROL_LOOP, "platform_visualizer"},
         "1 control_suite process": {"control_suite"},

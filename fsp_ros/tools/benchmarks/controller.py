@@ -3,7 +3,9 @@ in each layout, quiet and beside two busy CPU processes; CPU per process at rest
 
 In one process (rclpy's events executor, as the nodes run): a bare node whose 1 kHz timer does
 nothing (the peer: rclpy's own timer cost and jitter, quiet and loaded) and ik_node holding and
-moving (its tick's compute time from its own counters). Then the installed nodes with the shipped
+moving (its tick's compute time from its own counters). The same bare node in a process of its own
+with ik_node's shipped real-time settings, applied as ik_node's runner applies them: what rclpy's
+timer can keep on this machine at that priority and CPU. Then the installed nodes with the shipped
 parameters (ik_node's ``realtime.priority`` among them) in each layout of
 :data:`~fsp_ros.tools.processes.LAYOUTS`, without and with a background load of two busy processes
 that the benchmark starts and stops by PID: a 10 mm + 3 degree move from home. The commands (taken
@@ -11,7 +13,9 @@ from a queue past the executor, so the probe pays no callback per command; each 
 publishes one, stamped with its tick's time) give the tick intervals while moving, the ticks missed,
 and the move's duration over the duration the core planner gives for it; ik_node's status (at its
 shipped period) how the move ended. CPU time of each process over the
-move and over a window at rest (holding), in % of one core.
+move and over a window at rest (holding), in % of one core. Each row also gives the share of each
+CPU's time the hypervisor took meanwhile (steal, from /proc/stat): on a virtual machine a thread
+misses ticks while its CPU waits for the host, whatever its priority.
 """
 
 from __future__ import annotations
@@ -38,12 +42,14 @@ from sensor_msgs.msg import JointState
 from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.motion import MotionLimits, plan
 from fsp_ros.core.platform import default_config_path, load_parameters_file, load_platform
+from fsp_ros.core.realtime import RealtimeRequest, apply_realtime
 from fsp_ros.core.rotations import rpy_to_matrix, rpy_to_quaternion
 from fsp_ros.learning.dataset import workspaces_from_parameters
 from fsp_ros.learning.model_cache import TrainingSettings, cached_model_path, prepare_model, train
 from fsp_ros.nodes import CONTROL_LOOP, status_keys
 from fsp_ros.nodes.ik_node import IkNode
 from fsp_ros.nodes.messages import pose_message
+from fsp_ros.nodes.runner import other_threads, settle_memory
 from fsp_ros.tools.processes import LAYOUTS, NodeProcesses, find_install_prefix
 from fsp_ros.tools.recorded_moves import move_duration, move_intervals
 from fsp_ros.tools.ros_context import probe_context
@@ -102,11 +108,13 @@ def in_process_rows(seconds: float) -> list[dict[str, object]]:
         executor = EventsExecutor(context=context)
         bare = BareTimer(context=context)
         executor.add_node(bare)
+        stolen = _stolen_seconds()
         _spin(executor, seconds)
+        steal = _steal_percent(stolen, seconds)
         executor.remove_node(bare)
         bare.destroy_node()
-        rows.append(_row("bare rclpy node, 1 kHz timer doing nothing (peer), one process",
-                         np.diff(bare.fired), np.array(bare.computes)))
+        rows.append({**_row("bare rclpy node, 1 kHz timer doing nothing (peer), one process",
+                            np.diff(bare.fired), np.array(bare.computes)), STEAL: steal})
         ik = IkNode(context=context)
         executor.add_node(ik)
         publisher = ik.create_publisher(PoseStamped, "target_pose", 10)
@@ -144,6 +152,9 @@ LOADS = {"quiet": 0, "2 busy CPU processes": 2}
 #: ik_node's real-time settings tried beside the shipped ones: case suffix -> its ROS arguments.
 VARIANTS = {"": [], ", ik_node realtime.priority 0": ["-p", "realtime.priority:=0"],
             ", ik_node on any CPU": ["-p", "realtime.cpu:=-1"]}
+#: The column of the share of each CPU's time the hypervisor took (a virtual machine's CPUs may wait
+#: for the host: a thread then misses ticks whatever its priority).
+STEAL = "host steal % per CPU"
 #: Layout -> how its rows name it.
 LAYOUT_NAMES = {"processes": "4 processes + the visualizer's", "suite": "1 control_suite process",
                 "split": "split: ik_node + control_suite"}
@@ -213,6 +224,18 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _stolen_seconds() -> list[float]:
+    """Time the hypervisor has taken from each CPU since boot (s: the steal column of /proc/stat)."""
+    rows = [line.split() for line in Path("/proc/stat").read_text().splitlines() if line[:3] == "cpu" and line[3].isdigit()]
+    return [int(fields[8]) / os.sysconf("SC_CLK_TCK") for fields in rows]
+
+
+def _steal_percent(before: list[float], seconds: float) -> str:
+    """The share of each CPU's time the hypervisor took since ``before`` (:func:`_stolen_seconds`), ``seconds`` ago."""
+    return ", ".join(f"CPU {cpu} {(now - then) / seconds * 100.0:.1f}"
+                     for cpu, (now, then) in enumerate(zip(_stolen_seconds(), before, strict=True)))
+
+
 def _cpu_percent(pids: dict[str, int], before: dict[str, float], seconds: float) -> dict[str, float]:
     return {name: (_cpu_seconds(pid) - before[name]) / seconds * 100.0 for name, pid in pids.items()}
 
@@ -269,12 +292,14 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
                 before = probe.fresh_status(10.0)
                 probe.take_commands()  # only the move's (and the hold's after it) stay
                 cpu_before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
+                stolen = _stolen_seconds()
                 began = time.monotonic()
                 probe.last_moving = {}  # the home target above may have left one: only this move's count
                 probe.send(MOVE_POSITION, rpy_to_quaternion(np.array([0.0, 0.0, MOVE_ANGLE])))
                 assert probe.spin_until(lambda: bool(probe.last_moving), 30.0), probe.ik_status
                 probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) != "moving", planned * 20.0)
                 moving_seconds = time.monotonic() - began
+                steal = _steal_percent(stolen, moving_seconds)
                 after_move = dict(probe.ik_status)
                 cpu_moving = _cpu_percent(pids, cpu_before, moving_seconds)
                 time.sleep(0.5)
@@ -303,6 +328,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
         "ik_node scheduling": before.get(status_keys.REALTIME_SCHEDULING, "not reported"),
         "ik_node after the move": ", ".join(f"{key} {after_move.get(key, '?')}" for key in END_STATE),
         "load average (1 min)": load_average,
+        STEAL: steal,
     }
 
 
@@ -327,14 +353,63 @@ def loaded_bare_row(seconds: float, load: str) -> dict[str, object]:
             executor = EventsExecutor(context=context)
             bare = BareTimer(context=context)
             executor.add_node(bare)
+            stolen = _stolen_seconds()
             _spin(executor, seconds)
+            steal = _steal_percent(stolen, seconds)
             executor.remove_node(bare)
             bare.destroy_node()
             executor.shutdown()
     finally:
         stop_processes(background)
-    return _row(f"bare rclpy node, 1 kHz timer doing nothing (peer), one process, {load}",
-                np.diff(bare.fired), np.array(bare.computes))
+    return {**_row(f"bare rclpy node, 1 kHz timer doing nothing (peer), one process, {load}",
+                   np.diff(bare.fired), np.array(bare.computes)), STEAL: steal}
+
+
+def shipped_realtime() -> RealtimeRequest:
+    """ik_node's ``realtime.*`` in the shipped parameters file."""
+    parameters = load_parameters_file(default_config_path(), "/**/ik_node")
+    return RealtimeRequest(int(parameters["realtime.priority"]), int(parameters["realtime.cpu"]))
+
+
+def record_realtime_bare_timer(seconds: float, path: str) -> None:
+    """In a process of its own: the bare timer node scheduled as ik_node's runner schedules it (its
+    shipped ``realtime.*`` on the spinning thread, one priority less on the others, collections
+    frozen), its firing times and compute times (s), what scheduling it got and the host's steal while it
+    ran saved to ``path`` (.npz)."""
+    with domain_id() as domain, probe_context(domain) as context:
+        bare = BareTimer(context=context)
+        outcome = apply_realtime(shipped_realtime(), helpers=other_threads())
+        settle_memory()
+        executor = EventsExecutor(context=context)
+        executor.add_node(bare)
+        stolen = _stolen_seconds()
+        _spin(executor, seconds)
+        steal = _steal_percent(stolen, seconds)
+        executor.remove_node(bare)
+        bare.destroy_node()
+        executor.shutdown()
+    np.savez(path, fired=np.array(bare.fired), computes=np.array(bare.computes), scheduling=outcome.summary(),
+             steal=steal)
+
+
+def realtime_bare_row(seconds: float, load: str) -> dict[str, object]:
+    """The bare timer node with ik_node's real-time scheduling, in a process of its own, beside
+    ``load``: what rclpy's timer gives on this machine with the same priority and CPU."""
+    background = busy_processes(LOADS[load])
+    try:
+        with tempfile.TemporaryDirectory(prefix="fsp_bench_peer_") as directory:
+            path = str(Path(directory) / "timer.npz")
+            code = ("import sys; from fsp_ros.tools.benchmarks.controller import record_realtime_bare_timer; "
+                    "record_realtime_bare_timer(float(sys.argv[1]), sys.argv[2])")
+            subprocess.run([sys.executable, "-c", code, str(seconds), path], check=True, timeout=seconds + 120.0)
+            with np.load(path) as recorded:
+                fired, computes = recorded["fired"], recorded["computes"]
+                scheduling, steal = str(recorded["scheduling"]), str(recorded["steal"])
+    finally:
+        stop_processes(background)
+    row = _row(f"bare rclpy node, 1 kHz timer doing nothing (peer), own process with ik_node's real-time settings, "
+               f"{load}", np.diff(fired), computes)
+    return {**row, "scheduling": scheduling, STEAL: steal}
 
 
 def run(quick: bool) -> list[dict[str, object]]:
@@ -346,6 +421,7 @@ def run(quick: bool) -> list[dict[str, object]]:
         model = _model(quick, directory)
         rows = in_process_rows(seconds)
         rows.append(loaded_bare_row(seconds, loaded))
+        rows += [realtime_bare_row(seconds, load) for load in LOADS]
         for layout, load in cases:
             rows.append(layout_row(find_install_prefix(), layout, load, 2.0 if quick else 10.0, model,
                                    directory / "logs"))
