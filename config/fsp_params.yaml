@@ -21,7 +21,7 @@
     ticks_missed_warn: 1.0      # %, status WARN above this share of the last second's ticks missed
     supervision_rate: 50.0      # Hz, pose estimates taken for on-target and the following error
     command_deadband: 1.0e-11   # m, a tick publishes when a commanded length moved more than this since the last published one
-    pose_rate: 100.0            # Hz, setpoint_pose and work_pose while moving (0: with every command)
+    pose_rate: 100.0            # Hz, setpoint_pose and work_pose while moving (0: every command)
     motion:
       max_linear_velocity: 0.005       # m/s of the pivot point
       max_linear_acceleration: 0.05    # m/s^2
@@ -68,14 +68,14 @@
     diagnostics_period: 1.0     # s
     warn_throttle: 1.0          # s
     executor: events
-    # The thread that runs the 1 kHz tick: SCHED_FIFO at this priority, memory locked, where the
-    # process may (root, or a user with an rtprio limit: doc/realtime.md); else a warning and normal
-    # scheduling. 0: normal scheduling. cpu: pin that thread to one CPU, -1: any. Pinned, it missed
-    # fewer ticks on the two-core reference machine (doc/realtime.md); a machine without a CPU 1
-    # says so and runs unpinned.
+    # The 1 kHz tick's thread: SCHED_FIFO at this priority, memory locked, where the process may (root,
+    # or an rtprio limit: doc/realtime.md), else a warning; 0: normal scheduling. cpu: pin it (-1: any;
+    # no CPU 1: said, unpinned). cpu_latency: longest CPU wake-up latency while ik_node runs (us,
+    # machine-wide; 0: idle CPUs poll, and stay busy; -1: the kernel decides).
     realtime:
       priority: 50
       cpu: 1
+      cpu_latency: 0
 
 /**/fk_node:
   ros__parameters:
@@ -97,9 +97,10 @@
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
-    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+    realtime:                   # as ik_node's; 0 / -1: off
       priority: 0
       cpu: -1
+      cpu_latency: -1
 
 /**/load_simulator:
   ros__parameters:
@@ -145,9 +146,10 @@
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
-    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+    realtime:                   # as ik_node's; 0 / -1: off
       priority: 0
       cpu: -1
+      cpu_latency: -1
 
 /**/saturation_monitor:
   ros__parameters:
@@ -159,9 +161,10 @@
     diagnostics_period: 0.5     # s, the monitor's publishing period
     warn_throttle: 1.0
     executor: events
-    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+    realtime:                   # as ik_node's; 0 / -1: off
       priority: 0
       cpu: -1
+      cpu_latency: -1
 
 /**/platform_visualizer:
   ros__parameters:
@@ -176,9 +179,10 @@
     diagnostics_period: 1.0
     warn_throttle: 1.0
     executor: events
-    realtime:                   # the spinning thread's SCHED_FIFO priority (0: off) and CPU (-1: any)
+    realtime:                   # as ik_node's; 0 / -1: off
       priority: 0
       cpu: -1
+      cpu_latency: -1
 
 /**:
   ros__parameters:

@@ -3,8 +3,11 @@
 What a process may set is decided from its limits by :func:`plan_realtime` (pure, testable), and
 :func:`apply_realtime` applies that plan to the calling thread: ``SCHED_FIFO`` at the requested
 priority, pinned to one CPU, and the process's memory locked (``mlockall``), as ros2_control's
-controller_manager does for its update thread. Whatever is not allowed is left as it is and said in
-one sentence; the thread then runs with the scheduling it had.
+controller_manager does for its update thread. On request it also holds the kernel's CPU latency
+QoS (``/dev/cpu_dma_latency``, as cyclictest does while it measures) for as long as the process runs:
+an idle CPU then sleeps no deeper than that latency allows, so a timer wakes the control thread
+without a CPU's (or a virtual CPU's host's) wake-up first. Whatever is not allowed is left as it is
+and said in one sentence; the thread then runs with the scheduling it had.
 
 A process may use ``SCHED_FIFO`` priority *p* when it has ``CAP_SYS_NICE`` (root) or its soft
 ``RLIMIT_RTPRIO`` (``ulimit -r``) is at least *p*. Locking all memory, current and future, is done
@@ -18,6 +21,7 @@ import ctypes
 import errno
 import os
 import resource
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,18 +40,27 @@ MCL_ONFAULT = 4
 MAX_FIFO_PRIORITY = 99
 #: Where the set-up of a user without root is described.
 SETUP_HINT = "see doc/realtime.md"
+#: The kernel's CPU latency QoS: a 32-bit latency (µs) written to it is in force while the file is open.
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+#: Largest CPU latency that may be asked for (µs).
+MAX_CPU_LATENCY = 1_000_000
+#: The open CPU latency requests of this process: kept open (in force) until the process exits.
+_CPU_LATENCY_HOLDS: list[int] = []
 
 
 @dataclass(frozen=True)
 class RealtimeRequest:
-    """What a node asks for: ``priority`` SCHED_FIFO 1-99 (0: normal scheduling), ``cpu`` (-1: any)."""
+    """What a node asks for: ``priority`` SCHED_FIFO 1-99 (0: normal scheduling), ``cpu`` (-1: any),
+    ``cpu_latency`` the longest wake-up latency the CPUs may have, µs (0: never deeper than polling;
+    -1: as the kernel decides)."""
 
     priority: int = 0
     cpu: int = -1
+    cpu_latency: int = -1
 
     @property
     def wanted(self) -> bool:
-        return self.priority > 0 or self.cpu >= 0
+        return self.priority > 0 or self.cpu >= 0 or self.cpu_latency >= 0
 
 
 @dataclass(frozen=True)
@@ -81,11 +94,12 @@ class RealtimeOutcome:
     memory_locked: bool
     refusals: tuple[str, ...]
     helpers: int = 0  # the process's other threads, running SCHED_FIFO one priority below the thread
+    cpu_latency: int | None = None  # µs held on the CPU latency QoS while the process runs; None: none
 
     def summary(self) -> str:
         """One line for the log and the status: what is in force, then what was refused."""
         if not self.request.wanted:
-            return "off (realtime.priority 0, realtime.cpu -1)"
+            return "off (realtime.priority 0, realtime.cpu -1, realtime.cpu_latency -1)"
         granted = [f"SCHED_FIFO priority {self.priority}" if self.priority else "normal scheduling"]
         if self.cpu is not None:
             granted.append(f"pinned to CPU {self.cpu}")
@@ -93,6 +107,8 @@ class RealtimeOutcome:
             granted.append("memory locked")
         if self.helpers:
             granted.append(f"{self.helpers} other thread{'s' if self.helpers > 1 else ''} at priority {self.priority - 1}")
+        if self.cpu_latency is not None:
+            granted.append(f"CPU latency held at {self.cpu_latency} µs")
         text = ", ".join(granted)
         if self.refusals:
             text += "; not granted: " + " ".join(self.refusals)
@@ -128,6 +144,8 @@ def plan_realtime(request: RealtimeRequest, limits: ProcessLimits) -> RealtimePl
         else:
             allowed = ", ".join(str(number) for number in sorted(limits.cpus))
             refusals.append(f"CPU {request.cpu}: not one this process may run on ({allowed}).")
+    if request.cpu_latency > MAX_CPU_LATENCY:
+        refusals.append(f"CPU latency {request.cpu_latency} µs: above the largest, {MAX_CPU_LATENCY} µs.")
     return RealtimePlan(priority, cpu, lock_memory, tuple(refusals))
 
 
@@ -147,7 +165,8 @@ def process_limits() -> ProcessLimits:
 
 def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None,
                    helpers: Sequence[int] = ()) -> RealtimeOutcome:
-    """Apply what :func:`plan_realtime` allows to the calling thread (and lock the process's memory).
+    """Apply what :func:`plan_realtime` allows to the calling thread (and lock the process's memory,
+    and hold the CPU latency asked for while the process runs).
 
     ``helpers`` are the kernel thread ids of the process's other threads: once the calling thread runs
     ``SCHED_FIFO`` at *p*, they run at *p* - 1 (at least 1). A normal thread holding the interpreter
@@ -189,7 +208,27 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
         else:
             code = ctypes.get_errno()
             refusals.append(f"memory locking: mlockall failed, {os.strerror(code)} ({errno.errorcode.get(code, code)}).")
-    return RealtimeOutcome(request, priority, cpu, locked, tuple(refusals), raised)
+    latency = None
+    if 0 <= request.cpu_latency <= MAX_CPU_LATENCY:
+        try:
+            hold_cpu_latency(request.cpu_latency)
+            latency = request.cpu_latency
+        except OSError as error:
+            refusals.append(f"CPU latency {request.cpu_latency} µs: {CPU_LATENCY_DEVICE} refused, {_reason(error)}.")
+    return RealtimeOutcome(request, priority, cpu, locked, tuple(refusals), raised, latency)
+
+
+def hold_cpu_latency(microseconds: int, device: str = CPU_LATENCY_DEVICE) -> None:
+    """Ask the kernel to keep every CPU's wake-up latency within ``microseconds`` until this process
+    exits (the request lasts while its file stays open; the kernel keeps the strictest of all).
+    :class:`OSError` where the device is missing or not writable (root only by default)."""
+    handle = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+    try:
+        os.write(handle, struct.pack("=i", microseconds))
+    except OSError:
+        os.close(handle)
+        raise
+    _CPU_LATENCY_HOLDS.append(handle)
 
 
 def _effective_capabilities() -> int:

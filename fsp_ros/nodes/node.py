@@ -43,7 +43,7 @@ from rclpy.subscription import Subscription
 
 from fsp_ros.core.errors import ConfigError
 from fsp_ros.core.monitor import Level
-from fsp_ros.core.realtime import MAX_FIFO_PRIORITY, RealtimeRequest
+from fsp_ros.core.realtime import MAX_CPU_LATENCY, MAX_FIFO_PRIORITY, RealtimeRequest
 from fsp_ros.nodes import status_keys
 from fsp_ros.nodes.messages import Rejected, bounded, non_finite_field
 from fsp_ros.nodes.parameters import (
@@ -62,7 +62,7 @@ Config = TypeVar("Config")
 EXECUTORS = ("events", "single_threaded")
 
 
-def realtime_specs(priority: int = 0, cpu: int = -1) -> tuple[ParameterSpec, ParameterSpec]:
+def realtime_specs(priority: int = 0, cpu: int = -1, cpu_latency: int = -1) -> tuple[ParameterSpec, ...]:
     """The ``realtime.*`` parameters (every node has them, in :data:`COMMON_SPECS`) with the given
     defaults: a node whose own specs include them (see :func:`node_specs`) starts with its own."""
     return (
@@ -78,6 +78,14 @@ def realtime_specs(priority: int = 0, cpu: int = -1) -> tuple[ParameterSpec, Par
             "CPU the spinning thread is pinned to; -1: any. In a process of several nodes the first node's "
             "value counts",
             read_only=True, bounds=(-1, 4095),
+        ),
+        ParameterSpec(
+            "realtime.cpu_latency", cpu_latency,
+            "longest wake-up latency every CPU may have while this process runs (µs; the kernel's CPU "
+            "latency QoS, /dev/cpu_dma_latency, root only by default): 0 keeps idle CPUs polling, so a "
+            "timer never waits for a CPU to wake, at the cost of idle CPUs staying busy (on a virtual "
+            "machine, its host's); -1: as the kernel decides. Machine-wide, released when the process exits",
+            read_only=True, bounds=(-1, MAX_CPU_LATENCY),
         ),
     )
 
@@ -207,7 +215,8 @@ class FspNode(Node, Generic[Config]):
     def realtime_request(self) -> RealtimeRequest:
         """The real-time scheduling this node's ``realtime.*`` parameters ask for."""
         return RealtimeRequest(int(self.get_parameter("realtime.priority").value),
-                               int(self.get_parameter("realtime.cpu").value))
+                               int(self.get_parameter("realtime.cpu").value),
+                               int(self.get_parameter("realtime.cpu_latency").value))
 
     def parameter_values(self) -> dict[str, Any]:
         """Current value of every declared parameter (flat dotted names)."""

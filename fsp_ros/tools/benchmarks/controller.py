@@ -151,7 +151,11 @@ COMMAND_QUEUE = 30000
 LOADS = {"quiet": 0, "2 busy CPU processes": 2}
 #: ik_node's real-time settings tried beside the shipped ones: case suffix -> its ROS arguments.
 VARIANTS = {"": [], ", ik_node realtime.priority 0": ["-p", "realtime.priority:=0"],
-            ", ik_node on any CPU": ["-p", "realtime.cpu:=-1"]}
+            ", ik_node on any CPU": ["-p", "realtime.cpu:=-1"],
+            ", ik_node realtime.cpu_latency -1": ["-p", "realtime.cpu_latency:=-1"]}
+#: The background load each variant runs beside: the CPUs sleep only where they are idle.
+VARIANT_LOADS = {", ik_node realtime.priority 0": "2 busy CPU processes", ", ik_node on any CPU": "2 busy CPU processes",
+                 ", ik_node realtime.cpu_latency -1": "quiet"}
 #: The column of the share of each CPU's time the hypervisor took (a virtual machine's CPUs may wait
 #: for the host: a thread then misses ticks whatever its priority).
 STEAL = "host steal % per CPU"
@@ -274,7 +278,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
     load_average = os.getloadavg()[0]  # what else ran on this machine, before the benchmark's own load
     arguments = ["-p", "method:=hybrid", "-p", f"model_path:={model}"]
     ik_arguments = VARIANTS[variant]
-    logs = log_directory / f"{layout}_{LOADS[load]}_{len(VARIANTS[variant])}"
+    logs = log_directory / f"{layout}_{LOADS[load]}_{list(VARIANTS).index(variant)}"
     with domain_id() as domain, NodeProcesses(prefix, domain, logs) as nodes:
         pids = nodes.start_control_loop(layout, arguments, {"ik_node": ik_arguments}, visualizer=True)
         with probe_context(domain) as context:
@@ -368,7 +372,8 @@ def loaded_bare_row(seconds: float, load: str) -> dict[str, object]:
 def shipped_realtime() -> RealtimeRequest:
     """ik_node's ``realtime.*`` in the shipped parameters file."""
     parameters = load_parameters_file(default_config_path(), "/**/ik_node")
-    return RealtimeRequest(int(parameters["realtime.priority"]), int(parameters["realtime.cpu"]))
+    return RealtimeRequest(int(parameters["realtime.priority"]), int(parameters["realtime.cpu"]),
+                           int(parameters["realtime.cpu_latency"]))
 
 
 def record_realtime_bare_timer(seconds: float, path: str) -> None:
@@ -425,7 +430,7 @@ def run(quick: bool) -> list[dict[str, object]]:
         for layout, load in cases:
             rows.append(layout_row(find_install_prefix(), layout, load, 2.0 if quick else 10.0, model,
                                    directory / "logs"))
-        if not quick:  # what the priority and the pinning each change, beside the load
-            for variant in list(VARIANTS)[1:]:
-                rows.append(layout_row(find_install_prefix(), "split", loaded, 10.0, model, directory / "logs", variant))
+        if not quick:  # what the priority, the pinning and the CPU latency each change
+            for variant, load in VARIANT_LOADS.items():
+                rows.append(layout_row(find_install_prefix(), "split", load, 10.0, model, directory / "logs", variant))
     return rows

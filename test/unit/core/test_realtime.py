@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,8 @@ import pytest
 
 from fsp_ros.core.realtime import (
     CAP_SYS_NICE,
+    CPU_LATENCY_DEVICE,
+    MAX_CPU_LATENCY,
     MAX_FIFO_PRIORITY,
     ProcessLimits,
     RealtimeOutcome,
@@ -157,3 +160,51 @@ def test_a_refusal_by_the_kernel_itself_is_caught_and_said(priority: int) -> Non
     assert (child["policy"], child["priority"]) == (os.SCHED_OTHER, 0), child
     assert any(f"SCHED_FIFO priority {priority}: refused by the kernel" in text and "EPERM" in text
                for text in child["refusals"]), child
+
+
+def test_a_cpu_latency_above_the_largest_is_refused_with_the_limit_named() -> None:
+    plan = plan_realtime(RealtimeRequest(cpu_latency=MAX_CPU_LATENCY + 1), UNPRIVILEGED)
+    assert plan.refusals == (f"CPU latency {MAX_CPU_LATENCY + 1} µs: above the largest, {MAX_CPU_LATENCY} µs.",)
+    assert RealtimeRequest(cpu_latency=0).wanted and not RealtimeRequest().wanted
+
+
+#: Holds a CPU latency through apply_realtime, says what it got, and keeps running until told to stop.
+LATENCY_CHILD = """
+import json, sys
+from fsp_ros.core.realtime import RealtimeRequest, apply_realtime
+outcome = apply_realtime(RealtimeRequest(cpu_latency=int(sys.argv[1])))
+print(json.dumps({"held": outcome.cpu_latency, "summary": outcome.summary(), "refusals": list(outcome.refusals)}),
+      flush=True)
+sys.stdin.readline()
+"""
+
+
+def _kernel_cpu_latency() -> int:
+    """The CPU latency the kernel keeps now (µs), as its QoS device reports it."""
+    with open(CPU_LATENCY_DEVICE, "rb") as device:
+        return int(struct.unpack("=i", device.read(4))[0])
+
+
+def test_a_held_cpu_latency_is_in_force_while_the_process_runs_and_released_when_it_exits() -> None:
+    readable = os.access(CPU_LATENCY_DEVICE, os.R_OK)
+    before = _kernel_cpu_latency() if readable else None
+    child = subprocess.Popen([sys.executable, "-c", LATENCY_CHILD, "3"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             text=True, env={**os.environ, "PYTHONPATH": str(REPOSITORY)})
+    try:
+        assert child.stdout is not None and child.stdin is not None
+        said = json.loads(child.stdout.readline())
+        if os.access(CPU_LATENCY_DEVICE, os.W_OK):
+            assert said["held"] == 3 and "CPU latency held at 3 µs" in said["summary"], said
+            assert before is not None and _kernel_cpu_latency() == min(3, before)  # the strictest request counts
+        else:  # not root: one sentence says why, and nothing else changes
+            assert said["held"] is None, said
+            assert said["refusals"][0].startswith(f"CPU latency 3 µs: {CPU_LATENCY_DEVICE} refused"), said
+        child.stdin.write("\n")
+        child.stdin.flush()
+        assert child.wait(timeout=30) == 0
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    if readable:
+        assert _kernel_cpu_latency() == before  # released with the process
