@@ -20,11 +20,12 @@ commanded length ℓ + δ + c in m, ``effort`` = axial force in N, stamped with 
 ``setpoint_pose`` (PoseStamped, the tool frame in fsp_base) with ``work_pose`` (the same in the work
 frame) when the controller sends a command: when it changed by more than ``command_deadband``, and at
 ``hold_rate`` while it holds (from the first tick: the home pose). While a move runs, the two poses
-go out at ``pose_rate`` at most, and with the first command once the motion starts or stops. Every path (a target's move, a
-twist's, a trajectory) is checked against the soft limits ``limits.work_min`` / ``limits.work_max`` of
-the tool frame in the work frame too. ``estimated_wrench`` (WrenchStamped, stamped with each
-feedback's sampling time) is the load the feedback implies. The outputs for people and recorders
-(``pzt_compensation``, the poses, ``estimated_wrench``) are built only while someone subscribes.
+go out at ``pose_rate`` at most, and with the first command once the motion starts or stops. Every
+path (a target's move, a twist's, a trajectory) is checked against the soft limits
+``limits.work_min`` / ``limits.work_max`` of the tool frame in the work frame too.
+``estimated_wrench`` (WrenchStamped, stamped with each feedback's sampling time) is the load the
+feedback implies. The outputs for people and recorders (``pzt_compensation``, the poses,
+``estimated_wrench``) are built only while someone subscribes.
 
 For the operator (doc/operator.md): the services ``halt``, ``stop``, ``home``, ``clear_fault``
 (std_srvs/Trigger) and ``enable`` (std_srvs/SetBool); ``estimated_pose`` taken at

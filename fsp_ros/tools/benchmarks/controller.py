@@ -87,6 +87,25 @@ def _spin(executor: Executor, seconds: float) -> None:
         executor.spin_once(timeout_sec=0.01)
 
 
+def _spin_measuring_steal(executor: Executor, seconds: float) -> str:
+    """:func:`_spin` for ``seconds``; the host's steal meanwhile (:data:`STEAL`)."""
+    stolen = _stolen_seconds()
+    _spin(executor, seconds)
+    return _steal_percent(stolen, seconds)
+
+
+def _spin_alone(bare: BareTimer, seconds: float) -> str:
+    """Spin ``bare`` alone on an events executor of its context for ``seconds``, then destroy it; the
+    host's steal meanwhile (:data:`STEAL`)."""
+    executor = EventsExecutor(context=bare.context)
+    executor.add_node(bare)
+    steal = _spin_measuring_steal(executor, seconds)
+    executor.remove_node(bare)
+    bare.destroy_node()
+    executor.shutdown()
+    return steal
+
+
 def _row(case: str, intervals: np.ndarray, computes: np.ndarray) -> dict[str, object]:
     missed = int(np.sum(np.maximum(np.round(intervals * RATE) - 1, 0)))
     return {
@@ -108,9 +127,7 @@ def in_process_rows(seconds: float) -> list[dict[str, object]]:
         executor = EventsExecutor(context=context)
         bare = BareTimer(context=context)
         executor.add_node(bare)
-        stolen = _stolen_seconds()
-        _spin(executor, seconds)
-        steal = _steal_percent(stolen, seconds)
+        steal = _spin_measuring_steal(executor, seconds)
         executor.remove_node(bare)
         bare.destroy_node()
         rows.append({**_row("bare rclpy node, 1 kHz timer doing nothing (peer), one process",
@@ -354,15 +371,8 @@ def loaded_bare_row(seconds: float, load: str) -> dict[str, object]:
     background = busy_processes(LOADS[load])
     try:
         with domain_id() as domain, probe_context(domain) as context:
-            executor = EventsExecutor(context=context)
             bare = BareTimer(context=context)
-            executor.add_node(bare)
-            stolen = _stolen_seconds()
-            _spin(executor, seconds)
-            steal = _steal_percent(stolen, seconds)
-            executor.remove_node(bare)
-            bare.destroy_node()
-            executor.shutdown()
+            steal = _spin_alone(bare, seconds)
     finally:
         stop_processes(background)
     return {**_row(f"bare rclpy node, 1 kHz timer doing nothing (peer), one process, {load}",
@@ -385,14 +395,7 @@ def record_realtime_bare_timer(seconds: float, path: str) -> None:
         bare = BareTimer(context=context)
         outcome = apply_realtime(shipped_realtime(), helpers=other_threads())
         settle_memory()
-        executor = EventsExecutor(context=context)
-        executor.add_node(bare)
-        stolen = _stolen_seconds()
-        _spin(executor, seconds)
-        steal = _steal_percent(stolen, seconds)
-        executor.remove_node(bare)
-        bare.destroy_node()
-        executor.shutdown()
+        steal = _spin_alone(bare, seconds)
     np.savez(path, fired=np.array(bare.fired), computes=np.array(bare.computes), scheduling=outcome.summary(),
              steal=steal)
 
