@@ -109,7 +109,9 @@ def test_a_3_khz_target_stream_never_starves_the_tick(platform: Platform, colcon
             after_status = _values(rig, all_counted)
             after = _counts(after_status)
             held_from = rig.now()
-            rig.spin_until(lambda: rig.now() > held_from + HELD + 0.5, timeout=30.0)
+            # until a command stamped after the window arrives: a loaded probe may lag its queue by seconds
+            rig.spin_until(lambda: rig.now() > held_from + HELD and bool(commands)
+                           and stamp_seconds(commands[-1].header.stamp) > held_from + HELD, timeout=30.0)
             assert not nodes.exited(), nodes.log_tails()
         finally:
             rig.close()

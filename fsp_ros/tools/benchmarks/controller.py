@@ -410,7 +410,7 @@ def realtime_bare_row(seconds: float, load: str) -> dict[str, object]:
             code = ("import sys; from fsp_ros.tools.benchmarks.controller import record_realtime_bare_timer; "
                     "record_realtime_bare_timer(float(sys.argv[1]), sys.argv[2])")
             subprocess.run([sys.executable, "-c", code, str(seconds), path], check=True, timeout=seconds + 120.0)
-            with np.load(path) as recorded:
+            with np.load(path, allow_pickle=False) as recorded:
                 fired, computes = recorded["fired"], recorded["computes"]
                 scheduling, steal = str(recorded["scheduling"]), str(recorded["steal"])
     finally:
