@@ -71,11 +71,11 @@
     # The 1 kHz tick's thread: SCHED_FIFO at this priority, memory locked, where the process may (root,
     # or an rtprio limit: doc/realtime.md), else a warning; 0: normal scheduling. cpu: pin it (-1: any;
     # no CPU 1: said, unpinned). cpu_latency: longest CPU wake-up latency while ik_node runs (us,
-    # machine-wide; 0: idle CPUs poll, and stay busy; -1: the kernel decides).
+    # machine-wide; 0: idle CPUs poll and stay busy, for a dedicated controller; -1: the kernel's).
     realtime:
       priority: 50
       cpu: 1
-      cpu_latency: 0
+      cpu_latency: -1
 
 /**/fk_node:
   ros__parameters:

@@ -292,7 +292,7 @@ SPECS = (
     ParameterSpec("supervision_rate", 50.0,
                   "rate at which pose estimates are taken for on-target and the following error, on_target is "
                   "published and MoveTo goals get feedback (Hz)", read_only=True, bounds=(1.0, 1000.0)),
-    *realtime_specs(priority=50, cpu=1, cpu_latency=0),  # SCHED_FIFO, pinned, CPUs awake, where allowed (doc/realtime.md)
+    *realtime_specs(priority=50, cpu=1),  # the control thread runs SCHED_FIFO, pinned, where allowed (doc/realtime.md)
 )
 
 

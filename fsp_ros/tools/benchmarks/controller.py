@@ -169,10 +169,10 @@ LOADS = {"quiet": 0, "2 busy CPU processes": 2}
 #: ik_node's real-time settings tried beside the shipped ones: case suffix -> its ROS arguments.
 VARIANTS = {"": [], ", ik_node realtime.priority 0": ["-p", "realtime.priority:=0"],
             ", ik_node on any CPU": ["-p", "realtime.cpu:=-1"],
-            ", ik_node realtime.cpu_latency -1": ["-p", "realtime.cpu_latency:=-1"]}
+            ", ik_node realtime.cpu_latency 0": ["-p", "realtime.cpu_latency:=0"]}
 #: The background load each variant runs beside: the CPUs sleep only where they are idle.
 VARIANT_LOADS = {", ik_node realtime.priority 0": "2 busy CPU processes", ", ik_node on any CPU": "2 busy CPU processes",
-                 ", ik_node realtime.cpu_latency -1": "quiet"}
+                 ", ik_node realtime.cpu_latency 0": "quiet"}
 #: The column of the share of each CPU's time the hypervisor took (a virtual machine's CPUs may wait
 #: for the host: a thread then misses ticks whatever its priority).
 STEAL = "host steal % per CPU"
