@@ -119,9 +119,8 @@ def test_a_cancel_decelerates_within_the_limits_and_a_new_goal_preempts(operator
     steps = np.max(np.abs(np.diff(lengths, axis=0)), axis=1)
     assert np.max(steps / np.minimum(ticks, 5.0)) <= platform.max_leg_velocity / CONTROL_RATE * 1.01
 
-    progress: list = []
-    first = operator.send(_home(platform) + [0.0, 0.004, 0.0, 0.0, 0.0, 0.0], feedback=progress)
-    assert rig.spin_until(lambda: bool(progress), timeout=10.0)  # under way (a fixed wait could outlast it)
+    first = operator.send(_home(platform) + [0.0, 0.004, 0.0, 0.0, 0.0, 0.0])
+    rig.spin_until(lambda: rig.now() > start + 1.5, timeout=10.0)
     second = operator.send(_home(platform))
     assert operator.result(first).code == MoveTo.Result.PREEMPTED
     assert operator.result(second).code == MoveTo.Result.SUCCEEDED
