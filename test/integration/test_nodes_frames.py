@@ -214,7 +214,9 @@ def test_a_twist_stream_moves_the_setpoint_and_the_dead_man_stops_it(platform) -
         # the sends' jitter on the probe's timer and the planning leads move the ends by a few ms each; a
         # stop and a start again each take a ramp
         assert abs(np.linalg.norm(travelled) - expected) <= speed * (ramp * (1 + 2 * restarts) + 0.03 + lost)
-        assert stopped - sent[-1] <= timeout + ramp + 0.3  # the dead-man, a lead, a loaded machine's lateness
+        # the dead-man, a ramp, a lead and a loaded machine's lateness; ticks that came late leave the setpoint
+        # behind the clock by the time they lost
+        assert stopped - sent[-1] <= timeout + ramp + 0.3 + lost
         assert began >= sent[0]
         steps = np.max(np.abs(np.diff([m.position for m in ops.lengths], axis=0)), axis=1)
         dt = np.diff([stamp_seconds(m.header.stamp) for m in ops.lengths])

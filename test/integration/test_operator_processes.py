@@ -119,8 +119,10 @@ def test_a_cancel_decelerates_within_the_limits_and_a_new_goal_preempts(operator
     steps = np.max(np.abs(np.diff(lengths, axis=0)), axis=1)
     assert np.max(steps / np.minimum(ticks, 5.0)) <= platform.max_leg_velocity / CONTROL_RATE * 1.01
 
-    first = operator.send(_home(platform) + [0.0, 0.004, 0.0, 0.0, 0.0, 0.0])
-    rig.spin_until(lambda: rig.now() > start + 1.5, timeout=10.0)
+    # the second goal goes once the first is under way (a fixed wait could outlast the first's move)
+    progress: list = []
+    first = operator.send(_home(platform) + [0.0, 0.004, 0.0, 0.0, 0.0, 0.0], feedback=progress)
+    assert rig.spin_until(lambda: any(f.feedback.distance_remaining > 0.001 for f in progress), timeout=10.0)
     second = operator.send(_home(platform))
     assert operator.result(first).code == MoveTo.Result.PREEMPTED
     assert operator.result(second).code == MoveTo.Result.SUCCEEDED
@@ -130,7 +132,9 @@ def test_check_pose_answers_as_the_move_does_and_moves_nothing(operator, platfor
     moves = int(operator.status()[status_keys.MOVES_STARTED])
     cases = {
         "reachable": (_home(platform) + [0.003, 0.0, 0.0, 0.0, 0.0, 0.0], True, ""),
-        "stroke": (_home(platform) + [0.0, 0.0, 0.2, 0.0, 0.0, 0.0], False, "stroke"),
+        # off to one side, so that one leg is clearly the furthest out: straight up, all six are nearly
+        # tied and the leg named would depend on nanometres of feedback correction
+        "stroke": (_home(platform) + [0.01, 0.0, 0.2, 0.0, 0.0, 0.0], False, "stroke"),
     }
     for name, (pose, reachable, layer) in cases.items():
         request = CheckPose.Request(poses=[target_message(pose, 0.0)])

@@ -22,15 +22,14 @@ WINDOW = 1.0  # s of estimates judged per mode
 REPORTED = ("estimated", "correction", "halts", "following_error", "motion_state")
 
 
+def _distance(pose: PoseStamped) -> float:
+    """The pose's position's distance from the target's, m."""
+    p = pose.pose.position
+    return float(np.linalg.norm(np.array([p.x, p.y, p.z]) - TARGET[:3]))
 
 
 def _errors(estimates: list[PoseStamped], start: float, end: float) -> np.ndarray:
-    errors = []
-    for estimate in estimates:
-        if start <= stamp_seconds(estimate.header.stamp) <= end:
-            p = estimate.pose.position
-            errors.append(np.linalg.norm(np.array([p.x, p.y, p.z]) - TARGET[:3]))
-    return np.array(errors)
+    return np.array([_distance(e) for e in estimates if start <= stamp_seconds(e.header.stamp) <= end])
 
 
 def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_install, fk_model_file, tmp_path) -> None:
@@ -44,12 +43,16 @@ def test_the_correction_holds_a_mismatched_plant_to_its_sensor_noise(colcon_inst
         rig = Harness(context)
         try:
             estimates = rig.collect(PoseStamped, "estimated_pose", 5000)
+            setpoints = rig.collect(PoseStamped, "setpoint_pose", 5000)
             targets = rig.publisher(PoseStamped, "target_pose")
             seen = {f"/{name}" for name in NODES}
             assert rig.spin_until(lambda: seen <= set(rig.diagnostics) and not nodes.exited(), START), (
                 nodes.exited(), {n: nodes.log_tail(n) for n in NODES})
             rig.wait_connected(targets, "estimated_pose", timeout=START)
             targets.publish(target_message(TARGET, 1.0))
+            # a status saying "holding" may still be the one from before the target arrived: wait for the
+            # setpoint to stop on the target first
+            assert rig.spin_until(lambda: bool(setpoints) and _distance(setpoints[-1]) < 1e-12, timeout=60.0)
             status = rig.fresh_status("/ik_node", lambda s: any(v.key == status_keys.MOTION_STATE and v.value == "holding"
                                                                   for v in s.values), timeout=60.0)
             settled = rig.now() + 0.5
