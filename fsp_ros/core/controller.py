@@ -485,7 +485,7 @@ class Controller:
         except ConfigError as error:
             return PathRefusal(0.0, "speed_scale", None, str(error))
         p, r, v, w = state
-        trajectory = plan(self.platform, limits, settings.pivot, p, r, *target, v, w)
+        trajectory = plan(self.platform, limits, settings.pivot, p, r, *target, v, w, 1.0 / settings.control_rate)
         if trajectory.duration > settings.limits.max_duration:
             return PathRefusal(0.0, "duration", None,
                                f"the move would take {trajectory.duration:.3g} s, longer than motion.max_duration "

@@ -51,8 +51,10 @@ CHECK_INTERVAL = 0.01
 MAX_BLEND_ACCELERATION_SHARE = 0.5
 #: Fractions of the speed caps tried, fastest first, for a profile that runs with a blend.
 BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
-#: Samples :func:`peak_usage` takes along a trajectory.
+#: Largest number of samples :func:`peak_usage` takes along a trajectory (all of them without a sample
+#: interval).
 USAGE_SAMPLES = 501
+
 @dataclass(frozen=True)
 class MotionLimits:
     """Limits of a move of the pivot frame (m/s, m/s², rad/s, rad/s², and its longest duration in s);
@@ -218,8 +220,10 @@ def plan(
     target_rotation: ArrayLike,
     linear_velocity: ArrayLike = (0.0, 0.0, 0.0),
     angular_velocity: ArrayLike = (0.0, 0.0, 0.0),
+    sample_interval: float | None = None,
 ) -> Trajectory:
-    """The move of the pivot frame from a setpoint moving at the given velocity to a target at rest."""
+    """The move of the pivot frame from a setpoint moving at the given velocity to a target at rest; a
+    blend's limits are checked as :func:`peak_usage` samples them (``sample_interval``: the control period, s)."""
     p0 = np.asarray(start_position, dtype=np.float64)
     r0 = np.asarray(start_rotation, dtype=np.float64)
     arm = np.asarray(pivot, dtype=np.float64)
@@ -273,7 +277,7 @@ def plan(
     # every limit (checked on samples)
     for speed_room in BLEND_SPEED_ROOMS:
         trajectory = build(speed_room)
-        if peak_usage(platform, limits, arm, trajectory) <= 1.0:
+        if peak_usage(platform, limits, arm, trajectory, sample_interval) <= 1.0:
             break
     return trajectory
 
@@ -295,9 +299,14 @@ def _blend_acceleration_share(linear_velocity: FloatArray, angular_velocity: Flo
     return min(MAX_BLEND_ACCELERATION_SHARE, share)
 
 
-def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, trajectory: Path) -> float:
-    """Largest fraction of a limit a trajectory uses: pivot speed and acceleration, leg rate (on samples)."""
-    times = np.linspace(0.0, trajectory.duration, USAGE_SAMPLES)
+def peak_usage(platform: Platform, limits: MotionLimits, pivot: FloatArray, trajectory: Path,
+               sample_interval: float | None = None) -> float:
+    """Largest fraction of a limit a trajectory uses: pivot speed and acceleration, leg rate, on
+    :data:`USAGE_SAMPLES` samples; with a ``sample_interval`` (s, the control period), on no more samples
+    than one per interval, as the commands see the move (a short move costs that much less)."""
+    count = USAGE_SAMPLES if sample_interval is None else int(
+        min(USAGE_SAMPLES, max(2, math.ceil(trajectory.duration / sample_interval) + 1)))
+    times = np.linspace(0.0, trajectory.duration, count)
     samples = trajectory.sample(times)
     step = np.diff(times)[:, None]
     linear_acceleration = np.linalg.norm(np.diff(samples.linear_velocities, axis=0) / step, axis=1)

@@ -69,15 +69,17 @@ def test_the_leg_velocity_limit_slows_a_move_down(platform) -> None:
     assert 0.9 * slow_legs.max_leg_velocity <= peaks["leg rate"] <= slow_legs.max_leg_velocity
 
 
+# the blend's limits checked on 501 samples, or on one per control period (1 ms) as the controller does
+@pytest.mark.parametrize("interval", [None, 1e-3])
 @pytest.mark.parametrize("when", [0.05, 0.6, 1.5])
-def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platform, when) -> None:
+def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platform, when, interval) -> None:
     start = platform.home_position
     first = plan(platform, LIMITS, ZERO, start, np.eye(3), start + [0.010, 0.0, 0.0],
                  Rotation.from_euler("z", 3, degrees=True).as_matrix())
     now = first.sample([when])
     target = start + [0.0, 0.008, 0.004]
     second = plan(platform, LIMITS, ZERO, now.positions[0], now.rotations[0], target, np.eye(3),
-                  now.linear_velocities[0], now.angular_velocities[0])
+                  now.linear_velocities[0], now.angular_velocities[0], interval)
     samples = second.sample(np.linspace(0.0, second.duration, 40001))
     np.testing.assert_allclose(samples.positions[0], now.positions[0], atol=1e-18)
     np.testing.assert_allclose(samples.linear_velocities[0], now.linear_velocities[0], atol=1e-15)
@@ -95,7 +97,9 @@ def test_replanning_mid_move_keeps_the_velocity_continuous_and_the_limits(platfo
     assert peaks["leg rate"] <= platform.max_leg_velocity * 1.001
 
 
-def test_a_target_that_turns_the_motion_a_little_is_stopped_at_with_nearly_the_whole_deceleration(platform) -> None:
+@pytest.mark.parametrize("interval", [None, 1e-3])
+def test_a_target_that_turns_the_motion_a_little_is_stopped_at_with_nearly_the_whole_deceleration(
+        platform, interval) -> None:
     """Moving at 1.57 mm/s (a streamed circle's speed) to a target 5° off the motion, 15 % beyond the
     distance the full deceleration needs (v²/2a): the setpoint stops on it without passing it. With the
     limits shared half and half between profile and blend it would need twice that distance."""
@@ -104,7 +108,7 @@ def test_a_target_that_turns_the_motion_a_little_is_stopped_at_with_nearly_the_w
     distance = 1.15 * speed**2 / (2.0 * LIMITS.max_linear_acceleration)
     direction = Rotation.from_euler("z", 5, degrees=True).apply(heading)
     target = start + distance * direction
-    move = plan(platform, LIMITS, ZERO, start, np.eye(3), target, np.eye(3), speed * heading, ZERO)
+    move = plan(platform, LIMITS, ZERO, start, np.eye(3), target, np.eye(3), speed * heading, ZERO, interval)
     samples = move.sample(np.linspace(0.0, move.duration, 40001))
     progress = (samples.positions - start) @ direction
     assert progress.max() <= distance * (1.0 + 1e-12), (progress.max(), distance)
