@@ -95,6 +95,7 @@ class RealtimeOutcome:
     refusals: tuple[str, ...]
     helpers: int = 0  # the process's other threads, running SCHED_FIFO one priority below the thread
     cpu_latency: int | None = None  # µs held on the CPU latency QoS while the process runs; None: none
+    companions: int = 0  # the helpers that run Python, pinned to the thread's CPU
 
     def summary(self) -> str:
         """One line for the log and the status: what is in force, then what was refused."""
@@ -102,7 +103,9 @@ class RealtimeOutcome:
             return "off (realtime.priority 0, realtime.cpu -1, realtime.cpu_latency -1)"
         granted = [f"SCHED_FIFO priority {self.priority}" if self.priority else "normal scheduling"]
         if self.cpu is not None:
-            granted.append(f"pinned to CPU {self.cpu}")
+            plural = "s" if self.companions > 1 else ""
+            granted.append(f"pinned to CPU {self.cpu}" + (f" with its {self.companions} Python thread{plural}"
+                                                          if self.companions else ""))
         if self.memory_locked:
             granted.append("memory locked")
         if self.helpers:
@@ -164,7 +167,7 @@ def process_limits() -> ProcessLimits:
 
 
 def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None,
-                   helpers: Sequence[int] = ()) -> RealtimeOutcome:
+                   helpers: Sequence[int] = (), companions: Sequence[int] = ()) -> RealtimeOutcome:
     """Apply what :func:`plan_realtime` allows to the calling thread (and lock the process's memory,
     and hold the CPU latency asked for while the process runs).
 
@@ -173,6 +176,12 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
     lock, or one that receives the control thread's input or sends its output (the DDS threads), could
     otherwise be preempted by any other process while the control thread waits for it (a priority
     inversion).
+    ``companions`` are those of the helpers that run Python (and so take the interpreter lock): once the
+    calling thread runs ``SCHED_FIFO`` pinned to a CPU, they are pinned to that CPU too. One priority
+    below it there, a companion runs only while the calling thread waits: it hands the lock over once
+    when the thread wakes, instead of taking it back each time the thread releases it (a publish) and
+    keeping it for a switch interval. Beside a planning thread on the other CPU, a 1 kHz loop's work
+    took 0.36 ms a period instead of 0.31 ms, and the plans 1.5-2x the CPU time (doc/realtime.md).
     A call the kernel still refuses (a container without the capability, a cgroup without a
     real-time budget) adds its reason; the thread keeps what it had.
     """
@@ -200,6 +209,14 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
             cpu = plan.cpu
         except OSError as error:
             refusals.append(f"CPU {plan.cpu}: pinning refused by the kernel, {_reason(error)}.")
+    pinned = 0
+    if priority and cpu is not None:
+        for thread_id in companions:
+            try:
+                os.sched_setaffinity(thread_id, {cpu})
+                pinned += 1
+            except OSError as error:
+                refusals.append(f"thread {thread_id}: pinning to CPU {cpu} refused by the kernel, {_reason(error)}.")
     locked = False
     if plan.lock_memory:
         libc = ctypes.CDLL(None, use_errno=True)
@@ -215,7 +232,7 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
             latency = request.cpu_latency
         except OSError as error:
             refusals.append(f"CPU latency {request.cpu_latency} µs: {CPU_LATENCY_DEVICE} refused, {_reason(error)}.")
-    return RealtimeOutcome(request, priority, cpu, locked, tuple(refusals), raised, latency)
+    return RealtimeOutcome(request, priority, cpu, locked, tuple(refusals), raised, latency, pinned)
 
 
 def hold_cpu_latency(microseconds: int, device: str = CPU_LATENCY_DEVICE) -> None:

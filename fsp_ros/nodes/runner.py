@@ -141,13 +141,14 @@ def run(factories: NodeFactory | Sequence[NodeFactory], args: Sequence[str] | No
 def schedule_realtime(nodes: Sequence[Node]) -> RealtimeOutcome | None:
     """Apply the first node's ``realtime.*`` request to the calling thread (the one that will spin),
     and one priority below it to every other thread the process has by then (the nodes' own, rclpy's
-    and the DDS threads that receive and send); threads started later inherit their starter's. One
+    and the DDS threads that receive and send), the Python ones pinned to its CPU
+    (:func:`~fsp_ros.core.realtime.apply_realtime`); threads started later inherit their starter's. One
     log line says what is in force (a warning if any part was refused), and each node's status
     carries it. None when the first node has no such parameters."""
     first = nodes[0]
     if not isinstance(first, FspNode):
         return None
-    outcome = apply_realtime(first.realtime_request(), helpers=other_threads())
+    outcome = apply_realtime(first.realtime_request(), helpers=other_threads(), companions=python_threads())
     summary = bounded(outcome.summary(), MAX_TEXT)
     for node in nodes:
         if isinstance(node, FspNode):
@@ -174,6 +175,13 @@ def other_threads() -> list[int]:
     except OSError:
         return []
     return [thread for thread in threads if thread != threading.get_native_id()]
+
+
+def python_threads() -> list[int]:
+    """Kernel thread ids of this process's Python threads besides the calling one (those that take the
+    interpreter lock: a node's planner or action thread; not the DDS threads)."""
+    here = threading.get_native_id()
+    return [thread.native_id for thread in threading.enumerate() if thread.native_id not in (None, here)]
 
 
 def _create(factory: NodeFactory, nodes: list[Node], parameter_files: Sequence[str]) -> str | None:

@@ -193,16 +193,37 @@ def test_interpreter_lock_times_each_helper_case_quiet_and_loaded(quick_bench: t
     rows = rows_of(quick_bench[0], "interpreter_lock")
     limits = process_limits()
     allowed = limits.sys_nice or limits.rtprio >= 50
-    for helper in ("no helper (peer)", "helper at normal scheduling", "helper one priority below"):
+    pinned = "helper one priority below, on the control thread's CPU"
+    for helper in ("no helper (peer)", "helper at normal scheduling", "helper one priority below", pinned):
         for load in ("quiet", "2 busy CPU processes"):
-            (row,) = matching(rows, "case", f"{helper}, {load}")
+            (row,) = [row for row in rows if row["case"] == f"{helper}, {load}"]
             assert row["periods"] > 0, row
             assert 0.0 <= row["late p50 (ms)"] <= row["late p99 (ms)"] <= row["late max (ms)"], row
             # each period does 6 slices of 40 us of Python: at least that long
             assert 0.24 <= row["work p50 (ms)"] <= row["work p99 (ms)"], row
             assert str(row["control thread"]).startswith("SCHED_FIFO 50" if allowed else "normal scheduling"), row
+            cpu = max(os.sched_getaffinity(0))
+            assert f"SCHED_FIFO 50 on CPU {cpu}" in str(row["control thread"]) or not allowed, row
             if helper.endswith("below") and allowed:
                 assert str(row["control thread"]).endswith("helper SCHED_FIFO 49"), row
+            if helper == pinned and allowed:
+                assert str(row["control thread"]).endswith(f"helper SCHED_FIFO 49 on CPU {cpu}"), row
+            assert (row["helper burst p50 (ms)"] == "no helper") == (helper == "no helper (peer)"), row
+
+
+def test_stream_follows_the_circle_in_the_core_and_in_ik_node_behind_the_limits_bound(quick_bench: tuple[dict, str]) -> None:
+    rows = rows_of(quick_bench[0], "stream")
+    (core,) = matching(rows, "case", "core controller alone (peer)")
+    (node,) = matching(rows, "case", "ik_node, shipped layout and parameters, quiet")
+    speed, lead = 2.0 * math.pi * 0.5 * 0.0005, 0.005  # the 0.5 mm, 0.5 Hz circle; ik_node's shortest lead
+    bound = speed * (0.010 + lead) + speed**2 / (2.0 * MotionLimits().max_linear_acceleration)
+    for row in (core, node):
+        assert row["bound (um)"] == pytest.approx(bound * 1e6, rel=1e-9), row
+        assert row["lag / bound"] == pytest.approx(row["mean lag (um)"] / row["bound (um)"], rel=1e-9), row
+        # no follower that stops on each target can be closer (a few per cent for the sampled ends)
+        assert row["lag / bound"] > 0.9, row
+    assert core["lag / bound"] < 1.05 and core["targets coalesced"] == 0, core  # the core is deterministic
+    assert node["targets coalesced"] >= 0 and float(str(node["planning p50 | max (ms)"]).split("|")[0]) > 0.0, node
 
 
 def test_one_pose_times_each_fast_path_beside_its_batched_reference(quick_bench: tuple[dict, str]) -> None:

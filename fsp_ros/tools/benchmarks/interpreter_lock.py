@@ -2,18 +2,20 @@
 
 A 1 kHz loop (``SCHED_FIFO`` 50 where the process may, as ik_node's spinning thread) sleeps to each
 period's start, then does :data:`TICK_WORK` of Python with a C call that releases the lock between
-each slice, as a tick's publishes do. Beside it, a helper thread plans: Python work in bursts of
-:data:`PLAN_BURST`, half of the time (ik_node's shipped ``planning_share``). Three cases, each quiet
-and beside two busy CPU processes that the benchmark starts and stops itself:
+each slice, as a tick's publishes do; it is pinned to the last CPU (as ik_node to its shipped
+``realtime.cpu`` 1). Beside it, a helper thread plans: bursts of Python work, each as much as takes
+:data:`PLAN_BURST` alone, then as long a pause (ik_node's shipped ``planning_share``, 0.5). Four cases,
+each quiet and beside two busy CPU processes that the benchmark starts and stops itself:
 
 - no helper (the peer);
 - the helper at normal scheduling: while it holds the lock, any other process may preempt it, and
   the control thread waits for the lock;
-- the helper one priority below the control thread (as ik_node's planner and operator threads run,
-  :func:`~fsp_ros.core.realtime.apply_realtime`).
+- the helper one priority below the control thread, on any CPU;
+- the same, pinned to the control thread's CPU (as ik_node's planner and operator threads run,
+  :func:`~fsp_ros.core.realtime.apply_realtime`): it runs only while the control thread waits.
 
-The table gives how late each period's work started (wake-up to holding the lock: p50, p99, max)
-and how long the work took (p50, p99).
+The table gives how late each period's work started (wake-up to holding the lock: p50, p99, max),
+how long the work took (p50, p99), and how long the helper's bursts took (p50).
 """
 
 from __future__ import annotations
@@ -34,7 +36,8 @@ TICK_SLICES = 6  # slices per period, a lock release (time.sleep(0)) after each
 PLAN_BURST = 5e-3  # s of Python per planning burst, then as long a pause (a share of 0.5)
 PRIORITY = 50  # SCHED_FIFO priority of the control thread (ik_node's shipped realtime.priority)
 SWITCH_INTERVAL = 2e-4  # s, ik_node's
-HELPERS = ("no helper (peer)", "helper at normal scheduling", "helper one priority below")
+HELPERS = ("no helper (peer)", "helper at normal scheduling", "helper one priority below",
+           "helper one priority below, on the control thread's CPU")
 LOADS = {"quiet": 0, "2 busy CPU processes": 2}
 
 
@@ -46,10 +49,32 @@ def _busy(seconds: float) -> None:
         count += 1
 
 
-def _planner(stop: threading.Event) -> None:
+def _count(iterations: int) -> None:
+    """A fixed amount of Python work: ``iterations`` of :func:`_busy`'s loop."""
+    count = 0
+    while count < iterations:
+        time.perf_counter()
+        count += 1
+
+
+def burst_iterations() -> int:
+    """The iterations of :func:`_count` that take :data:`PLAN_BURST` on this thread, alone (median of 5)."""
+    counts = []
+    for _ in range(5):
+        end, count = time.perf_counter() + PLAN_BURST, 0
+        while time.perf_counter() < end:
+            count += 1
+        counts.append(count)
+    return int(np.median(counts))
+
+
+def _planner(stop: threading.Event, iterations: int, bursts: list[float]) -> None:
+    """Bursts of ``iterations`` until ``stop``, each followed by a pause as long; ``bursts`` gets each one's time (s)."""
     while not stop.is_set():
-        _busy(PLAN_BURST)
-        time.sleep(PLAN_BURST)
+        began = time.perf_counter()
+        _count(iterations)
+        bursts.append(time.perf_counter() - began)
+        time.sleep(bursts[-1])
 
 
 def _schedule(thread_id: int, priority: int) -> str:
@@ -61,12 +86,18 @@ def _schedule(thread_id: int, priority: int) -> str:
     return f"SCHED_FIFO {priority}"
 
 
-def _control(periods: int, helper: threading.Thread | None, out: dict[str, object]) -> None:
-    """The loop on this thread, at SCHED_FIFO where allowed (``helper`` one below); ``out`` gets its
-    figures. The threads' scheduling ends with them; the process's memory is not locked."""
-    out["scheduling"] = _schedule(0, PRIORITY)
+def _control(periods: int, helper: threading.Thread | None, pin_helper: bool, out: dict[str, object]) -> None:
+    """The loop on this thread, at SCHED_FIFO where allowed and pinned to the last CPU (``helper`` one
+    below, and on the same CPU with ``pin_helper``); ``out`` gets its figures. The threads' scheduling
+    ends with them; the process's memory is not locked."""
+    cpu = max(os.sched_getaffinity(0))
+    out["scheduling"] = f"{_schedule(0, PRIORITY)} on CPU {cpu}"
+    os.sched_setaffinity(0, {cpu})
     if helper is not None and helper.native_id is not None:
         out["scheduling"] = f"{out['scheduling']}, helper {_schedule(helper.native_id, PRIORITY - 1)}"
+        if pin_helper:
+            os.sched_setaffinity(helper.native_id, {cpu})
+            out["scheduling"] = f"{out['scheduling']} on CPU {cpu}"
     late, work = [], []
     due = time.perf_counter() + PERIOD
     for _ in range(periods):
@@ -83,19 +114,22 @@ def _control(periods: int, helper: threading.Thread | None, out: dict[str, objec
     out["late"], out["work"] = np.array(late), np.array(work)
 
 
-def case_row(helper_case: str, load: str, seconds: float) -> dict[str, object]:
-    """One case: the loop for ``seconds`` beside the helper of ``helper_case`` under ``load``."""
+def case_row(helper_case: str, load: str, seconds: float, iterations: int) -> dict[str, object]:
+    """One case: the loop for ``seconds`` beside the helper of ``helper_case`` (bursts of ``iterations``)
+    under ``load``."""
     background = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(LOADS[load])]
     stop = threading.Event()
-    helper = None if helper_case == HELPERS[0] else threading.Thread(target=_planner, args=(stop,), daemon=True)
+    bursts: list[float] = []
+    helper = None if helper_case == HELPERS[0] else threading.Thread(
+        target=_planner, args=(stop, iterations, bursts), daemon=True)
     out: dict[str, object] = {}
     previous = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL)
     try:
         if helper is not None:
             helper.start()
-        below = helper if helper_case == HELPERS[2] else None
-        control = threading.Thread(target=_control, args=(round(seconds / PERIOD), below, out))
+        below = helper if helper_case in HELPERS[2:] else None
+        control = threading.Thread(target=_control, args=(round(seconds / PERIOD), below, helper_case == HELPERS[3], out))
         control.start()
         control.join()
     finally:
@@ -116,6 +150,7 @@ def case_row(helper_case: str, load: str, seconds: float) -> dict[str, object]:
         "late max (ms)": float(late.max()),
         "work p50 (ms)": float(np.median(work)),
         "work p99 (ms)": float(np.percentile(work, 99)),
+        "helper burst p50 (ms)": f"{np.median(bursts) * 1e3:.2f}" if bursts else "no helper",
         "control thread": str(out["scheduling"]),
         "load average (1 min)": os.getloadavg()[0],
     }
@@ -123,4 +158,5 @@ def case_row(helper_case: str, load: str, seconds: float) -> dict[str, object]:
 
 def run(quick: bool) -> list[dict[str, object]]:
     seconds = 1.0 if quick else 4.0
-    return [case_row(helper, load, seconds) for load in LOADS for helper in HELPERS]
+    iterations = burst_iterations()
+    return [case_row(helper, load, seconds, iterations) for load in LOADS for helper in HELPERS]

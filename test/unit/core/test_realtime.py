@@ -29,7 +29,8 @@ REPOSITORY = Path(__file__).resolve().parents[3]
 #: prctl(2) option that removes a capability from the bounding set (linux/prctl.h).
 PR_CAPBSET_DROP = 24
 #: Applies a request on the child's main thread and prints what the kernel then reports for it.
-#: A second thread of the child (waiting) is passed as one to run one priority below.
+#: A second thread of the child (waiting, a Python thread) is passed as one to run one priority below
+#: and to pin beside it.
 CHILD = """
 import json, os, sys, threading
 from fsp_ros.core.realtime import ProcessLimits, RealtimeRequest, apply_realtime, process_limits
@@ -40,12 +41,14 @@ if sys.argv[3] == "claim_privilege":  # as if the checks passed: the kernel deci
 stop = threading.Event()
 helper = threading.Thread(target=stop.wait)
 helper.start()
-outcome = apply_realtime(request, limits, helpers=[helper.native_id])
+outcome = apply_realtime(request, limits, helpers=[helper.native_id], companions=[helper.native_id])
 helper_scheduling = [os.sched_getscheduler(helper.native_id), os.sched_getparam(helper.native_id).sched_priority]
+helper_cpus = sorted(os.sched_getaffinity(helper.native_id))
 stop.set()
 status = open("/proc/self/status").read()
 print(json.dumps({
-    "helper": helper_scheduling, "helpers": outcome.helpers,
+    "helper": helper_scheduling, "helpers": outcome.helpers, "helper_cpus": helper_cpus,
+    "companions": outcome.companions, "process_cpus": sorted(limits.cpus),
     "policy": os.sched_getscheduler(0), "priority": os.sched_getparam(0).sched_priority,
     "cpus": sorted(os.sched_getaffinity(0)), "locked_kib": int(status.split("VmLck:")[1].split()[0]),
     "summary": outcome.summary(), "refusals": list(outcome.refusals),
@@ -135,13 +138,27 @@ def test_a_process_allowed_to_gets_sched_fifo_its_cpu_and_locked_memory() -> Non
         # the helper thread runs one below, so that it is never preempted holding the interpreter lock
         assert child["helper"] == [os.SCHED_FIFO, 39] and child["helpers"] == 1, child
         assert "1 other thread at priority 39" in child["summary"], child
+        # the Python thread runs on the same CPU, so that it runs only while the thread waits
+        assert child["helper_cpus"] == [cpu] and child["companions"] == 1, child
+        assert f"pinned to CPU {cpu} with its 1 Python thread," in child["summary"], child
     else:
         assert (child["policy"], child["priority"]) == (os.SCHED_OTHER, 0), child
         assert child["helper"] == [os.SCHED_OTHER, 0] and child["helpers"] == 0, child
         assert "RLIMIT_RTPRIO" in child["refusals"][0]
+        # at normal scheduling it would share the CPU's time with the thread: it stays where it was
+        assert child["helper_cpus"] == child["process_cpus"] and child["companions"] == 0, child
     assert child["cpus"] == [cpu] and child["granted"][1] == cpu
     assert child["granted"][2] == (limits.ipc_lock or limits.memlock is None)
     assert (child["locked_kib"] > 0) == child["granted"][2], child
+
+
+def test_a_thread_left_on_any_cpu_leaves_its_python_threads_where_they_were() -> None:
+    limits = process_limits()
+    child = _child(40, -1, unprivileged=False)
+    assert child["helper_cpus"] == child["process_cpus"] and child["companions"] == 0, child
+    assert "Python thread" not in child["summary"], child
+    if limits.sys_nice or limits.rtprio >= 40:
+        assert child["helper"] == [os.SCHED_FIFO, 39], child
 
 
 def test_without_cap_sys_nice_and_rtprio_0_the_thread_keeps_normal_scheduling_and_says_why() -> None:
@@ -149,6 +166,7 @@ def test_without_cap_sys_nice_and_rtprio_0_the_thread_keeps_normal_scheduling_an
     assert (child["policy"], child["priority"]) == (os.SCHED_OTHER, 0), child
     assert child["granted"][0] == 0
     assert child["helper"] == [os.SCHED_OTHER, 0] and child["helpers"] == 0, child
+    assert child["helper_cpus"] == child["process_cpus"] and child["companions"] == 0, child
     assert "RLIMIT_RTPRIO is 0" in child["refusals"][0], child
     assert child["summary"].startswith("normal scheduling")
     assert "not granted: SCHED_FIFO priority 50: RLIMIT_RTPRIO is 0" in child["summary"]
