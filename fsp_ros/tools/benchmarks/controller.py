@@ -89,9 +89,9 @@ def _spin(executor: Executor, seconds: float) -> None:
 
 def _spin_measuring_steal(executor: Executor, seconds: float) -> str:
     """:func:`_spin` for ``seconds``; the host's steal meanwhile (:data:`STEAL`)."""
-    stolen = _stolen_seconds()
+    stolen = stolen_seconds()
     _spin(executor, seconds)
-    return _steal_percent(stolen, seconds)
+    return steal_percent(stolen, seconds)
 
 
 def _spin_alone(bare: BareTimer, seconds: float) -> str:
@@ -245,32 +245,37 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def _stolen_seconds() -> list[float]:
+def stolen_seconds() -> list[float]:
     """Time the hypervisor has taken from each CPU since boot (s: the steal column of /proc/stat)."""
     rows = [line.split() for line in Path("/proc/stat").read_text().splitlines() if line[:3] == "cpu" and line[3].isdigit()]
     return [int(fields[8]) / os.sysconf("SC_CLK_TCK") for fields in rows]
 
 
-def _steal_percent(before: list[float], seconds: float) -> str:
-    """The share of each CPU's time the hypervisor took since ``before`` (:func:`_stolen_seconds`), ``seconds`` ago."""
+def steal_percent(before: list[float], seconds: float) -> str:
+    """The share of each CPU's time the hypervisor took since ``before`` (:func:`stolen_seconds`), ``seconds`` ago."""
     return ", ".join(f"CPU {cpu} {(now - then) / seconds * 100.0:.1f}"
-                     for cpu, (now, then) in enumerate(zip(_stolen_seconds(), before, strict=True)))
+                     for cpu, (now, then) in enumerate(zip(stolen_seconds(), before, strict=True)))
 
 
 def _cpu_percent(pids: dict[str, int], before: dict[str, float], seconds: float) -> dict[str, float]:
     return {name: (_cpu_seconds(pid) - before[name]) / seconds * 100.0 for name, pid in pids.items()}
 
 
-def planned_duration() -> float:
-    """The move's duration as the core planner plans it with the shipped platform and motion limits (s)."""
+def shipped_motion() -> tuple[MotionLimits, list[float]]:
+    """ik_node's motion limits and pivot (m) in the shipped parameters file."""
     path = default_config_path()
-    platform = load_platform(path)
     values = {**load_parameters_file(path), **load_parameters_file(path, "/**/ik_node")}
     limits = MotionLimits(**{name: float(values[f"motion.{name}"]) for name in (
         "max_linear_velocity", "max_linear_acceleration", "max_angular_velocity", "max_angular_acceleration")})
+    return limits, list(values["motion.pivot"])
+
+
+def planned_duration() -> float:
+    """The move's duration as the core planner plans it with the shipped platform and motion limits (s)."""
+    platform = load_platform(default_config_path())
+    limits, pivot = shipped_motion()
     rotation = rpy_to_matrix(np.array([0.0, 0.0, MOVE_ANGLE]))
-    trajectory = plan(platform, limits, values["motion.pivot"], platform.home_position, np.eye(3),
-                      MOVE_POSITION, rotation)
+    trajectory = plan(platform, limits, pivot, platform.home_position, np.eye(3), MOVE_POSITION, rotation)
     return float(trajectory.duration)
 
 
@@ -313,14 +318,14 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
                 before = probe.fresh_status(10.0)
                 probe.take_commands()  # only the move's (and the hold's after it) stay
                 cpu_before = {name: _cpu_seconds(pid) for name, pid in pids.items()}
-                stolen = _stolen_seconds()
+                stolen = stolen_seconds()
                 began = time.monotonic()
                 probe.last_moving = {}  # the home target above may have left one: only this move's count
                 probe.send(MOVE_POSITION, rpy_to_quaternion(np.array([0.0, 0.0, MOVE_ANGLE])))
                 assert probe.spin_until(lambda: bool(probe.last_moving), 30.0), probe.ik_status
                 probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) != "moving", planned * 20.0)
                 moving_seconds = time.monotonic() - began
-                steal = _steal_percent(stolen, moving_seconds)
+                steal = steal_percent(stolen, moving_seconds)
                 after_move = dict(probe.ik_status)
                 cpu_moving = _cpu_percent(pids, cpu_before, moving_seconds)
                 time.sleep(0.5)
@@ -353,7 +358,7 @@ def layout_row(prefix: Path, layout: str, load: str, rest_seconds: float, model:
     }
 
 
-def _model(quick: bool, directory: Path) -> Path:
+def fk_model(quick: bool, directory: Path) -> Path:
     """fk_node's hybrid network: the cached one of the shipped settings, or a small one in quick mode."""
     platform = load_platform(default_config_path())
     workspace = workspaces_from_parameters(load_parameters_file(default_config_path()))["nominal"]
@@ -426,7 +431,7 @@ def run(quick: bool) -> list[dict[str, object]]:
     cases = [(layout, load) for load in LOADS for layout in LAYOUTS if not quick or load == "quiet" or layout == "split"]
     with tempfile.TemporaryDirectory(prefix="fsp_bench_") as scratch:
         directory = Path(scratch)
-        model = _model(quick, directory)
+        model = fk_model(quick, directory)
         rows = in_process_rows(seconds)
         rows.append(loaded_bare_row(seconds, loaded))
         rows += [realtime_bare_row(seconds, load) for load in LOADS]

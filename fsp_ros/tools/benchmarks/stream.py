@@ -1,0 +1,176 @@
+"""A streamed circle (:mod:`fsp_ros.tools.streamed_circle`: 0.5 mm, 0.5 Hz, a target every 10 ms on
+``target_pose``): how far the setpoint runs behind it, against the bound the motion limits set.
+
+Side by side in one run: the core controller alone (no ROS; each target planned at once from the
+setpoint's state with ik_node's shortest planning lead), the peer; then ik_node in the shipped layout
+(its own process, the other nodes in one control_suite process, the shipped parameters), quiet and
+beside two busy CPU processes the benchmark starts and stops by PID. For ik_node, ``setpoint_pose``
+(at its ``pose_rate`` while moving, each stamped with its command's tick) is compared with the circle
+at its stamps. Every row gives the bound ``v (T + lead) + v² / 2a`` at the shortest lead, the mean
+lag and its ratio to the bound, the delay that fits the setpoints best to the circle and how close
+they come once delayed, the planning times (ik_node's from its status) and the targets coalesced.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from domain_coordinator import domain_id
+from geometry_msgs.msg import PoseStamped
+from rclpy.experimental.events_executor import EventsExecutor
+
+from fsp_ros.core.controller import Controller
+from fsp_ros.core.controller_settings import ControllerSettings
+from fsp_ros.core.motion import MotionLimits
+from fsp_ros.core.platform import default_config_path, load_platform
+from fsp_ros.nodes import CONTROL_LOOP, status_keys
+from fsp_ros.nodes.messages import pose_message, stamp_seconds
+from fsp_ros.nodes.planner import MIN_PLANNING_LEAD
+from fsp_ros.tools import streamed_circle
+from fsp_ros.tools.benchmarks.controller import (
+    HOME_Z,
+    LOADS,
+    STEAL,
+    busy_processes,
+    fk_model,
+    shipped_motion,
+    steal_percent,
+    stolen_seconds,
+    stop_processes,
+)
+from fsp_ros.tools.processes import SHIPPED_LAYOUT, NodeProcesses, find_install_prefix
+from fsp_ros.tools.ros_context import probe_context
+
+TITLE = ("Streamed circle (0.5 mm, 0.5 Hz, targets at 100 Hz): the setpoint's lag, the core controller "
+         "against ik_node in the shipped layout, beside the motion limits' bound")
+
+HOME = np.array([0.0, 0.0, HOME_Z])
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])  # xyzw
+#: ik_node's parameters in each ik_node row besides the shipped ones: what planning_share changes
+VARIANTS = {"": [], ", ik_node planning_share 0.8": ["-p", "planning_share:=0.8"]}
+
+
+def _row(case: str, limits: MotionLimits, lag: streamed_circle.Lag, planning: np.ndarray) -> dict[str, object]:
+    bound = streamed_circle.follower_bound(limits, MIN_PLANNING_LEAD)
+    return {
+        "case": case,
+        "mean lag (um)": lag.mean * 1e6,
+        "lag / bound": lag.mean / bound,
+        "bound (um)": bound * 1e6,
+        "best delay (ms)": lag.delay * 1e3,
+        "within once delayed (um)": lag.residual * 1e6,
+        "planning p50 | max (ms)": f"{np.median(planning) * 1e3:.2f} | {np.max(planning) * 1e3:.2f}",
+    }
+
+
+def core_row(seconds: float) -> dict[str, object]:
+    """The core controller (shipped settings and platform) following the circle alone."""
+    limits, _ = shipped_motion()
+    controller = Controller(load_platform(default_config_path()), ControllerSettings(limits=limits))
+    start = controller.setpoint(0.0)[0]
+    times, positions, planning = streamed_circle.follow_in_core(controller, seconds, MIN_PLANNING_LEAD)
+    lag = streamed_circle.lag(start, times, positions)
+    return {**_row("core controller alone (peer), no ROS", limits, lag, planning), "targets coalesced": 0}
+
+
+def ik_node_row(prefix: Path, load: str, seconds: float, model: Path, logs: Path, variant: str = "") -> dict[str, object]:
+    """ik_node in the shipped layout (its parameters changed as :data:`VARIANTS` ``variant`` says)
+    following the circle beside ``load``."""
+    limits, _ = shipped_motion()
+    setpoints: list[tuple[float, np.ndarray]] = []
+    planning: list[float] = []  # s, ik_node's last planning time in each status while moving
+    missed: list[float] = []  # %, ik_node's ticks missed over the last second in each status while moving
+    status: dict[str, str] = {}
+    names: set[str] = set()
+
+    def on_setpoint(message: PoseStamped) -> None:
+        p = message.pose.position
+        setpoints.append((stamp_seconds(message.header.stamp), np.array([p.x, p.y, p.z])))
+
+    def on_diagnostics(array: DiagnosticArray) -> None:
+        for item in array.status:
+            names.add(item.name)
+            if item.name == "/ik_node":
+                status.clear()
+                status.update({value.key: value.value for value in item.values})
+                if status.get(status_keys.MOTION_STATE) == "moving" and status_keys.LAST_PLANNING_TIME in status:
+                    planning.append(float(status[status_keys.LAST_PLANNING_TIME]))
+                    missed.append(float(status[status_keys.TICKS_MISSED_PERCENT]))
+
+    directory = logs / f"stream_{LOADS[load]}_{list(VARIANTS).index(variant)}"
+    with domain_id() as domain, NodeProcesses(prefix, domain, directory) as nodes:
+        nodes.start_control_loop(SHIPPED_LAYOUT, ["-p", "method:=hybrid", "-p", f"model_path:={model}"],
+                                 {"ik_node": VARIANTS[variant]})
+        with probe_context(domain) as context:
+            node = rclpy.create_node("stream_probe", context=context)
+            executor = EventsExecutor(context=context)
+            executor.add_node(node)
+            targets = node.create_publisher(PoseStamped, "target_pose", 10)
+            node.create_subscription(PoseStamped, "setpoint_pose", on_setpoint, 10000)
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
+
+            def seconds_now() -> float:
+                return float(node.get_clock().now().nanoseconds) * 1e-9
+
+            def spin_until(condition: Callable[[], bool], timeout: float) -> bool:
+                deadline = time.monotonic() + timeout
+                while not condition():
+                    if time.monotonic() > deadline:
+                        return False
+                    executor.spin_once(timeout_sec=0.01)
+                return True
+
+            expected = {f"/{name}" for name in CONTROL_LOOP}
+            assert spin_until(lambda: expected <= names and targets.get_subscription_count() > 0, 180.0), (
+                f"the nodes did not start: {nodes.log_tails()}")
+            targets.publish(pose_message(node.get_clock().now().to_msg(), "fsp_base", HOME, IDENTITY))
+            assert spin_until(lambda: status.get(status_keys.MOTION_STATE) == "holding", 30.0), status
+            background = busy_processes(LOADS[load])
+            try:
+                time.sleep(1.0)  # the load's processes running
+                coalesced_before = int(status[status_keys.TARGETS_COALESCED])
+                stolen = stolen_seconds()
+                began = seconds_now()
+
+                def send() -> None:
+                    now = seconds_now()
+                    position = streamed_circle.circle(HOME, np.array(now - began))
+                    targets.publish(pose_message(node.get_clock().now().to_msg(), "fsp_base", position, IDENTITY))
+
+                timer = node.create_timer(1.0 / streamed_circle.STREAM_RATE, send)
+                spin_until(lambda: seconds_now() > began + seconds, seconds + 30.0)
+                node.destroy_timer(timer)
+                steal = steal_percent(stolen, seconds)
+                spin_until(lambda: bool(setpoints) and setpoints[-1][0] > began + seconds, 10.0)
+                status.clear()
+                spin_until(lambda: bool(status), 10.0)
+                coalesced = int(status[status_keys.TARGETS_COALESCED]) - coalesced_before
+            finally:
+                stop_processes(background)
+            executor.shutdown()
+            node.destroy_node()
+    times = np.array([stamp for stamp, _ in setpoints]) - began
+    positions = np.array([position for _, position in setpoints])
+    keep = (times >= 0.0) & (times <= seconds)
+    lag = streamed_circle.lag(HOME, times[keep], positions[keep])
+    row = _row(f"ik_node, shipped layout and parameters{variant}, {load}", limits, lag, np.array(planning or [np.nan]))
+    return {**row, "targets coalesced": coalesced, "ticks missed % p50 | max (status)": (
+        f"{np.median(missed):.2f} | {np.max(missed):.2f}" if missed else "no status while moving"), STEAL: steal}
+
+
+def run(quick: bool) -> list[dict[str, object]]:
+    seconds = 2.5 if quick else 6.0
+    rows = [core_row(seconds)]
+    with tempfile.TemporaryDirectory(prefix="fsp_bench_stream_") as scratch:
+        directory = Path(scratch)
+        model = fk_model(quick, directory)
+        for load in LOADS if not quick else ("quiet",):
+            for variant in VARIANTS if not quick else ("",):
+                rows.append(ik_node_row(find_install_prefix(), load, seconds, model, directory / "logs", variant))
+    return rows
