@@ -55,6 +55,7 @@ BLEND_SPEED_ROOMS = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1)
 #: interval).
 USAGE_SAMPLES = 501
 
+
 @dataclass(frozen=True)
 class MotionLimits:
     """Limits of a move of the pivot frame (m/s, m/s², rad/s, rad/s², and its longest duration in s);

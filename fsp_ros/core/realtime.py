@@ -180,8 +180,7 @@ def apply_realtime(request: RealtimeRequest, limits: ProcessLimits | None = None
     calling thread runs ``SCHED_FIFO`` pinned to a CPU, they are pinned to that CPU too. One priority
     below it there, a companion runs only while the calling thread waits: it hands the lock over once
     when the thread wakes, instead of taking it back each time the thread releases it (a publish) and
-    keeping it for a switch interval. Beside a planning thread on the other CPU, a 1 kHz loop's work
-    took 0.36 ms a period instead of 0.31 ms, and the plans 1.5-2x the CPU time (doc/realtime.md).
+    keeping it for a switch interval (doc/realtime.md gives the figures).
     A call the kernel still refuses (a container without the capability, a cgroup without a
     real-time budget) adds its reason; the thread keeps what it had.
     """

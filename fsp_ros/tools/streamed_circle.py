@@ -24,15 +24,15 @@ FREQUENCY = 0.5  # Hz, once round in 2 s
 STREAM_RATE = 100.0  # Hz, targets sent
 SETTLING = 1.0  # s from the stream's start before the lag is judged
 #: Delays tried (s) for the best fit of the setpoints to the circle run late.
-DELAYS = np.arange(0.0, 0.1, 0.001)
+DELAYS = np.arange(0.0, 0.2, 0.001)
 
 
-def circle(centre_start: FloatArray, times: FloatArray) -> FloatArray:
+def circle(start: FloatArray, times: FloatArray) -> FloatArray:
     """The circle's points ``(N, 3)`` (m) at ``times`` (s since the stream started): in the x-y plane
-    through ``centre_start``, starting there and running counter-clockwise."""
+    through ``start``, starting there and running counter-clockwise about a centre on its -x side."""
     phase = 2.0 * np.pi * FREQUENCY * np.asarray(times, dtype=np.float64)[..., None]
     offsets = np.concatenate([np.cos(phase) - 1.0, np.sin(phase), np.zeros_like(phase)], axis=-1)
-    return np.asarray(centre_start + RADIUS * offsets, dtype=np.float64)
+    return np.asarray(start + RADIUS * offsets, dtype=np.float64)
 
 
 def speed() -> float:

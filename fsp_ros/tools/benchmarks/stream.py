@@ -8,7 +8,9 @@ beside two busy CPU processes the benchmark starts and stops by PID. For ik_node
 (at its ``pose_rate`` while moving, each stamped with its command's tick) is compared with the circle
 at its stamps. Every row gives the bound ``v (T + lead) + v² / 2a`` at the shortest lead, the mean
 lag and its ratio to the bound, the delay that fits the setpoints best to the circle and how close
-they come once delayed, the planning times (ik_node's from its status) and the targets coalesced.
+they come once delayed, the planning times (ik_node's from its status) and the targets coalesced;
+for ik_node also the ticks it missed meanwhile (its status's share of the last second's) and the
+host's steal.
 """
 
 from __future__ import annotations
