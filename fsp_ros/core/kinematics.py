@@ -103,7 +103,7 @@ def leg_lengths(platform: Platform, positions: ArrayLike, rotations: ArrayLike) 
     return np.asarray(np.sqrt(np.einsum("...ij,...ij->...i", vectors, vectors)), dtype=np.float64)
 
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """Cross product along the last axis (faster than ``np.cross`` for small batches)."""
     out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
@@ -127,7 +127,7 @@ def statics_jacobian(
     units = vectors / lengths[..., None]
     jacobian = np.empty(units.shape[:-1] + (6,))
     jacobian[..., :3] = units
-    jacobian[..., 3:] = _cross(rotated, units)
+    jacobian[..., 3:] = cross(rotated, units)
     return jacobian, lengths, units
 
 

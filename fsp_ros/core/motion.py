@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from fsp_ros.core.command import CommandPolicy, Refusal, judge
 from fsp_ros.core.errors import ConfigError
-from fsp_ros.core.kinematics import leg_lengths, solve_inverse
+from fsp_ros.core.kinematics import cross, leg_lengths, solve_inverse, statics_jacobian
 from fsp_ros.core.platform import Platform
 from fsp_ros.core.profile import Profile, clip, time_optimal_profile
 from fsp_ros.core.rotations import FloatArray, RotationAxis, rotation_exp, rotation_log, rotations_about
@@ -333,15 +333,14 @@ class PathRefusal:
 
 
 def leg_rates(platform: Platform, samples: Samples, pivot: FloatArray) -> FloatArray:
-    """Rates of the geometric leg lengths ``(N, 6)`` (m/s) along samples: ``u_i · (v_o + ω × R b_i)``."""
+    """Rates of the geometric leg lengths ``(N, 6)`` (m/s) along samples: ``u_i · (v_o + ω × R b_i)``,
+    the statics Jacobian times the platform origin's twist ``[v_o; ω]``."""
     arm = samples.rotations @ pivot
-    origins = samples.positions - arm
-    hinges = np.einsum("nij,kj->nki", samples.rotations, platform.platform_hinges)
-    vectors = origins[:, None, :] + hinges - platform.base_hinges
-    units = vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
-    origin_velocity = samples.linear_velocities - np.cross(samples.angular_velocities, arm)
-    hinge_velocity = origin_velocity[:, None, :] + np.cross(samples.angular_velocities[:, None, :], hinges)
-    return np.asarray(np.einsum("nki,nki->nk", units, hinge_velocity), dtype=np.float64)
+    jacobian, _, _ = statics_jacobian(platform, samples.positions - arm, samples.rotations)
+    twist = np.empty((len(samples.times), 6))
+    twist[:, :3] = samples.linear_velocities - cross(samples.angular_velocities, arm)
+    twist[:, 3:] = samples.angular_velocities
+    return np.asarray(np.einsum("nkj,nj->nk", jacobian, twist), dtype=np.float64)
 
 
 class PoseLimits(Protocol):

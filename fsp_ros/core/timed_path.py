@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fsp_ros.core.errors import TrajectoryError, echo, length_of
+from fsp_ros.core.kinematics import cross
 from fsp_ros.core.motion import MAX_CHECK_SAMPLES, MotionLimits, PathRefusal, Samples
 from fsp_ros.core.profile import clip
 from fsp_ros.core.rotations import FloatArray, rotation_exp
@@ -55,13 +56,6 @@ MAX_SEGMENT_TURN = math.pi / 2
 ROTATION_TOLERANCE = 1e-6
 #: Below this angle (rad) the coefficients of ``J`` and ``dJ/dt`` are taken from their Taylor series.
 _SERIES_ANGLE = 0.1
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross products ``(N, 3)`` (``np.cross`` without its overhead)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
 def _jacobian_coefficients(angles: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -83,19 +77,19 @@ def _jacobian_coefficients(angles: FloatArray) -> tuple[FloatArray, FloatArray, 
 def angular_velocity_of(phi: FloatArray, rate: FloatArray) -> FloatArray:
     """Angular velocities ``(N, 3)`` of ``exp(φ(t)) R`` (``R`` fixed), ``ω = J(φ) φ'``, for ``φ``, ``φ'`` ``(N, 3)``."""
     a, b, _, _ = _jacobian_coefficients(np.linalg.norm(phi, axis=-1))
-    turned = _cross(phi, rate)
-    return np.asarray(rate + a[:, None] * turned + b[:, None] * _cross(phi, turned), dtype=np.float64)
+    turned = cross(phi, rate)
+    return np.asarray(rate + a[:, None] * turned + b[:, None] * cross(phi, turned), dtype=np.float64)
 
 
 def angular_acceleration_of(phi: FloatArray, rate: FloatArray, acceleration: FloatArray) -> FloatArray:
     """Angular accelerations ``(N, 3)`` of ``exp(φ(t)) R``: ``J(φ) φ'' + (dJ/dt) φ'``, exactly."""
     a, b, c, d = _jacobian_coefficients(np.linalg.norm(phi, axis=-1))
     along = np.einsum("ni,ni->n", phi, rate)[:, None]
-    turned = _cross(phi, rate)
-    pushed = _cross(phi, acceleration)
+    turned = cross(phi, rate)
+    pushed = cross(phi, acceleration)
     return np.asarray(
-        acceleration + a[:, None] * pushed + b[:, None] * _cross(phi, pushed)
-        + along * (c[:, None] * turned + d[:, None] * _cross(phi, turned)) + b[:, None] * _cross(rate, turned),
+        acceleration + a[:, None] * pushed + b[:, None] * cross(phi, pushed)
+        + along * (c[:, None] * turned + d[:, None] * cross(phi, turned)) + b[:, None] * cross(rate, turned),
         dtype=np.float64,
     )
 

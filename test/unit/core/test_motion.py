@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from fsp_ros.core.command import CommandPolicy
 from fsp_ros.core.kinematics import leg_lengths
-from fsp_ros.core.motion import MotionLimits, check_path, plan
+from fsp_ros.core.motion import MotionLimits, check_path, leg_rates, plan
 
 LIMITS = MotionLimits()
 ZERO = np.zeros(3)
@@ -116,6 +116,25 @@ def test_a_target_that_turns_the_motion_a_little_is_stopped_at_with_nearly_the_w
     peaks = _finite_difference_limits(samples, platform)
     assert peaks["linear speed"] <= LIMITS.max_linear_velocity
     assert peaks["linear acceleration"] <= LIMITS.max_linear_acceleration * 1.001
+
+
+@pytest.mark.parametrize("pivot", [ZERO, np.array([0.01, -0.02, 0.05])])
+def test_leg_rates_are_the_time_derivative_of_the_leg_lengths(platform, pivot) -> None:
+    """On a replanned move (a blend, a rotation), against central differences of the leg lengths."""
+    start = platform.home_position
+    first = plan(platform, LIMITS, pivot, start, np.eye(3), start + [0.006, 0.0, 0.0],
+                 Rotation.from_euler("z", 2, degrees=True).as_matrix())
+    now = first.sample([0.4])
+    move = plan(platform, LIMITS, pivot, now.positions[0], now.rotations[0], start + [0.0, 0.004, 0.002],
+                Rotation.from_euler("x", -1, degrees=True).as_matrix(), now.linear_velocities[0],
+                now.angular_velocities[0])
+    assert move.blend_time > 0.0
+    times, step = np.linspace(0.01, move.duration - 0.01, 41), 1e-5
+    rates = leg_rates(platform, move.sample(times), pivot)
+    ahead, behind = move.sample(times + step), move.sample(times - step)
+    lengths = [leg_lengths(platform, s.positions - s.rotations @ pivot, s.rotations) for s in (ahead, behind)]
+    expected = (lengths[0] - lengths[1]) / (2.0 * step)
+    np.testing.assert_allclose(rates, expected, rtol=0.0, atol=1e-6 * float(np.max(np.abs(expected))))
 
 
 def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_closed_forms(platform) -> None:
