@@ -86,7 +86,7 @@ def ik_node_row(prefix: Path, load: str, seconds: float, model: Path, logs: Path
     following the circle beside ``load``."""
     limits, _ = shipped_motion()
     setpoints: list[tuple[float, np.ndarray]] = []
-    planning: list[float] = []  # s, ik_node's last planning time in each status while moving
+    planning: list[float] = []  # s, ik_node's last planning time in each status while moving, and after
     missed: list[float] = []  # %, ik_node's ticks missed over the last second in each status while moving
     status: dict[str, str] = {}
     names: set[str] = set()
@@ -151,8 +151,9 @@ def ik_node_row(prefix: Path, load: str, seconds: float, model: Path, logs: Path
                 steal = steal_percent(stolen, seconds)
                 spin_until(lambda: bool(setpoints) and setpoints[-1][0] > began + seconds, 10.0)
                 status.clear()
-                spin_until(lambda: bool(status), 10.0)
+                assert spin_until(lambda: bool(status), 10.0), "no status of ik_node after the stream"
                 coalesced = int(status[status_keys.TARGETS_COALESCED]) - coalesced_before
+                planning.append(float(status[status_keys.LAST_PLANNING_TIME]))  # the stream's last plan
             finally:
                 stop_processes(background)
             executor.shutdown()
@@ -161,7 +162,7 @@ def ik_node_row(prefix: Path, load: str, seconds: float, model: Path, logs: Path
     positions = np.array([position for _, position in setpoints])
     keep = (times >= 0.0) & (times <= seconds)
     lag = streamed_circle.lag(HOME, times[keep], positions[keep])
-    row = _row(f"ik_node, shipped layout and parameters{variant}, {load}", limits, lag, np.array(planning or [np.nan]))
+    row = _row(f"ik_node, shipped layout and parameters{variant}, {load}", limits, lag, np.array(planning))
     return {**row, "targets coalesced": coalesced, "ticks missed % p50 | max (status)": (
         f"{np.median(missed):.2f} | {np.max(missed):.2f}" if missed else "no status while moving"), STEAL: steal}
 
