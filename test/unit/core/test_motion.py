@@ -118,17 +118,24 @@ def test_a_target_that_turns_the_motion_a_little_is_stopped_at_with_nearly_the_w
     assert peaks["linear acceleration"] <= LIMITS.max_linear_acceleration * 1.001
 
 
+def _replanned(platform, pivot=ZERO):
+    """A move planned 0.6 s into a 10 mm + 3° move, toward another target turned the other way: it
+    carries a blend on both axes and a rotation."""
+    start = platform.home_position
+    first = plan(platform, LIMITS, pivot, start, np.eye(3), start + [0.010, 0.0, 0.0],
+                 Rotation.from_euler("z", 3, degrees=True).as_matrix())
+    now = first.sample([0.6])
+    move = plan(platform, LIMITS, pivot, now.positions[0], now.rotations[0], start + [0.0, 0.008, 0.004],
+                Rotation.from_euler("x", -2, degrees=True).as_matrix(), now.linear_velocities[0],
+                now.angular_velocities[0])
+    assert move.blend_time > 0.0 and np.any(move.rotation_vector) and np.any(move.blend_angular)
+    return move
+
+
 @pytest.mark.parametrize("pivot", [ZERO, np.array([0.01, -0.02, 0.05])])
 def test_leg_rates_are_the_time_derivative_of_the_leg_lengths(platform, pivot) -> None:
     """On a replanned move (a blend, a rotation), against central differences of the leg lengths."""
-    start = platform.home_position
-    first = plan(platform, LIMITS, pivot, start, np.eye(3), start + [0.006, 0.0, 0.0],
-                 Rotation.from_euler("z", 2, degrees=True).as_matrix())
-    now = first.sample([0.4])
-    move = plan(platform, LIMITS, pivot, now.positions[0], now.rotations[0], start + [0.0, 0.004, 0.002],
-                Rotation.from_euler("x", -1, degrees=True).as_matrix(), now.linear_velocities[0],
-                now.angular_velocities[0])
-    assert move.blend_time > 0.0
+    move = _replanned(platform, pivot)
     times, step = np.linspace(0.01, move.duration - 0.01, 41), 1e-5
     rates = leg_rates(platform, move.sample(times), pivot)
     ahead, behind = move.sample(times + step), move.sample(times - step)
@@ -139,14 +146,7 @@ def test_leg_rates_are_the_time_derivative_of_the_leg_lengths(platform, pivot) -
 
 def test_a_trajectory_sampled_one_tick_at_a_time_agrees_with_its_batch_and_closed_forms(platform) -> None:
     # a replanned move carries a blend: both axes (path and blend) and the profile's knots are cached
-    start = platform.home_position
-    first = plan(platform, LIMITS, ZERO, start, np.eye(3), start + [0.010, 0.0, 0.0],
-                 Rotation.from_euler("z", 3, degrees=True).as_matrix())
-    now = first.sample([0.6])
-    move = plan(platform, LIMITS, ZERO, now.positions[0], now.rotations[0], start + [0.0, 0.008, 0.004],
-                Rotation.from_euler("x", -2, degrees=True).as_matrix(), now.linear_velocities[0],
-                now.angular_velocities[0])
-    assert move.blend_time > 0.0 and np.any(move.rotation_vector) and np.any(move.blend_angular)
+    move = _replanned(platform)
     times = np.linspace(-0.1, move.duration + 0.1, 157)
     batch = move.sample(times)
     for index, time in enumerate(times):
