@@ -182,18 +182,22 @@ LAYOUT_NAMES = {"processes": "4 processes + the visualizer's", "suite": "1 contr
 
 
 class Probe:
-    """Sends targets; keeps the commands in a queue no callback serves, and ik_node's statuses."""
+    """Sends targets; keeps ik_node's statuses and (with ``commands``) the commands, in a queue no
+    callback serves."""
 
-    def __init__(self, context: Context) -> None:
+    def __init__(self, context: Context, commands: bool = True) -> None:
         self.node = Node("controller_probe", context=context)
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
         self.targets = self.node.create_publisher(PoseStamped, "target_pose", 10)
-        self.reader = Node("_controller_probe_commands", context=context, start_parameter_services=False)
-        queue = QoSProfile(depth=COMMAND_QUEUE, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.commands = self.reader.create_subscription(JointState, "leg_lengths", lambda _: None, queue)
+        self.reader: Node | None = None
+        if commands:
+            self.reader = Node("_controller_probe_commands", context=context, start_parameter_services=False)
+            queue = QoSProfile(depth=COMMAND_QUEUE, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self.commands = self.reader.create_subscription(JointState, "leg_lengths", lambda _: None, queue)
         self.ik_status: dict[str, str] = {}
         self.last_moving: dict[str, str] = {}  # ik_node's last status while it moved
+        self.moving_statuses: list[dict[str, str]] = []  # each of ik_node's statuses while it moved
         self.statuses: set[str] = set()
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 100)
 
@@ -204,6 +208,7 @@ class Probe:
                 self.ik_status = {item.key: item.value for item in status.values}
                 if self.ik_status.get(status_keys.MOTION_STATE) == "moving":
                     self.last_moving = self.ik_status
+                    self.moving_statuses.append(self.ik_status)
 
     def send(self, position: np.ndarray, quaternion: np.ndarray) -> None:
         self.targets.publish(pose_message(self.node.get_clock().now().to_msg(), "fsp_base", position, quaternion))
@@ -235,7 +240,8 @@ class Probe:
 
     def close(self) -> None:
         self.executor.shutdown()
-        self.reader.destroy_node()
+        if self.reader is not None:
+            self.reader.destroy_node()
         self.node.destroy_node()
 
 

@@ -17,28 +17,25 @@ from __future__ import annotations
 
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from domain_coordinator import domain_id
 from geometry_msgs.msg import PoseStamped
-from rclpy.experimental.events_executor import EventsExecutor
 
 from fsp_ros.core.controller import Controller
 from fsp_ros.core.controller_settings import ControllerSettings
 from fsp_ros.core.motion import MotionLimits
 from fsp_ros.core.platform import default_config_path, load_platform
 from fsp_ros.nodes import CONTROL_LOOP, status_keys
-from fsp_ros.nodes.messages import pose_message, stamp_seconds
+from fsp_ros.nodes.messages import stamp_seconds
 from fsp_ros.nodes.planner import MIN_PLANNING_LEAD
 from fsp_ros.tools import streamed_circle
 from fsp_ros.tools.benchmarks.controller import (
     HOME_Z,
     LOADS,
     STEAL,
+    Probe,
     busy_processes,
     fk_model,
     shipped_motion,
@@ -86,85 +83,60 @@ def ik_node_row(prefix: Path, load: str, seconds: float, model: Path, logs: Path
     following the circle beside ``load``."""
     limits, _ = shipped_motion()
     setpoints: list[tuple[float, np.ndarray]] = []
-    planning: list[float] = []  # s, ik_node's last planning time in each status while moving, and after
-    missed: list[float] = []  # %, ik_node's ticks missed over the last second in each status while moving
-    status: dict[str, str] = {}
-    names: set[str] = set()
 
     def on_setpoint(message: PoseStamped) -> None:
         p = message.pose.position
         setpoints.append((stamp_seconds(message.header.stamp), np.array([p.x, p.y, p.z])))
-
-    def on_diagnostics(array: DiagnosticArray) -> None:
-        for item in array.status:
-            names.add(item.name)
-            if item.name == "/ik_node":
-                status.clear()
-                status.update({value.key: value.value for value in item.values})
-                if status.get(status_keys.MOTION_STATE) == "moving" and status_keys.LAST_PLANNING_TIME in status:
-                    planning.append(float(status[status_keys.LAST_PLANNING_TIME]))
-                    missed.append(float(status[status_keys.TICKS_MISSED_PERCENT]))
 
     directory = logs / f"stream_{LOADS[load]}_{list(VARIANTS).index(variant)}"
     with domain_id() as domain, NodeProcesses(prefix, domain, directory) as nodes:
         nodes.start_control_loop(SHIPPED_LAYOUT, ["-p", "method:=hybrid", "-p", f"model_path:={model}"],
                                  {"ik_node": VARIANTS[variant]})
         with probe_context(domain) as context:
-            node = rclpy.create_node("stream_probe", context=context)
-            executor = EventsExecutor(context=context)
-            executor.add_node(node)
-            targets = node.create_publisher(PoseStamped, "target_pose", 10)
-            node.create_subscription(PoseStamped, "setpoint_pose", on_setpoint, 10000)
-            node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 100)
+            probe = Probe(context, commands=False)  # a 1 kHz reader would cost ik_node's tick
+            probe.node.create_subscription(PoseStamped, "setpoint_pose", on_setpoint, 10000)
 
             def seconds_now() -> float:
-                return float(node.get_clock().now().nanoseconds) * 1e-9
-
-            def spin_until(condition: Callable[[], bool], timeout: float) -> bool:
-                deadline = time.monotonic() + timeout
-                while not condition():
-                    if time.monotonic() > deadline:
-                        return False
-                    executor.spin_once(timeout_sec=0.01)
-                return True
+                return float(probe.node.get_clock().now().nanoseconds) * 1e-9
 
             expected = {f"/{name}" for name in CONTROL_LOOP}
-            assert spin_until(lambda: expected <= names and targets.get_subscription_count() > 0, 180.0), (
-                f"the nodes did not start: {nodes.log_tails()}")
-            targets.publish(pose_message(node.get_clock().now().to_msg(), "fsp_base", HOME, IDENTITY))
-            assert spin_until(lambda: status.get(status_keys.MOTION_STATE) == "holding", 30.0), status
+            assert probe.spin_until(lambda: expected <= probe.statuses and probe.targets.get_subscription_count() > 0,
+                                    180.0), f"the nodes did not start: {nodes.log_tails()}"
+            probe.send(HOME, IDENTITY)
+            assert probe.spin_until(lambda: probe.ik_status.get(status_keys.MOTION_STATE) == "holding", 30.0), (
+                probe.ik_status)
             background = busy_processes(LOADS[load])
             try:
                 time.sleep(1.0)  # the load's processes running
-                coalesced_before = int(status[status_keys.TARGETS_COALESCED])
+                coalesced_before = int(probe.fresh_status(10.0)[status_keys.TARGETS_COALESCED])
+                probe.moving_statuses.clear()
                 stolen = stolen_seconds()
                 began = seconds_now()
 
                 def send() -> None:
-                    now = seconds_now()
-                    position = streamed_circle.circle(HOME, np.array(now - began))
-                    targets.publish(pose_message(node.get_clock().now().to_msg(), "fsp_base", position, IDENTITY))
+                    probe.send(streamed_circle.circle(HOME, np.array(seconds_now() - began)), IDENTITY)
 
-                timer = node.create_timer(1.0 / streamed_circle.STREAM_RATE, send)
-                spin_until(lambda: seconds_now() > began + seconds, seconds + 30.0)
-                node.destroy_timer(timer)
+                timer = probe.node.create_timer(1.0 / streamed_circle.STREAM_RATE, send)
+                probe.spin_until(lambda: seconds_now() > began + seconds, seconds + 30.0)
+                probe.node.destroy_timer(timer)
                 steal = steal_percent(stolen, seconds)
-                spin_until(lambda: bool(setpoints) and setpoints[-1][0] > began + seconds, 10.0)
-                status.clear()
-                assert spin_until(lambda: bool(status), 10.0), "no status of ik_node after the stream"
-                coalesced = int(status[status_keys.TARGETS_COALESCED]) - coalesced_before
-                planning.append(float(status[status_keys.LAST_PLANNING_TIME]))  # the stream's last plan
+                probe.spin_until(lambda: bool(setpoints) and setpoints[-1][0] > began + seconds, 10.0)
+                after = probe.fresh_status(10.0)
             finally:
                 stop_processes(background)
-            executor.shutdown()
-            node.destroy_node()
+            probe.close()
+    # ik_node's last planning time in each status while moving and after (s), its ticks missed over the
+    # last second in each status while moving (%)
+    planning = [float(status[status_keys.LAST_PLANNING_TIME]) for status in (*probe.moving_statuses, after)]
+    missed = [float(status[status_keys.TICKS_MISSED_PERCENT]) for status in probe.moving_statuses]
     times = np.array([stamp for stamp, _ in setpoints]) - began
     positions = np.array([position for _, position in setpoints])
     keep = (times >= 0.0) & (times <= seconds)
     lag = streamed_circle.lag(HOME, times[keep], positions[keep])
     row = _row(f"ik_node, shipped layout and parameters{variant}, {load}", limits, lag, np.array(planning))
-    return {**row, "targets coalesced": coalesced, "ticks missed % p50 | max (status)": (
-        f"{np.median(missed):.2f} | {np.max(missed):.2f}" if missed else "no status while moving"), STEAL: steal}
+    return {**row, "targets coalesced": int(after[status_keys.TARGETS_COALESCED]) - coalesced_before,
+            "ticks missed % p50 | max (status)": (f"{np.median(missed):.2f} | {np.max(missed):.2f}" if missed
+                                                  else "no status while moving"), STEAL: steal}
 
 
 def run(quick: bool) -> list[dict[str, object]]:
